@@ -1,0 +1,192 @@
+"""The simulated world: robot + terrain in one MjModel, stepping and state readout.
+
+Stepping is split (`mj_step2` then `mj_step1`) so that after `step()` the kinematics and the
+contact list in `data` belong to the NEW state: the controller reads a consistent state and
+no second forward pass is paid. Contact forces are those of the step just taken.
+
+MuJoCo's autoreset is disabled and the warning counters are checked after every step: a
+divergence is reported (`World.diverged`), never hidden by a silent reset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from sim.mjcf import TERRAIN_CONTYPE, ContactParams, MjIndex, robot_spec
+from sim.robot import PinRobot, load_pinocchio
+from sim.state import RobotState, mj_to_pin, quat_wxyz_to_rot, rot_to_rpy
+from sim.terrain import Heightfield
+
+_DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADCTRL,
+)
+_TRUNK_KEYWORDS = ("base", "hip", "thigh", "trunk")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Configuration of the simulated world."""
+
+    robot: str = "go2"
+    """Robot registry name (sim.robot.ROBOTS)."""
+    contact: ContactParams = field(default_factory=ContactParams)
+    spawn_clearance: float = 0.005
+    """Gap between the lowest foot and the ground at spawn [m]."""
+    max_speed: float = 50.0
+    """|qvel| above which the state counts as diverged [rad/s or m/s]."""
+
+
+class World:
+    """Robot + terrain. `reset()`, then `state()` / `step(tau)` at `dt`."""
+
+    def __init__(self, terrain: Heightfield, cfg: WorldConfig = WorldConfig()) -> None:
+        self.cfg = cfg
+        self.terrain = terrain
+        self.robot: PinRobot = load_pinocchio(cfg.robot)
+        spec = robot_spec(self.robot.desc, cfg.contact)
+        self.terrain_geom_name = "terrain"
+        terrain.add_to_spec(spec, name=self.terrain_geom_name)
+        tg = spec.geom(self.terrain_geom_name)
+        tg.contype = TERRAIN_CONTYPE
+        tg.conaffinity = 2
+        tg.friction = cfg.contact.friction
+        tg.condim = cfg.contact.condim
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.index = MjIndex.build(self.model, self.robot.desc)
+        self.terrain_geom = mujoco.mj_name2id(
+            self.model, mujoco.mjtObj.mjOBJ_GEOM, self.terrain_geom_name
+        )
+        self._pin_data = self.robot.model.createData()
+        self._classify_geoms()
+        self.diverged = False
+        self._foot_force = np.zeros((4, 3))
+        self._cf = np.zeros(6)
+        self._pin_maps = (
+            self.index.qpos, self.index.dof, self.robot.q_idx, self.robot.v_idx,
+            self.robot.model.nq, self.robot.model.nv,
+        )
+
+    @property
+    def dt(self) -> float:
+        """Simulation step [s]."""
+        return float(self.model.opt.timestep)
+
+    def _classify_geoms(self) -> None:
+        m = self.model
+        self._geom_leg = np.full(m.ngeom, -1, dtype=int)
+        self._geom_trunk = np.zeros(m.ngeom, dtype=bool)
+        for leg, g in enumerate(self.index.foot_geoms):
+            self._geom_leg[g] = leg
+        for g in range(m.ngeom):
+            if g == self.terrain_geom or self._geom_leg[g] >= 0:
+                continue
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, m.geom_bodyid[g]) or ""
+            self._geom_trunk[g] = any(k in name for k in _TRUNK_KEYWORDS)
+
+    def stand_configuration(self, xy: tuple[float, float] = (0.0, 0.0), yaw: float = 0.0):
+        """MuJoCo qpos of the stand pose with the lowest foot `spawn_clearance` above ground."""
+        robot = self.robot
+        q = robot.neutral_stand(height=0.0)
+        pin.framesForwardKinematics(robot.model, self._pin_data, q)
+        foot_z = min(self._pin_data.oMf[f].translation[2] for f in robot.foot_frames)
+        ground = float(np.max(self.terrain.height(np.full(4, xy[0]), np.full(4, xy[1]))))
+        qpos = np.zeros(self.model.nq)
+        qpos[0:2] = xy
+        qpos[2] = ground - foot_z + robot.desc.foot_radius + self.cfg.spawn_clearance
+        qpos[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        qpos[self.index.qpos] = np.tile(robot.desc.stand_q, 4)
+        return qpos
+
+    def reset(self, qpos: np.ndarray | None = None, qvel: np.ndarray | None = None) -> RobotState:
+        """Put the robot at `qpos` (default: stand pose above the spawn point) and return its state."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = self.stand_configuration() if qpos is None else qpos
+        if qvel is not None:
+            self.data.qvel[:] = qvel
+        mujoco.mj_forward(self.model, self.data)
+        self.diverged = False
+        self._read_forces()
+        return self.state()
+
+    def step(self, tau: np.ndarray) -> None:
+        """Apply joint torques `tau` (12, canonical order) [N m] for one step."""
+        d = self.data
+        if not np.all(np.isfinite(tau)):
+            self.diverged = True
+            tau = np.zeros(12)
+        d.ctrl[self.index.act] = tau
+        mujoco.mj_step2(self.model, d)
+        self._read_forces()
+        mujoco.mj_step1(self.model, d)
+        if not self.diverged:
+            warn = d.warning
+            bad = any(warn[w].number > 0 for w in _DIVERGENCE_WARNINGS)
+            if bad or not np.isfinite(d.qpos).all() or np.abs(d.qvel).max() > self.cfg.max_speed:
+                self.diverged = True
+
+    def apply_base_force(self, force: np.ndarray) -> None:
+        """Set an external force on the base COM, world frame [N] (until changed)."""
+        self.data.xfrc_applied[self.index.base_body, 0:3] = force
+
+    def _read_forces(self) -> None:
+        d = self.data
+        ff = self._foot_force
+        ff[:] = 0.0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = c.geom
+            leg = self._geom_leg[g2] if self._geom_leg[g2] >= 0 else self._geom_leg[g1]
+            if leg < 0 or c.efc_address < 0:
+                continue
+            mujoco.mj_contactForce(self.model, d, i, self._cf)
+            f = c.frame.reshape(3, 3).T @ self._cf[0:3]
+            ff[leg] += f if self._geom_leg[g2] >= 0 else -f
+
+    def state(self) -> RobotState:
+        """State of the robot now (the contact list belongs to this state)."""
+        d = self.data
+        ix = self.index
+        qpos, qvel = d.qpos, d.qvel
+        quat = qpos[3:7].copy()
+        R = quat_wxyz_to_rot(quat)
+        contact = np.zeros(4, dtype=bool)
+        nonfoot = trunk = False
+        if d.ncon:
+            geoms = d.contact.geom
+            for g1, g2 in geoms:
+                other = g2 if g1 == self.terrain_geom else g1
+                leg = self._geom_leg[other]
+                if leg >= 0:
+                    contact[leg] = True
+                else:
+                    nonfoot = True
+                    trunk = trunk or bool(self._geom_trunk[other])
+        q_pin, v_pin = mj_to_pin(qpos, qvel, *self._pin_maps)
+        return RobotState(
+            t=float(d.time),
+            pos=qpos[0:3].copy(),
+            quat=quat,
+            R=R,
+            rpy=rot_to_rpy(R),
+            vel=qvel[0:3].copy(),
+            omega=R @ qvel[3:6],
+            q=qpos[ix.qpos].copy(),
+            dq=qvel[ix.dof].copy(),
+            q_pin=q_pin,
+            v_pin=v_pin,
+            foot_pos=d.geom_xpos[ix.foot_geoms].copy(),
+            foot_contact=contact,
+            foot_force=self._foot_force.copy(),
+            com=d.subtree_com[ix.base_body].copy(),
+            nonfoot_contact=nonfoot,
+            trunk_contact=trunk,
+        )
+
