@@ -1,0 +1,28 @@
+"""Footstep planners, by registry name."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from planners.base import FootholdPlan, FootstepPlanner, PlanContext
+from planners.raibert import RaibertPlanner
+from sim.exceptions import ConfigError
+
+PLANNERS: dict[str, Callable[..., FootstepPlanner]] = {
+    "raibert": RaibertPlanner,
+}
+
+
+def make_planner(name: str, **cfg: Any) -> FootstepPlanner:
+    """Planner by registry name; unknown names list the valid ones."""
+    try:
+        factory = PLANNERS[name]
+    except KeyError:
+        raise ConfigError(
+            f"unknown planner {name!r}; valid planners: {', '.join(PLANNERS)}"
+        ) from None
+    return factory(**cfg)
+
+
+__all__ = ["PLANNERS", "FootholdPlan", "FootstepPlanner", "PlanContext", "make_planner"]

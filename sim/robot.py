@@ -153,3 +153,29 @@ def load_pinocchio(name: str = "go2") -> PinRobot:
         q_idx=np.asarray(q_idx),
         v_idx=np.asarray(v_idx),
     )
+
+
+def nominal_feet_body(robot: PinRobot) -> np.ndarray:
+    """Foot positions (4, 3) in the base frame at the stand pose, canonical leg order [m]."""
+    data = robot.model.createData()
+    q = robot.neutral_stand(height=0.0)
+    pin.framesForwardKinematics(robot.model, data, q)
+    return np.array([data.oMf[f].translation for f in robot.foot_frames])
+
+
+def hip_positions_body(robot: PinRobot) -> np.ndarray:
+    """Thigh-joint (hip) positions (4, 3) in the base frame, canonical leg order [m]."""
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, pin.neutral(robot.model))
+    names = [robot.desc.joint_pattern.format(leg=leg, kind="thigh") for leg in LEGS]
+    return np.array([data.oMi[robot.model.getJointId(n)].translation for n in names])
+
+
+def body_inertia(robot: PinRobot) -> tuple[np.ndarray, np.ndarray]:
+    """Whole-body inertia about the COM (3, 3) [kg m^2] and the COM offset from the base
+    origin (3,) [m], body frame, at the stand pose."""
+    data = robot.model.createData()
+    q = robot.neutral_stand(height=0.0)
+    pin.ccrba(robot.model, data, q, np.zeros(robot.model.nv))
+    com = pin.centerOfMass(robot.model, data, q)
+    return np.array(data.Ig.inertia), com

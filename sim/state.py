@@ -125,3 +125,20 @@ class RobotState:
     """A robot body other than a foot touches the terrain."""
     trunk_contact: bool
     """The base (trunk) or a hip/thigh touches the terrain: a fall."""
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """Locomotion command in the base's heading frame."""
+
+    vx: float = 0.0
+    """Forward velocity [m/s]."""
+    vy: float = 0.0
+    """Lateral velocity [m/s]."""
+    yaw_rate: float = 0.0
+    """Yaw rate [rad/s]."""
+
+    def world_velocity(self, yaw: float) -> np.ndarray:
+        """Commanded planar velocity in the world frame (3,) [m/s], z = 0."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        return np.array([c * self.vx - s * self.vy, s * self.vx + c * self.vy, 0.0])

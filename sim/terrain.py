@@ -297,8 +297,8 @@ def from_array(
     if pad_half_size < 0.0 or blend < 0.0:
         raise ConfigError("pad_half_size and blend must be >= 0 [m]")
     origin = (-float(start_inset), -0.5 * (ny - 1) * float(resolution))
-    h0 = Heightfield(arr, resolution, origin).height(0.0, 0.0)
     placed = Heightfield(arr, resolution, origin)
+    h0 = placed.height(0.0, 0.0)
     dist = np.maximum(np.abs(placed.xs())[None, :], np.abs(placed.ys())[:, None]) - pad_half_size
     w = smoothstep(dist / blend) if blend > 0.0 else (dist > 0.0).astype(np.float64)
     return Heightfield(w * (arr - h0), resolution, origin)

@@ -1,0 +1,127 @@
+"""Body reference: where the base should be, from the command and the local terrain.
+
+The planar position reference integrates the commanded velocity and is kept within
+`max_lead` of the measured position (without it the speed runs 7-10% low, REFERENCE §9);
+the yaw reference integrates the yaw rate. Height and pitch follow the terrain under the
+footholds: the COM stays `com_height` above the mean foothold ground height, and the pitch
+follows the ground slope along the heading, both low-pass filtered.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.state import Command
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """Body reference parameters."""
+
+    com_height: float = 0.27
+    """COM height above the ground under the feet [m]."""
+    max_lead: float = 0.1
+    """Largest planar distance between the position reference and the COM [m]."""
+    max_yaw_lead: float = 0.3
+    """Largest yaw reference error [rad]."""
+    terrain_filter: float = 0.05
+    """Time constant of the height / pitch filters [s]."""
+    max_pitch: float = 0.35
+    """Largest terrain-following pitch [rad]."""
+    max_accel: float = 1.0
+    """Rate limit of the reference velocity [m/s^2]."""
+    max_yaw_accel: float = 2.0
+    """Rate limit of the reference yaw rate [rad/s^2]."""
+
+
+@dataclass(frozen=True, slots=True)
+class BodyTarget:
+    """The body reference at one instant."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    rpy: np.ndarray
+    omega: np.ndarray
+
+    def horizon(self, n: int, dt: float) -> np.ndarray:
+        """MPC reference (n, 12) of x_1..x_n: [rpy, p, omega, v] at t + k dt, k = 1..n."""
+        k = dt * np.arange(1, n + 1)
+        out = np.empty((n, 12))
+        out[:, 0:2] = self.rpy[0:2]
+        out[:, 2] = self.rpy[2] + self.omega[2] * k
+        out[:, 3:6] = self.pos[None, :] + k[:, None] * self.vel[None, :]
+        out[:, 6:9] = self.omega
+        out[:, 9:12] = self.vel
+        return out
+
+
+class BodyReference:
+    """Stateful reference generator, one update per control tick."""
+
+    def __init__(self, cfg: ReferenceConfig = ReferenceConfig()) -> None:
+        self.cfg = cfg
+        self._pos: np.ndarray | None = None
+        self._yaw = 0.0
+        self._ground = 0.0
+        self._pitch = 0.0
+        self._v = np.zeros(2)
+        self._yaw_rate = 0.0
+
+    def reset(self, com: np.ndarray, yaw: float, ground: float) -> None:
+        self._pos = com.copy()
+        self._yaw = yaw
+        self._ground = ground
+        self._pitch = 0.0
+        self._v = np.zeros(2)
+        self._yaw_rate = 0.0
+
+    def update(
+        self,
+        dt: float,
+        com: np.ndarray,
+        yaw: float,
+        command: Command,
+        footholds: np.ndarray,
+        foot_radius: float,
+    ) -> BodyTarget:
+        """Advance by `dt` [s] and return the target; `footholds` (4, 3) planned, world."""
+        cfg = self.cfg
+        if self._pos is None:
+            self.reset(com, yaw, float(np.mean(footholds[:, 2]) - foot_radius))
+        assert self._pos is not None
+        dv = np.array([command.vx, command.vy]) - self._v
+        self._v += np.clip(dv, -cfg.max_accel * dt, cfg.max_accel * dt)
+        dw = command.yaw_rate - self._yaw_rate
+        self._yaw_rate += float(np.clip(dw, -cfg.max_yaw_accel * dt, cfg.max_yaw_accel * dt))
+        self._yaw += self._yaw_rate * dt
+        self._yaw = yaw + np.clip(_wrap(self._yaw - yaw), -cfg.max_yaw_lead, cfg.max_yaw_lead)
+        v = Command(float(self._v[0]), float(self._v[1])).world_velocity(self._yaw)
+        p = self._pos
+        p[0:2] += v[0:2] * dt
+        lead = p[0:2] - com[0:2]
+        dist = float(np.hypot(*lead))
+        if dist > cfg.max_lead:
+            p[0:2] = com[0:2] + lead * (cfg.max_lead / dist)
+        # Ground plane through the footholds: z = a + b x + c y (least squares).
+        ground = float(np.mean(footholds[:, 2])) - foot_radius
+        G = np.column_stack([np.ones(4), footholds[:, 0:2] - footholds[:, 0:2].mean(axis=0)])
+        coef = np.linalg.lstsq(G, footholds[:, 2], rcond=None)[0]
+        c, s = np.cos(self._yaw), np.sin(self._yaw)
+        slope_fwd = coef[1] * c + coef[2] * s
+        pitch = float(np.clip(-np.arctan(slope_fwd), -cfg.max_pitch, cfg.max_pitch))
+        alpha = min(1.0, dt / cfg.terrain_filter)
+        self._ground += alpha * (ground - self._ground)
+        self._pitch += alpha * (pitch - self._pitch)
+        p[2] = self._ground + cfg.com_height
+        return BodyTarget(
+            pos=p.copy(),
+            vel=v,
+            rpy=np.array([0.0, self._pitch, self._yaw]),
+            omega=np.array([0.0, 0.0, self._yaw_rate]),
+        )
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)

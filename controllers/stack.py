@@ -1,0 +1,250 @@
+"""The fixed low level: gait + convex MPC + swing trajectories + QP whole-body control.
+
+Each simulation tick `LocomotionStack.step(state, footholds, command)` returns joint torques.
+The MPC runs every `mpc_every` ticks over one gait cycle with the planner's footholds as the
+lever arms of future stance phases; the WBC runs every tick.
+
+Fallback chain (each fallback tick counted in `counters`):
+- MPC failure: keep following the last good force plan for up to `mpc_hold` MPC periods,
+  then split m·g evenly over the stance feet ("mpc_static").
+- WBC failure: hold the last good torques for `hold_ticks` ticks ("hold_torque"), then joint
+  damping ("damping") until the WBC solves again.
+Torques are always finite and inside the actuator limits.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers.gait import Gait, make_gait
+from controllers.mpc import ConvexMPC, MPCConfig, MPCSolution
+from controllers.reference import BodyReference, BodyTarget, ReferenceConfig
+from controllers.swing import SwingConfig, swing_apex, swing_reference
+from controllers.wbc import WBCConfig, WBCReference, WholeBodyController
+from sim.robot import PinRobot, body_inertia, hip_positions_body
+from sim.state import Command, RobotState, rpy_to_rot
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class StackConfig:
+    """Low-level controller configuration."""
+
+    gait: str = "trot"
+    """Gait name (controllers.gait.GAITS)."""
+    stand_time: float = 0.3
+    """Four-foot stand before the gait starts [s]."""
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+    mpc_every: int = 15
+    """Simulation ticks between MPC solves (15 x 2 ms = 30 ms = MPC dt)."""
+    wbc: WBCConfig = field(default_factory=WBCConfig)
+    swing: SwingConfig = field(default_factory=SwingConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    hold_ticks: int = 5
+    """WBC failures bridged by holding the last torques."""
+    mpc_hold: int = 3
+    """MPC failures bridged by the last force plan."""
+    damping_kd: float = 2.0
+    """Joint damping of the last fallback [N m s / rad]."""
+
+
+@dataclass(frozen=True, slots=True)
+class GaitTiming:
+    """Gait timing the planners see."""
+
+    contact: np.ndarray
+    time_to_touchdown: np.ndarray
+    stance_time: float
+    swing_time: float
+
+
+@dataclass
+class StackCounters:
+    """Per-trial solver statistics of the stack."""
+
+    mpc_solves: int = 0
+    mpc_fail: int = 0
+    wbc_fail: int = 0
+    fallback_ticks: int = 0
+    mpc_ms: list[float] = field(default_factory=list)
+    wbc_us: list[float] = field(default_factory=list)
+
+
+class LocomotionStack:
+    """Gait + MPC + swing + WBC for one robot on one terrain."""
+
+    def __init__(self, robot: PinRobot, dt: float, cfg: StackConfig = StackConfig()) -> None:
+        self.robot = robot
+        self.cfg = cfg
+        self.dt = dt
+        self.gait: Gait = make_gait(cfg.gait)
+        self.stand: Gait = make_gait("stand")
+        inertia, _ = body_inertia(robot)
+        self.mass = robot.mass
+        self.mpc = ConvexMPC(cfg.mpc, self.mass, inertia)
+        self.wbc = WholeBodyController(robot, cfg.wbc)
+        self.reference = BodyReference(cfg.reference)
+        self.hips_body = hip_positions_body(robot)
+        self.hips_body[:, 2] = 0.0
+        self.foot_radius = robot.desc.foot_radius
+        self.tau_max = robot.torque_limits()
+        self.counters = StackCounters()
+        self._tick = 0
+        self._liftoff = np.zeros((4, 3))
+        self._prev_contact = np.ones(4, dtype=bool)
+        self._plan: MPCSolution | None = None
+        self._plan_tick = 0
+        self._mpc_bad = 0
+        self._last_tau = np.zeros(12)
+        self._wbc_bad = 0
+        self.last_target: BodyTarget | None = None
+
+    # -- gait --------------------------------------------------------------------------------
+    def _gait_at(self, t: float) -> tuple[Gait, float]:
+        if t < self.cfg.stand_time:
+            return self.stand, t
+        return self.gait, t - self.cfg.stand_time
+
+    def timing(self, t: float) -> GaitTiming:
+        """Scheduled contact and time to next touchdown at time `t` [s]."""
+        gait, tau = self._gait_at(t)
+        ttd = gait.time_to_touchdown(tau)
+        if gait is self.stand:
+            ttd = np.full(4, self.cfg.stand_time - t) + self.gait.time_to_touchdown(0.0)
+        return GaitTiming(
+            contact=gait.contact(tau),
+            time_to_touchdown=ttd,
+            stance_time=self.gait.stance_time,
+            swing_time=self.gait.swing_time,
+        )
+
+    def _contact_table(self, t: float, n: int, dt: float) -> np.ndarray:
+        times = t + dt * np.arange(n)
+        table = np.empty((n, 4), dtype=bool)
+        for k, tk in enumerate(times):
+            gait, tau = self._gait_at(tk)
+            table[k] = gait.contact(tau)
+        return table
+
+    # -- control -----------------------------------------------------------------------------
+    def step(self, state: RobotState, footholds: np.ndarray, command: Command) -> np.ndarray:
+        """Joint torques (12, canonical order) [N m] for this tick."""
+        cfg = self.cfg
+        t = state.t
+        gait, tau_g = self._gait_at(t)
+        contact = gait.contact(tau_g)
+        lifted = self._prev_contact & ~contact
+        self._liftoff[lifted] = state.foot_pos[lifted]
+        self._prev_contact = contact
+        if gait is self.stand and self.gait is not self.stand:
+            command = Command()
+        target = self.reference.update(
+            self.dt, state.com, state.rpy[2], command, footholds, self.foot_radius
+        )
+        self.last_target = target
+        if self._tick % cfg.mpc_every == 0 or self._plan is None:
+            self._run_mpc(state, target, footholds, t)
+        forces = self._current_forces(contact)
+        ref = self._wbc_reference(state, target, contact, forces, footholds, gait, tau_g)
+        t0 = time.perf_counter()
+        out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos)
+        self.counters.wbc_us.append((time.perf_counter() - t0) * 1e6)
+        self._tick += 1
+        if out.ok and np.all(np.isfinite(out.tau)):
+            self._wbc_bad = 0
+            tau = np.clip(out.tau, -self.tau_max, self.tau_max)
+            self._last_tau = tau
+            return tau
+        self.counters.wbc_fail += 1
+        self.counters.fallback_ticks += 1
+        self._wbc_bad += 1
+        if self._wbc_bad <= cfg.hold_ticks:
+            return self._last_tau.copy()
+        return np.clip(-cfg.damping_kd * state.dq, -self.tau_max, self.tau_max)
+
+    def _run_mpc(
+        self, state: RobotState, target: BodyTarget, footholds: np.ndarray, t: float
+    ) -> None:
+        mcfg = self.cfg.mpc
+        n, dt = mcfg.horizon, mcfg.dt
+        x0 = np.concatenate(
+            [state.rpy, state.com, state.omega, state.vel, [-GRAVITY]]
+        )
+        x_ref = target.horizon(n, dt)
+        contact = self._contact_table(t, n, dt)
+        # Lever arms: a foot in stance now keeps its position until it lifts off; after that
+        # (and for a foot in swing now) it stands on its planned foothold.
+        feet = np.empty((n, 4, 3))
+        lifted = np.zeros(4, dtype=bool)
+        for k in range(n):
+            if k > 0:
+                lifted |= contact[k - 1] & ~contact[k]
+            lifted_or_swing = lifted | ~contact[0]
+            feet[k] = np.where(lifted_or_swing[:, None], footholds, state.foot_pos)
+        t0 = time.perf_counter()
+        sol = self.mpc.solve(x0, x_ref, feet, contact)
+        self.counters.mpc_ms.append((time.perf_counter() - t0) * 1e3)
+        self.counters.mpc_solves += 1
+        if sol.ok and np.all(np.isfinite(sol.forces_horizon)):
+            self._plan = sol
+            self._plan_tick = self._tick
+            self._mpc_bad = 0
+        else:
+            self.counters.mpc_fail += 1
+            self._mpc_bad += 1
+
+    def _current_forces(self, contact: np.ndarray) -> np.ndarray:
+        n_st = int(contact.sum())
+        static = np.zeros((4, 3))
+        if n_st:
+            static[contact, 2] = self.mass * GRAVITY / n_st
+        if self._plan is None or self._mpc_bad > self.cfg.mpc_hold:
+            if self._mpc_bad:
+                self.counters.fallback_ticks += 1
+            return static
+        if self._mpc_bad:
+            self.counters.fallback_ticks += 1
+        k = (self._tick - self._plan_tick) // self.cfg.mpc_every
+        k = min(k, self.cfg.mpc.horizon - 1)
+        f = self._plan.forces_horizon[k].copy()
+        f[~contact] = 0.0
+        return f
+
+    def _wbc_reference(
+        self,
+        state: RobotState,
+        target: BodyTarget,
+        contact: np.ndarray,
+        forces: np.ndarray,
+        footholds: np.ndarray,
+        gait: Gait,
+        tau_g: float,
+    ) -> WBCReference:
+        pos = np.zeros((4, 3))
+        vel = np.zeros((4, 3))
+        acc = np.zeros((4, 3))
+        swing = ~contact
+        if swing.any():
+            s = gait.swing_progress(tau_g)[swing]
+            p0 = self._liftoff[swing]
+            pf = footholds[swing]
+            hip_z = state.pos[2] + np.zeros(len(s))
+            apex = swing_apex(p0[:, 2], pf[:, 2], self.cfg.swing, hip_z)
+            p, v, a = swing_reference(p0, pf, apex, s, gait.swing_time)
+            pos[swing], vel[swing], acc[swing] = p, v, a
+        return WBCReference(
+            com_pos=target.pos,
+            com_vel=target.vel,
+            com_acc=np.zeros(3),
+            R=rpy_to_rot(target.rpy),
+            omega=target.omega,
+            stance=contact,
+            forces=forces,
+            foot_pos=pos,
+            foot_vel=vel,
+            foot_acc=acc,
+        )

@@ -1,0 +1,229 @@
+"""QP whole-body inverse dynamics (Pinocchio for the model, a QP backend for the solve).
+
+Decision variables x = [qdd (nv), f (12)], f the world-frame contact force of each foot.
+
+Equalities:   floating-base rows of  M qdd + h = Jcᵀ f        (6)
+              stance foot i:  J_i qdd + J̇_i v = 0              (3 per stance foot)
+              swing foot i:   f_i = 0                          (3 per swing foot)
+Inequalities: torque limits  -τmax ≤ M_j qdd + h_j − J_jᵀ f ≤ τmax   (12)
+              friction pyramid |f_x|, |f_y| ≤ μ f_z and fz_min ≤ f_z ≤ fz_max per foot (5 each)
+Cost:         COM acceleration, base angular acceleration, swing-foot acceleration (PD on the
+              references), contact forces close to the MPC forces, joint posture, regularisation.
+
+The problem always has the same dimensions (swing feet have f_i = 0 as equalities), so the
+backend's workspace is reused and warm started from tick to tick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.qp import QPProblem, QPResult, make_backend
+from sim.robot import PinRobot
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True)
+class WBCConfig:
+    """Whole-body controller weights and gains."""
+
+    backend: str = "proxsuite"
+    """QP backend name (controllers.qp.QP_BACKENDS, or qpsolvers:<name>)."""
+    mu: float = 0.5
+    """Friction coefficient of the pyramid (the simulator's is 0.8)."""
+    fz_min: float = 0.0
+    """Minimum normal force of a stance foot [N]."""
+    fz_max: float = 150.0
+    """Maximum normal force of a stance foot [N]."""
+    w_com: float = 1.0
+    w_ori: float = 1.0
+    w_swing: float = 10.0
+    w_force: float = 1e-3
+    """Weight of ‖f − f_mpc‖² [1/N²]."""
+    w_posture: float = 1e-4
+    w_reg: float = 1e-6
+    kp_com: tuple[float, float, float] = (60.0, 60.0, 100.0)
+    kd_com: tuple[float, float, float] = (12.0, 12.0, 20.0)
+    kp_ori: tuple[float, float, float] = (150.0, 150.0, 60.0)
+    kd_ori: tuple[float, float, float] = (20.0, 20.0, 12.0)
+    kp_swing: float = 1500.0
+    """Swing-foot acceleration PD stiffness [1/s²]."""
+    kd_swing: float = 70.0
+    kp_posture: float = 50.0
+    kd_posture: float = 5.0
+
+
+@dataclass(frozen=True, slots=True)
+class WBCReference:
+    """What the WBC tracks this tick (world frame, canonical leg order)."""
+
+    com_pos: np.ndarray
+    com_vel: np.ndarray
+    com_acc: np.ndarray
+    R: np.ndarray
+    """Desired base orientation (body -> world)."""
+    omega: np.ndarray
+    """Desired base angular velocity, world [rad/s]."""
+    stance: np.ndarray
+    """(4,) bool: feet constrained to stay put."""
+    forces: np.ndarray
+    """(4, 3) contact forces from the MPC [N]."""
+    foot_pos: np.ndarray
+    foot_vel: np.ndarray
+    foot_acc: np.ndarray
+    """(4, 3) swing references (ignored for stance feet)."""
+
+
+@dataclass(frozen=True, slots=True)
+class WBCOutput:
+    """Result of one WBC tick."""
+
+    tau: np.ndarray
+    """Joint torques (12, canonical order) [N m]; NaN when the QP failed."""
+    qdd: np.ndarray
+    forces: np.ndarray
+    """(4, 3) contact forces of the solution [N]."""
+    result: QPResult
+    problem: QPProblem
+
+    @property
+    def ok(self) -> bool:
+        return self.result.ok
+
+
+class WholeBodyController:
+    """Weighted QP inverse dynamics over the Pinocchio model of `robot`."""
+
+    def __init__(self, robot: PinRobot, cfg: WBCConfig = WBCConfig()) -> None:
+        self.robot = robot
+        self.cfg = cfg
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.backend = make_backend(cfg.backend)
+        nv = self.model.nv
+        self.nv = nv
+        self.n = nv + 12
+        self._a0 = np.zeros(nv)
+        self._jv = np.asarray(robot.v_idx)
+        self._tau_max = robot.torque_limits()
+        self._q_nom = np.tile(robot.desc.stand_q, 4)
+        self._damping = robot.desc.damping
+        mu = cfg.mu
+        # Friction rows of one foot: [fx fy fz] -> 4 pyramid rows + 1 normal row.
+        fr = np.array(
+            [[1, 0, -mu], [-1, 0, -mu], [0, 1, -mu], [0, -1, -mu], [0, 0, 1]], dtype=float
+        )
+        self._C = np.zeros((12 + 20, self.n))
+        for i in range(4):
+            self._C[12 + 5 * i : 17 + 5 * i, nv + 3 * i : nv + 3 * i + 3] = fr
+        self._l = np.full(32, -1e20)
+        self._u = np.zeros(32)
+        self._A = np.zeros((6 + 12, self.n))
+        self._b = np.zeros(18)
+        self._Jt = np.zeros((3 + 3 + 12 + 12 + 12, self.n))
+        self._rt = np.zeros(self._Jt.shape[0])
+        self._wt = np.zeros(self._Jt.shape[0])
+        self._Jt[6 + 12 + 0 : 6 + 12 + 12, nv : nv + 12] = np.eye(12)
+        self._Jt[30:42, self._jv] = np.eye(12)
+        self._wt[0:3] = cfg.w_com
+        self._wt[3:6] = cfg.w_ori
+        self._wt[18:30] = cfg.w_force
+        self._wt[30:42] = cfg.w_posture
+        self._reg = cfg.w_reg * np.eye(self.n)
+        self._kp_com = np.asarray(cfg.kp_com)
+        self._kd_com = np.asarray(cfg.kd_com)
+        self._kp_ori = np.asarray(cfg.kp_ori)
+        self._kd_ori = np.asarray(cfg.kd_ori)
+        self._Jc = np.zeros((12, nv))
+        self._dJv = np.zeros(12)
+        self._fz_rows = 12 + 5 * np.arange(4) + 4
+        self._patterns: dict[int, tuple[np.ndarray, ...]] = {}
+
+    def _stance_pattern(self, stance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cached per stance mask: row mask (12,), swing force-identity block, fz lower/upper."""
+        key = int(stance @ (1, 2, 4, 8))
+        pat = self._patterns.get(key)
+        if pat is None:
+            rows = np.repeat(stance.astype(float), 3)
+            swing_eye = np.diag(1.0 - rows)
+            fz_lo = np.where(stance, self.cfg.fz_min, 0.0)
+            fz_hi = np.where(stance, self.cfg.fz_max, 0.0)
+            w_sw = np.where(rows > 0, 0.0, self.cfg.w_swing)
+            pat = (rows, swing_eye, np.concatenate([fz_lo, fz_hi]), w_sw)
+            self._patterns[key] = pat
+        return pat
+
+    def compute(
+        self, q: np.ndarray, v: np.ndarray, ref: WBCReference, foot_pos: np.ndarray
+    ) -> WBCOutput:
+        """Torques for Pinocchio state (q, v) tracking `ref`; `foot_pos` (4, 3) world [m]."""
+        cfg, m, d, nv = self.cfg, self.model, self.data, self.nv
+        pin.computeAllTerms(m, d, q, v)
+        pin.centerOfMass(m, d, q, v, self._a0)
+        M, h = d.M, d.nle
+        jv = self._jv
+        Jc, dJv = self._Jc, self._dJv
+        for i, fid in enumerate(self.robot.foot_frames):
+            Jc[3 * i : 3 * i + 3] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
+            dJv[3 * i : 3 * i + 3] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
+        rows, swing_eye, fz_bounds, w_sw = self._stance_pattern(ref.stance)
+        hj = h[jv] + self._damping * v[jv]
+        # Equalities: floating-base dynamics, stance feet fixed, swing forces zero.
+        A, b = self._A, self._b
+        A[0:6, 0:nv] = M[0:6]
+        A[0:6, nv:] = -Jc[:, 0:6].T
+        b[0:6] = -h[0:6]
+        A[6:, 0:nv] = Jc * rows[:, None]
+        A[6:, nv:] = swing_eye
+        b[6:] = -dJv * rows
+        # Inequalities: torque limits, then friction pyramid + normal force bounds.
+        C, lo, up = self._C, self._l, self._u
+        Mj = M[jv]
+        JjT = Jc[:, jv].T
+        C[0:12, 0:nv] = Mj
+        C[0:12, nv:] = -JjT
+        lo[0:12] = -self._tau_max - hj
+        up[0:12] = self._tau_max - hj
+        lo[self._fz_rows] = fz_bounds[0:4]
+        up[self._fz_rows] = fz_bounds[4:8]
+        # Tasks (rows of Jt x ≈ rt, weighted by wt).
+        Jt, rt, wt = self._Jt, self._rt, self._wt
+        rt[0:3] = (
+            ref.com_acc
+            + self._kp_com * (ref.com_pos - d.com[0])
+            + self._kd_com * (ref.com_vel - d.vcom[0])
+            - d.acom[0]
+        )
+        Jt[0:3, 0:nv] = d.Jcom
+        Rb = pin.Quaternion(q[3:7]).toRotationMatrix()
+        omega = Rb @ v[3:6]
+        rt[3:6] = self._kp_ori * pin.log3(ref.R @ Rb.T) + self._kd_ori * (ref.omega - omega)
+        Jt[3:6, 3:6] = Rb
+        foot_vel = Jc @ v
+        rt[6:18] = (
+            ref.foot_acc.reshape(12)
+            + cfg.kp_swing * (ref.foot_pos - foot_pos).reshape(12)
+            + cfg.kd_swing * (ref.foot_vel.reshape(12) - foot_vel)
+            - dJv
+        )
+        Jt[6:18, 0:nv] = Jc
+        wt[6:18] = w_sw
+        rt[18:30] = ref.forces.reshape(12)
+        rt[30:42] = cfg.kp_posture * (self._q_nom - q[self.robot.q_idx]) - cfg.kd_posture * v[jv]
+        Jw = Jt * wt[:, None]
+        H = Jt.T @ Jw
+        H += self._reg
+        g = -(Jw.T @ rt)
+        problem = QPProblem(H=H, g=g, A=A.copy(), b=b.copy(), C=C.copy(), l=lo.copy(), u=up.copy())
+        result = self.backend.solve(problem)
+        x = result.x
+        qdd, f = x[0:nv], x[nv:]
+        if result.ok:
+            tau = Mj @ qdd + hj - JjT @ f
+        else:
+            tau = np.full(12, np.nan)
+        return WBCOutput(tau=tau, qdd=qdd, forces=f.reshape(4, 3), result=result, problem=problem)

@@ -1,0 +1,319 @@
+"""Terrain families and their registry.
+
+Each family is a function ``(difficulty, rng, cfg) -> Heightfield``. The robot spawns at world
+(0, 0) facing +x on a flat pad at height 0 over x in [cfg.pad_start, cfg.pad_end] (whole
+width); the course runs from ``cfg.pad_end`` for ``cfg.length`` metres along +x. Difficulty
+d in [0, 1] interpolates linearly between each ``(easy, hard)`` pair of :class:`TerrainConfig`.
+
+Steps, stone edges and trench walls are as vertical as a heightfield allows: the height
+changes between two adjacent vertices (one cell, ``cfg.resolution``, of slope).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from numbers import Integral, Real
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sim.exceptions import ConfigError
+from sim.terrain import FloatArray, Heightfield, smoothstep
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class TerrainConfig:
+    """Geometry shared by all families, and each family's (easy, hard) parameters."""
+
+    resolution: float = 0.04
+    """Vertex spacing in [m]."""
+    width: float = 4.0
+    """Extent along y in [m], centred on y = 0."""
+    pad_start: float = -1.5
+    """x of the -x edge of the field (start of the flat spawn pad) in [m]."""
+    pad_end: float = 1.0
+    """x where the flat pad at height 0 ends and the course begins in [m]."""
+    length: float = 11.5
+    """Course length beyond ``pad_end`` in [m]; the field ends at pad_end + length."""
+    blend: float = 0.2
+    """Width of the smooth blend from the pad into rough ground in [m]."""
+    gap_depth: float = 0.3
+    """Depth below 0 of the gaps between stones and of the trenches in [m]."""
+    rough_amplitude: Range = (0.0, 0.10)
+    """Max |height| of rough ground in [m], (easy, hard)."""
+    rough_scale: Range = (0.1, 0.3)
+    """Range from which rough feature widths are drawn in [m] (not difficulty-scaled)."""
+    rough_layers: int = 2
+    """Number of smoothed-noise layers summed for rough ground, each with its own width."""
+    slope_deg: Range = (0.0, 25.0)
+    """Ramp angle in [deg], (easy, hard)."""
+    slope_ramp: float = 2.5
+    """Horizontal length of each ramp in [m]."""
+    slope_plateau: float = 1.5
+    """Length of the plateau between the up and the down ramp in [m]."""
+    slope_flat: float = 1.5
+    """Length of the flat at 0 after the down ramp in [m]."""
+    stair_height: Range = (0.02, 0.16)
+    """Step rise in [m], (easy, hard)."""
+    stair_tread: Range = (0.35, 0.25)
+    """Step run in [m], (easy, hard)."""
+    stair_steps: int = 4
+    """Risers per flight (the flight up, then as many down)."""
+    stair_landing: float = 1.0
+    """Length of the top landing and of the flat after each flight down in [m]."""
+    stone_size: Range = (0.5, 0.2)
+    """Side of the square stones in [m], (easy, hard)."""
+    stone_gap: Range = (0.05, 0.25)
+    """Gap between neighbouring stones in [m], (easy, hard)."""
+    stone_jitter: float = 0.02
+    """Max random offset of stone positions (capped at gap / 4) and heights in [m]."""
+    trench_width: Range = (0.05, 0.35)
+    """Width of each trench along x in [m], (easy, hard)."""
+    trench_spacing: Range = (1.0, 1.5)
+    """Range from which the solid ground between trenches is drawn in [m]."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            values = value if isinstance(value, tuple) else (value,)
+            if not all(math.isfinite(float(v)) for v in values):
+                raise ConfigError(f"TerrainConfig.{f.name} must be finite, got {value}")
+        positive = ("resolution", "width", "length", "blend", "gap_depth", "slope_ramp")
+        for name in positive:
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(f"TerrainConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not self.pad_start < 0.0 < self.pad_end:
+            raise ConfigError("TerrainConfig needs pad_start < 0 < pad_end (spawn at x = 0)")
+        if self.rough_layers < 1 or self.stair_steps < 1:
+            raise ConfigError("TerrainConfig.rough_layers and stair_steps must be >= 1")
+        for name in ("stair_tread", "stone_size", "stone_gap", "trench_width", "rough_scale"):
+            if min(getattr(self, name)) <= 0.0:
+                raise ConfigError(f"TerrainConfig.{name} must be > 0, got {getattr(self, name)}")
+
+    @property
+    def x_end(self) -> float:
+        """x of the +x edge of the field in [m]."""
+        return self.pad_end + self.length
+
+
+DEFAULT_CONFIG = TerrainConfig()
+"""The default terrain geometry."""
+
+TerrainFamily = Callable[[float, np.random.Generator, TerrainConfig], Heightfield]
+
+
+def _lerp(pair: Range, d: float) -> float:
+    return pair[0] + (pair[1] - pair[0]) * d
+
+
+def _grid(cfg: TerrainConfig) -> tuple[FloatArray, FloatArray, tuple[float, float]]:
+    """Vertex x (nx,) and y (ny,) in [m], and the origin, for the field of ``cfg``."""
+    nx = round((cfg.x_end - cfg.pad_start) / cfg.resolution) + 1
+    ny = round(cfg.width / cfg.resolution) + 1
+    origin = (cfg.pad_start, -0.5 * (ny - 1) * cfg.resolution)
+    xs = origin[0] + cfg.resolution * np.arange(nx, dtype=np.float64)
+    ys = origin[1] + cfg.resolution * np.arange(ny, dtype=np.float64)
+    return xs, ys, origin
+
+
+def _from_profile(
+    profile: FloatArray, ny: int, origin: tuple[float, float], cfg: TerrainConfig
+) -> Heightfield:
+    """Heightfield constant along y with heights ``profile`` (nx,) along x."""
+    return Heightfield(np.tile(profile, (ny, 1)), cfg.resolution, origin)
+
+
+def flat(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
+    """Flat ground at 0 (difficulty and rng are unused)."""
+    xs, ys, origin = _grid(cfg)
+    return Heightfield(np.zeros((ys.size, xs.size)), cfg.resolution, origin)
+
+
+def _smoothing_matrix(n: int, sigma_cells: float) -> FloatArray:
+    """(n, n) row-normalised Gaussian smoothing matrix of std ``sigma_cells`` vertices."""
+    k = np.arange(n, dtype=np.float64)
+    w = np.exp(-0.5 * ((k[:, None] - k[None, :]) / sigma_cells) ** 2)
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def rough(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
+    """Smoothed random ground, max |h| = rough_amplitude, features rough_scale wide.
+
+    A sum of ``rough_layers`` Gaussian-smoothed white-noise layers, each with a feature width
+    L drawn from ``rough_scale`` (std L / 4, so +-2 std spans L), blended in over ``blend``
+    after the pad and rescaled so that max |h| equals the amplitude.
+    """
+    xs, ys, origin = _grid(cfg)
+    amp = _lerp(cfg.rough_amplitude, difficulty)
+    field = np.zeros((ys.size, xs.size))
+    for _ in range(cfg.rough_layers):
+        sigma = rng.uniform(*cfg.rough_scale) / 4.0 / cfg.resolution
+        noise = rng.standard_normal((ys.size, xs.size))
+        layer = _smoothing_matrix(ys.size, sigma) @ noise @ _smoothing_matrix(xs.size, sigma).T
+        field += layer / max(float(np.std(layer)), 1e-12)
+    field *= smoothstep((xs - cfg.pad_end) / cfg.blend)[None, :]
+    peak = float(np.max(np.abs(field)))
+    scale = amp / peak if peak > 0.0 else 0.0
+    return Heightfield(field * scale + 0.0, cfg.resolution, origin)  # + 0.0: no -0.0
+
+
+def slopes(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
+    """Ramps of slope_deg: up over slope_ramp, plateau, down, flat at 0, repeated (no rng)."""
+    xs, ys, origin = _grid(cfg)
+    rise = cfg.slope_ramp * math.tan(math.radians(_lerp(cfg.slope_deg, difficulty)))
+    kx, kh = [xs[0], cfg.pad_end], [0.0, 0.0]
+    x = cfg.pad_end
+    while x < cfg.x_end:
+        for dx, h in (
+            (cfg.slope_ramp, rise),
+            (cfg.slope_plateau, rise),
+            (cfg.slope_ramp, 0.0),
+            (cfg.slope_flat, 0.0),
+        ):
+            x += dx
+            kx.append(x)
+            kh.append(h)
+    return _from_profile(np.interp(xs, kx, kh), ys.size, origin, cfg)
+
+
+def stairs(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
+    """A flight of stair_steps up, a landing, a flight down, a flat; repeated (no rng).
+
+    The first riser is at ``pad_end``; each riser is a vertical step between two vertices.
+    """
+    xs, ys, origin = _grid(cfg)
+    rise = _lerp(cfg.stair_height, difficulty)
+    tread = _lerp(cfg.stair_tread, difficulty)
+    risers: list[float] = []
+    deltas: list[float] = []
+    x = cfg.pad_end
+    while x < cfg.x_end:
+        for sign in (1.0, -1.0):
+            for k in range(cfg.stair_steps):
+                risers.append(x + k * tread)
+                deltas.append(sign * rise)
+            x += (cfg.stair_steps - 1) * tread + cfg.stair_landing
+    # index of the first vertex at or past each riser (robust to float noise at the edge)
+    first = np.ceil((np.asarray(risers) - origin[0]) / cfg.resolution - 1e-9).astype(np.intp)
+    profile = (np.arange(xs.size)[:, None] >= first[None, :]).astype(np.float64) @ np.asarray(
+        deltas
+    )
+    return _from_profile(profile, ys.size, origin, cfg)
+
+
+def _stone_ids(coords: FloatArray, left: FloatArray, size: float) -> NDArray[np.intp]:
+    """Stone index per vertex along one axis (-1 in gaps), with >= 1 gap vertex between stones.
+
+    ``left`` are the sorted lower edges of the stones; a stone covers [left, left + size).
+    """
+    k = np.searchsorted(left, coords, side="right") - 1
+    kc = np.clip(k, 0, left.size - 1)
+    ids = np.where((k >= 0) & (coords < left[kc] + size), k, -1)
+    touching = (ids[:-1] >= 0) & (ids[1:] >= 0) & (ids[:-1] != ids[1:])
+    ids[1:][touching] = -1
+    return ids
+
+
+def stones(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
+    """Square stepping stones on a lattice over the whole width, gaps gap_depth deep.
+
+    Stone columns (along x) and rows (along y) are offset by up to min(stone_jitter, gap / 4),
+    and each stone's top by up to stone_jitter. A stone is centred on y = 0 before jitter;
+    the first column starts one gap after the pad. At least one gap vertex always separates
+    two stones, and the pad, whatever the jitter.
+    """
+    xs, ys, origin = _grid(cfg)
+    size = _lerp(cfg.stone_size, difficulty)
+    gap = _lerp(cfg.stone_gap, difficulty)
+    pitch = size + gap
+    jit = min(cfg.stone_jitter, 0.25 * gap)
+    n_cols = max(1, math.ceil((cfg.x_end - cfg.pad_end - gap) / pitch))
+    n_half = math.ceil((0.5 * cfg.width + 0.5 * size) / pitch)
+    left_x = cfg.pad_end + gap + pitch * np.arange(n_cols) + rng.uniform(-jit, jit, n_cols)
+    left_y = pitch * np.arange(-n_half, n_half + 1) - 0.5 * size
+    left_y = left_y + rng.uniform(-jit, jit, left_y.size)
+    tops = rng.uniform(-cfg.stone_jitter, cfg.stone_jitter, (left_y.size, n_cols))
+    # column 0 is the pad, stone columns are 1..n_cols, -1 a gap
+    col = _stone_ids(xs, left_x, size)
+    pad = xs <= cfg.pad_end
+    col = np.where(pad, 0, np.where(col >= 0, col + 1, -1))
+    col[1:][(col[:-1] == 0) & (col[1:] > 0)] = -1  # one gap vertex right after the pad
+    row = _stone_ids(ys, left_y, size)
+    on_stone = (row[:, None] >= 0) & (col[None, :] > 0)
+    heights = np.where(
+        on_stone, tops[np.maximum(row, 0)[:, None], np.maximum(col - 1, 0)[None, :]], 0.0
+    )
+    heights = np.where(on_stone | pad[None, :], heights, -cfg.gap_depth)
+    return Heightfield(heights, cfg.resolution, origin)
+
+
+def gaps(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
+    """Trenches across the path (along y), trench_width wide, gap_depth deep.
+
+    Solid ground between trenches (and before the first) is drawn from ``trench_spacing``.
+    A trench is round(width / resolution) vertices (at least one) at -gap_depth, so its width
+    read from the array is within half a cell of ``trench_width``.
+    """
+    xs, ys, origin = _grid(cfg)
+    width = _lerp(cfg.trench_width, difficulty)
+    count = max(1, round(width / cfg.resolution))
+    profile = np.zeros(xs.size)
+    x = cfg.pad_end
+    while True:
+        x += rng.uniform(*cfg.trench_spacing)
+        i0 = math.ceil((x - origin[0]) / cfg.resolution - 1e-9)
+        if i0 + count >= xs.size:
+            break
+        profile[i0 : i0 + count] = -cfg.gap_depth
+        x = float(xs[i0 + count - 1]) + cfg.resolution
+    return _from_profile(profile, ys.size, origin, cfg)
+
+
+TERRAINS: dict[str, TerrainFamily] = {
+    "flat": flat,
+    "rough": rough,
+    "slopes": slopes,
+    "stairs": stairs,
+    "stones": stones,
+    "gaps": gaps,
+}
+"""Terrain families by name."""
+
+
+def make_rng(seed_or_rng: int | np.random.Generator) -> np.random.Generator:
+    """A Generator as given, or ``np.random.default_rng(seed)`` for an integer seed >= 0."""
+    if isinstance(seed_or_rng, np.random.Generator):
+        return seed_or_rng
+    if isinstance(seed_or_rng, bool) or not isinstance(seed_or_rng, Integral):
+        raise ConfigError(f"seed must be an int >= 0 or a numpy Generator, got {seed_or_rng!r}")
+    if seed_or_rng < 0:
+        raise ConfigError(f"seed must be >= 0, got {seed_or_rng}")
+    return np.random.default_rng(int(seed_or_rng))
+
+
+def make_terrain(
+    name: str,
+    difficulty: float,
+    seed_or_rng: int | np.random.Generator,
+    cfg: TerrainConfig = DEFAULT_CONFIG,
+) -> Heightfield:
+    """Build terrain family ``name`` at ``difficulty`` in [0, 1].
+
+    Raises:
+        ConfigError: unknown name (the message lists the valid ones), difficulty outside
+            [0, 1], or a negative / non-integer seed.
+    """
+    family = TERRAINS.get(name)
+    if family is None:
+        raise ConfigError(f"unknown terrain {name!r}; valid names: {', '.join(TERRAINS)}")
+    if (
+        isinstance(difficulty, bool)
+        or not isinstance(difficulty, Real)
+        or not 0.0 <= float(difficulty) <= 1.0
+    ):
+        raise ConfigError(f"difficulty must be a number in [0, 1], got {difficulty!r}")
+    return family(float(difficulty), make_rng(seed_or_rng), cfg)

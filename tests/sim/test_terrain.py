@@ -1,0 +1,254 @@
+"""Tests of sim.terrain (Heightfield, MuJoCo agreement) and sim.terrain_families."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim.exceptions import ConfigError
+from sim.terrain import Heightfield, from_array
+from sim.terrain_families import DEFAULT_CONFIG, TERRAINS, TerrainConfig, make_terrain
+
+CFG = DEFAULT_CONFIG
+RES = CFG.resolution
+
+GAPS_HASH = "327356a908888b41859e6c8ae2d258f25b6744ecccaabc2985fbad120a57d384"
+"""sha256 of make_terrain("gaps", 0.5, 0): a change of generator must be deliberate."""
+
+
+def _runs(mask: np.ndarray) -> np.ndarray:
+    """Lengths of the runs of True in a 1-D mask."""
+    edges = np.diff(np.r_[0, mask.astype(int), 0])
+    return np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+
+
+def _course(hf: Heightfield) -> np.ndarray:
+    """Heights of the columns past the pad."""
+    return hf.heights[:, hf.xs() > CFG.pad_end + 1e-9]
+
+
+def _ray_heights(hf: Heightfield, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """z where a vertical ray hits the hfield geom of a model holding only ``hf``."""
+    spec = mujoco.MjSpec()
+    hf.add_to_spec(spec)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    top = float(hf.heights.max()) + 1.0
+    geomid = np.zeros(1, dtype=np.int32)
+    down = np.array([0.0, 0.0, -1.0])
+    out = np.empty(x.size)
+    for k in range(x.size):
+        dist = mujoco.mj_ray(model, data, np.array([x[k], y[k], top]), down, None, 1, -1, geomid)
+        assert geomid[0] == 0, "ray missed the terrain"
+        out[k] = top - dist
+    return out
+
+
+def _other_diagonal(hf: Heightfield, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Interpolation on the (x max, y min)-(x min, y max) diagonal: the wrong convention."""
+    u = (x - hf.origin[0]) / hf.resolution
+    v = (y - hf.origin[1]) / hf.resolution
+    i, j = u.astype(int), v.astype(int)
+    fu, fv = u - i, v - j
+    H = hf.heights
+    h00, h01, h10, h11 = H[j, i], H[j, i + 1], H[j + 1, i], H[j + 1, i + 1]
+    low = h00 + (h01 - h00) * fu + (h10 - h00) * fv
+    high = h11 + (h10 - h11) * (1 - fu) + (h01 - h11) * (1 - fv)
+    return np.where(fu + fv <= 1.0, low, high)
+
+
+@pytest.mark.parametrize(("name", "difficulty"), [("rough", 0.8), ("stairs", 1.0)])
+def test_height_matches_mujoco_ray(name: str, difficulty: float) -> None:
+    hf = make_terrain(name, difficulty, 7)
+    rng = np.random.default_rng(123)
+    xmin, xmax, ymin, ymax = hf.extent
+    x = rng.uniform(xmin + 1e-3, xmax - 1e-3, 200)
+    y = rng.uniform(ymin + 1e-3, ymax - 1e-3, 200)
+    if name == "stairs":  # half the points on the risers, where an x offset shows most
+        x[:100] = rng.uniform(CFG.pad_end - 0.05, CFG.pad_end + 2.0, 100)
+    z = _ray_heights(hf, x, y)
+    np.testing.assert_allclose(z, hf.height(x, y), rtol=0.0, atol=1e-6)
+    if name == "rough":  # the points discriminate between the two diagonals
+        assert np.max(np.abs(z - _other_diagonal(hf, x, y))) > 1e-3
+
+
+def test_hand_made_field_matches_mujoco_and_orientation() -> None:
+    # non-square, off-centre, one raised vertex at row 1 (y), column 3 (x)
+    H = np.zeros((4, 6))
+    H[1, 3] = 0.5
+    hf = Heightfield(H, 0.1, (0.3, -0.2))
+    assert hf.height(0.6, -0.1) == pytest.approx(0.5)
+    assert hf.height(0.6, -0.1) == pytest.approx(
+        float(_ray_heights(hf, *np.array([[0.6], [-0.1]]))[0])
+    )
+    x = np.linspace(0.31, 0.79, 41)
+    y = np.full_like(x, -0.07)
+    np.testing.assert_allclose(_ray_heights(hf, x, y), hf.height(x, y), atol=1e-6)
+
+
+def test_flat_field_compiles_and_sits_at_its_height() -> None:
+    hf = Heightfield(np.full((3, 3), 0.25), 0.5, (-0.5, -0.5))
+    np.testing.assert_allclose(_ray_heights(hf, np.array([0.1]), np.array([0.2])), 0.25, atol=1e-6)
+
+
+def test_add_to_spec_sets_friction_and_condim() -> None:
+    spec = mujoco.MjSpec()
+    make_terrain("flat", 0.0, 0).add_to_spec(spec, name="ground", friction=(1.1, 0.01, 0.002))
+    model = spec.compile()
+    np.testing.assert_allclose(model.geom_friction[0], [1.1, 0.01, 0.002])
+    assert model.geom_condim[0] == 3
+    assert model.hfield_size[0, 2] > 0.0
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "ground") == 0
+
+
+def test_height_clamps_outside_and_accepts_scalars_and_arrays() -> None:
+    hf = make_terrain("rough", 1.0, 3)
+    xmin, xmax, ymin, ymax = hf.extent
+    assert hf.height(xmax + 5.0, ymin - 5.0) == pytest.approx(hf.heights[0, -1])
+    assert isinstance(hf.height(1.7, 0.3), float)
+    xs = np.array([[1.7, 2.3], [5.1, 9.9]])
+    ys = np.array([0.3, -1.2])
+    out = hf.height(xs, ys)
+    assert out.shape == (2, 2)
+    assert out[1, 0] == pytest.approx(hf.height(5.1, 0.3), abs=1e-15)
+
+
+def test_patch_shape_and_centre() -> None:
+    hf = make_terrain("rough", 1.0, 5)
+    p = hf.patch(2.31, 0.17, 0.3, 9, yaw=0.7)
+    assert p.shape == (9, 9)
+    assert p[4, 4] == pytest.approx(hf.height(2.31, 0.17), abs=1e-12)
+    # local x (columns) follows yaw
+    c, s = math.cos(0.7), math.sin(0.7)
+    assert p[4, 8] == pytest.approx(hf.height(2.31 + 0.3 * c, 0.17 + 0.3 * s), abs=1e-12)
+
+
+def test_normal_on_slope_and_unit_length() -> None:
+    hf = make_terrain("slopes", 1.0, 0)
+    theta = math.radians(25.0)
+    n = hf.normal(CFG.pad_end + 1.0, 0.1)
+    np.testing.assert_allclose(n, [-math.sin(theta), 0.0, math.cos(theta)], atol=1e-9)
+    rough = make_terrain("rough", 1.0, 0)
+    normals = rough.normal(np.linspace(0.0, 10.0, 50), np.linspace(-1.5, 1.5, 50))
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=-1), 1.0)
+
+
+@pytest.mark.parametrize("name", sorted(TERRAINS))
+def test_same_seed_same_hash_and_pad_flat(name: str) -> None:
+    a = make_terrain(name, 0.6, 11)
+    b = make_terrain(name, 0.6, np.random.default_rng(11))
+    assert a.sha256() == b.sha256()
+    pad = a.heights[:, a.xs() <= CFG.pad_end + 1e-9]
+    assert pad.shape[1] == round((CFG.pad_end - CFG.pad_start) / RES) + 1
+    assert np.all(pad == 0.0)
+    assert a.extent == pytest.approx((CFG.pad_start, CFG.x_end, -0.5 * CFG.width, 0.5 * CFG.width))
+    assert a.height(0.0, 0.0) == 0.0
+
+
+def test_hard_coded_hash() -> None:
+    assert make_terrain("gaps", 0.5, 0).sha256() == GAPS_HASH
+
+
+@pytest.mark.parametrize("name", ["rough", "stones", "gaps"])
+def test_different_seeds_differ(name: str) -> None:
+    assert not np.array_equal(
+        make_terrain(name, 0.5, 1).heights, make_terrain(name, 0.5, 2).heights
+    )
+
+
+def test_rough_amplitude() -> None:
+    assert np.max(np.abs(make_terrain("rough", 0.0, 4).heights)) == 0.0
+    assert np.max(np.abs(make_terrain("rough", 1.0, 4).heights)) == pytest.approx(0.10)
+    assert np.max(np.abs(make_terrain("rough", 0.5, 4).heights)) == pytest.approx(0.05)
+
+
+@pytest.mark.parametrize(("difficulty", "rise"), [(0.0, 0.02), (1.0, 0.16)])
+def test_stairs_step_height(difficulty: float, rise: float) -> None:
+    H = make_terrain("stairs", difficulty, 0).heights
+    steps = np.diff(H, axis=1)
+    assert np.max(np.abs(steps)) == pytest.approx(rise)
+    assert np.min(steps) == pytest.approx(-rise)  # there is a flight down
+    assert np.all(np.isclose(steps, 0.0) | np.isclose(np.abs(steps), rise))  # vertical risers
+
+
+@pytest.mark.parametrize(("difficulty", "width"), [(0.0, 0.05), (1.0, 0.35)])
+def test_gap_width(difficulty: float, width: float) -> None:
+    hf = make_terrain("gaps", difficulty, 9)
+    row = _course(hf)[0]
+    runs = _runs(row <= -CFG.gap_depth + 1e-9)
+    assert runs.size >= 6
+    assert np.all(np.abs(runs * RES - width) <= RES)
+    land = _runs(row > -1e-9)
+    assert np.all(land[:-1] * RES >= 1.0 - RES) and np.all(land[:-1] * RES <= 1.5 + RES)
+
+
+def test_slopes_max_gradient() -> None:
+    H = make_terrain("slopes", 1.0, 0).heights
+    assert np.max(np.abs(np.diff(H, axis=1))) / RES == pytest.approx(math.tan(math.radians(25)))
+    assert np.min(np.diff(H, axis=1)) / RES == pytest.approx(-math.tan(math.radians(25)))
+    assert np.max(np.abs(make_terrain("slopes", 0.0, 0).heights)) == 0.0
+
+
+@pytest.mark.parametrize(("difficulty", "size", "gap"), [(0.0, 0.5, 0.05), (1.0, 0.2, 0.25)])
+def test_stones_size_and_gap(difficulty: float, size: float, gap: float) -> None:
+    hf = make_terrain("stones", difficulty, 2)
+    row = _course(hf)[hf.shape[0] // 2]
+    stone = _runs(row > -0.1)[:-1]  # the last stone may be cut by the field's edge
+    hole = _runs(row < -0.1)
+    assert np.median(stone) * RES == pytest.approx(size, abs=RES + 0.02)
+    assert np.median(hole) * RES == pytest.approx(gap, abs=RES + 0.02)
+    assert hole.min() >= 1
+    H = _course(hf)
+    assert set(np.unique(H[H < -0.1])) == {-CFG.gap_depth}
+    assert np.max(np.abs(H[H > -0.1])) <= CFG.stone_jitter
+
+
+def test_unknown_name_lists_valid_names() -> None:
+    with pytest.raises(ConfigError) as err:
+        make_terrain("lava", 0.5, 0)
+    message = str(err.value)
+    assert "\n" not in message
+    assert all(name in message for name in TERRAINS)
+
+
+@pytest.mark.parametrize(
+    ("difficulty", "seed"), [(1.5, 0), (-0.1, 0), (math.nan, 0), (0.5, -1), (0.5, 1.5)]
+)
+def test_bad_difficulty_or_seed(difficulty: float, seed: int) -> None:
+    with pytest.raises(ConfigError):
+        make_terrain("rough", difficulty, seed)
+
+
+def test_bad_config_and_arrays() -> None:
+    with pytest.raises(ConfigError):
+        TerrainConfig(resolution=0.0)
+    with pytest.raises(ConfigError):
+        Heightfield(np.zeros(5), 0.1, (0.0, 0.0))
+    with pytest.raises(ValueError):  # ConfigError is a ValueError
+        from_array(np.full((5, 5), np.nan), 0.1)
+    with pytest.raises(ConfigError):
+        from_array(np.zeros((5, 5)), -0.1)
+
+
+def test_smaller_config_changes_the_grid() -> None:
+    cfg = TerrainConfig(width=1.0, length=3.0, resolution=0.05)
+    hf = make_terrain("stairs", 0.5, 0, cfg)
+    assert hf.shape == (21, round((cfg.x_end - cfg.pad_start) / 0.05) + 1)
+
+
+def test_from_array_places_start_and_pad() -> None:
+    rng = np.random.default_rng(0)
+    user = 0.3 + np.cumsum(rng.normal(0.0, 0.01, (60, 150)), axis=1)
+    hf = from_array(user, 0.02)
+    assert hf.origin == pytest.approx((-0.5, -0.59))
+    assert hf.height(0.0, 0.0) == 0.0
+    pad = hf.heights[np.abs(hf.ys()) <= 0.5][:, np.abs(hf.xs()) <= 0.5]
+    assert np.all(pad == 0.0)
+    # far from the pad the user's relief is kept, shifted
+    far = hf.xs() > 0.75
+    shift = user[:, far] - hf.heights[:, far]
+    np.testing.assert_allclose(shift, shift[0, 0])
