@@ -29,7 +29,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -64,6 +64,11 @@ class MPCConfig:
     """Largest normal force of a stance foot in [N]."""
     gravity: float = 9.81
     """Gravitational acceleration in [m/s²]."""
+    force_reference: Literal["zero", "gravity"] = "gravity"
+    """What R pulls the forces towards: "zero" is Cheetah-Software's R‖U‖²; "gravity" is
+    R‖U − U_g‖² with U_g sharing m·g evenly over the stance feet of each step. With "zero"
+    the end of the horizon sheds force and the first step over-pushes (static stand at
+    N = 10, R = 1e-5: Σf_z = 1.045 m·g); "gravity" removes that bias."""
     backend: str = "daqp"
     """QP backend name (controllers.qp.backend_names()); DAQP was the fastest here."""
     backend_options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
@@ -84,6 +89,8 @@ class MPCConfig:
             raise ConfigError(f"need 0 <= fz_min <= fz_max, got {self.fz_min}, {self.fz_max}")
         if not self.gravity > 0:
             raise ConfigError(f"gravity must be > 0, got {self.gravity}")
+        if self.force_reference not in ("zero", "gravity"):
+            raise ConfigError(f"force_reference must be 'zero' or 'gravity', got {self.force_reference!r}")
         check_backend_name(self.backend)
 
 
@@ -118,38 +125,26 @@ class MPCSolution:
 class CondensedMPC:
     """The condensed QP and what is needed to map its solution back.
 
-    problem: The QP over the stance forces.
+    problem: The QP over the stance forces (3 variables per stance foot-step).
     free_response: A_qp x0, (N, 13): the predicted states with zero forces.
-    B_qp: Input-to-state map, (13 N, n) with n = 3 × number of stance foot-steps.
-    columns: Index of each QP variable in the flat (N × 12) force vector.
+    columns: Index of each QP variable in the flat (N × 4 × 3) force vector.
+    lever_map: I_w⁻¹ [r]× of each stance foot-step, (n / 3, 3, 3).
+    step_of_foot: Horizon step of each stance foot-step, (n / 3,).
+    yaw: Linearisation yaw in [rad].
     """
 
     problem: QPProblem
     free_response: FloatArray
-    B_qp: FloatArray
     columns: NDArray[np.intp]
+    lever_map: FloatArray
+    step_of_foot: NDArray[np.intp]
+    yaw: float
 
 
 def rot_z(yaw: float) -> FloatArray:
     """Rotation matrix about z by ``yaw`` in [rad]."""
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def continuous_state_matrix(yaw: float) -> FloatArray:
-    """Continuous-time A (13, 13) of the linearised single-rigid-body model."""
-    A = np.zeros((N_STATE, N_STATE))
-    A[0:3, 6:9] = rot_z(yaw).T
-    A[3:6, 9:12] = np.eye(3)
-    A[11, 12] = 1.0
-    return A
-
-
-def zoh_series(A: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
-    """``(expm(A dt), ∫₀^dt expm(A s) ds)`` for a matrix with A³ = 0 (exact)."""
-    A2 = A @ A
-    eye = np.eye(A.shape[0])
-    return eye + A * dt + A2 * (dt * dt / 2), eye * dt + A * (dt * dt / 2) + A2 * (dt**3 / 6)
 
 
 class ConvexMPC:
@@ -175,13 +170,30 @@ class ConvexMPC:
         self.backend: QPBackend = make_backend(cfg.backend, **dict(cfg.backend_options))
 
         N, dt = cfg.horizon, cfg.dt
-        self._t = dt * np.arange(N + 1, dtype=np.float64)  # m dt for the powers A_d^m
-        weights = np.append(np.asarray(cfg.Q, dtype=np.float64), 0.0)
-        self._s = np.tile(weights, N)  # diagonal of S over the stacked X
-        kk, jj = np.tril_indices(N)
-        self._kk, self._jj, self._dd = kk, jj, kk - jj
-        self._B_full = np.zeros((N, N_STATE, N, N_U))  # upper blocks stay zero
-        self._cons: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
+        self._t = dt * np.arange(N + 1, dtype=np.float64)
+        self._half_t2 = 0.5 * self._t[1:] ** 2
+        self._q = np.asarray(cfg.Q, dtype=np.float64)
+        k = np.arange(N)
+        # L[a, k] = k − a + ½ for k ≥ a (lever of a step-a force on Θ, p at step k + 1).
+        self._L = np.where(k[None, :] >= k[:, None], k[None, :] - k[:, None] + 0.5, 0.0)
+        self._U = np.triu(np.ones((N, N)))
+        alpha = self._L @ self._L.T  # α_ab = Σ_k L[a, k] L[b, k]
+        beta = N - np.maximum(k[:, None], k[None, :]).astype(np.float64)  # β_ab
+        # Per-column tables over all N × 12 force columns, indexed by the stance columns.
+        step_of_col = np.repeat(k, N_U)
+        axis = np.arange(N * N_U) % 3
+        same_axis = axis[:, None] == axis[None, :]
+        a_cols = alpha[step_of_col[:, None], step_of_col[None, :]]
+        b_cols = beta[step_of_col[:, None], step_of_col[None, :]]
+        q = self._q
+        q_pos, q_vel = q[3:6][axis] / self.mass**2, q[9:12][axis] / self.mass**2
+        const = 2.0 * same_axis * (dt**4 * a_cols * q_pos[None, :] + dt**2 * b_cols * q_vel)
+        const += 2.0 * cfg.R * np.eye(N * N_U)
+        self._pair_tables = np.stack([2.0 * dt**4 * a_cols, 2.0 * dt**2 * b_cols, const])
+        self._q_rot = q[0:3, None]
+        self._q_ang = q[6:9, None]
+        self._ar3 = np.arange(3)
+        self._cons: dict[int, tuple[FloatArray, FloatArray]] = {}
         mu = cfg.mu
         self._friction_block = np.array(
             [
@@ -190,21 +202,24 @@ class ConvexMPC:
                 [0.0, 1.0, -mu],
                 [0.0, -1.0, -mu],
                 [0.0, 0.0, 1.0],
+                [0.0, 0.0, -1.0],
             ]
         )
 
     # ----------------------------------------------------------------------------------------
 
-    def _constraints(self, n_stance: int) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Block-diagonal friction pyramid and normal-force limits (cached per stance count)."""
+    def _constraints(self, n_stance: int) -> tuple[FloatArray, FloatArray]:
+        """Block-diagonal friction pyramid and normal-force limits as C x ≤ u.
+
+        Six one-sided rows per stance foot-step (cached per stance count, read-only).
+        """
         cached = self._cons.get(n_stance)
         if cached is None:
             C = np.kron(np.eye(n_stance), self._friction_block)
-            lo = np.tile([-np.inf, -np.inf, -np.inf, -np.inf, self.cfg.fz_min], n_stance)
-            hi = np.tile([0.0, 0.0, 0.0, 0.0, self.cfg.fz_max], n_stance)
-            for a in (C, lo, hi):
-                a.flags.writeable = False
-            cached = (C, lo, hi)
+            u = np.tile([0.0, 0.0, 0.0, 0.0, self.cfg.fz_max, -self.cfg.fz_min], n_stance)
+            C.flags.writeable = False
+            u.flags.writeable = False
+            cached = (C, u)
             self._cons[n_stance] = cached
         return cached
 
@@ -239,61 +254,100 @@ class ConvexMPC:
         feet_world: World position of each foot at each step, (N, 4, 3) in [m]; only stance
             entries are read (swing entries may be NaN).
         contact: Stance flag of each foot at each step, (N, 4).
+
+        The block of B_qp that maps the force of a foot at step j to x_{k+1} (k ≥ j) is
+        A_d^(k−j) Γ B_c,j; with A³ = 0 (and A² B_c = 0) it reads, with c = (k − j + ½) dt²,
+        Θ: c R_zᵀ I_w⁻¹[r]×,  p: c/m,  ω: dt I_w⁻¹[r]×,  v: dt/m. H and g are assembled from
+        these per-foot 3×3 blocks and the scalar sums α_ab = Σ_k c_ka c_kb / dt⁴ and
+        β_ab = N − max(a, b), never forming B_qp.
         """
         cfg = self.cfg
-        N, dt = cfg.horizon, cfg.dt
+        N, dt, m = cfg.horizon, cfg.dt, self.mass
         x, xr, feet, con = self._check_inputs(x0, x_ref, feet_world, contact)
 
         # Linearisation yaw: circular mean of the reference yaw.
         yaw = math.atan2(float(np.sin(xr[:, 2]).sum()), float(np.cos(xr[:, 2]).sum()))
         Rz = rot_z(yaw)
-        I_inv = Rz @ self._inertia_inv @ Rz.T
-        A = continuous_state_matrix(yaw)
-        A2 = A @ A
-        _, Gamma = zoh_series(A, dt)
+        I_inv = Rz @ self._inertia_inv @ Rz.T  # I_w⁻¹
 
-        # Lever arms r_i(k) = foot − COM at the start of step k; world-frame skew matrices.
+        # Stance foot-steps (QP variables come in the order of the flat (N, 4, 3) forces).
+        pairs = np.flatnonzero(con.reshape(-1))
+        step = pairs // N_LEGS
+        ns = pairs.size
+        n = 3 * ns
+        cols = (3 * pairs[:, None] + self._ar3).reshape(-1)
+
+        # Lever arms r = foot − COM at the start of the step; M = I_w⁻¹ [r]×, K = R_zᵀ M.
         com = np.empty((N, 3))
         com[0] = x[3:6]
         com[1:] = xr[:-1, 3:6]
-        r = feet - com[:, None, :]  # (N, 4, 3)
-        skew = np.zeros((N, N_LEGS, 3, 3))
-        skew[..., 0, 1], skew[..., 0, 2] = -r[..., 2], r[..., 1]
-        skew[..., 1, 0], skew[..., 1, 2] = r[..., 2], -r[..., 0]
-        skew[..., 2, 0], skew[..., 2, 1] = -r[..., 1], r[..., 0]
-        Bc = np.zeros((N, N_STATE, N_LEGS, 3))
-        Bc[:, 6:9] = np.einsum("ab,klbc->kalc", I_inv, skew)
-        Bc[:, 9:12] = np.eye(3)[None, :, None, :] / self.mass
-        Bd = Gamma @ Bc.reshape(N, N_STATE, N_U)  # (N, 13, 12)
+        r = feet.reshape(-1, 3)[pairs] - com[step]
+        skew = np.zeros((ns, 9))
+        skew[:, 1], skew[:, 2], skew[:, 3] = -r[:, 2], r[:, 1], r[:, 2]
+        skew[:, 5], skew[:, 6], skew[:, 7] = -r[:, 0], -r[:, 1], r[:, 0]
+        M = I_inv @ skew.reshape(ns, 3, 3)  # (ns, 3, 3)
+        K = Rz.T @ M
+        Mst = M.transpose(1, 0, 2).reshape(3, n)
+        Kst = K.transpose(1, 0, 2).reshape(3, n)
 
-        # A_d^m Bd_j = Bd_j + (m dt) A Bd_j + (m dt)²/2 A² Bd_j, for the lower blocks only.
-        t = self._t[self._dd][:, None, None]
-        Bj = Bd[self._jj]
-        blocks = Bj + t * (A @ Bj) + (0.5 * t * t) * (A2 @ Bj)
-        B_full = self._B_full
-        B_full[self._kk, :, self._jj, :] = blocks
-        cols = np.flatnonzero(np.repeat(con.reshape(-1), 3))
-        B_qp = B_full.reshape(N * N_STATE, N * N_U)[:, cols]
+        # H = 2 (B_qpᵀ S B_qp + R I): per-column tables hold 2 dt⁴ α, 2 dt² β and the
+        # position/velocity/R terms, which depend on the steps only.
+        tab = self._pair_tables.take(cols, axis=1).take(cols, axis=2)
+        H = tab[0] * (Kst.T @ (self._q_rot * Kst))
+        H += tab[1] * (Mst.T @ (self._q_ang * Mst))
+        H += tab[2]
 
-        # Free response x_{k+1} = A_d^{k+1} x0.
-        tk = self._t[1:, None]
-        free = x[None, :] + tk * (A @ x)[None, :] + (0.5 * tk * tk) * (A2 @ x)[None, :]
-        err = free.reshape(-1) - self._stack_ref(xr, x[12])
-        SB = B_qp * self._s[:, None]
-        n = cols.size
-        H = 2.0 * (B_qp.T @ SB)
-        H[np.diag_indices(n)] += 2.0 * cfg.R
-        g = 2.0 * (SB.T @ err)
-        C, lo, hi = self._constraints(n // 3)
-        problem = QPProblem(H=H, g=g, C=C, l=lo, u=hi)
-        return CondensedMPC(problem=problem, free_response=free, B_qp=B_qp, columns=cols)
+        # g = 2 B_qpᵀ S (A_qp x0 − X_ref) (+ the pull of R towards the gravity forces).
+        free = self._free_response(x, Rz)
+        err = (free[:, :12] - xr[:, :12]) * self._q
+        w_lever = self._L @ err[:, 0:6]  # Σ_k (k − a + ½) S e_k for Θ and p, per step a
+        w_flat = self._U @ err[:, 6:12]  # Σ_k S e_k for ω and v
+        w_rot = np.concatenate([w_lever[:, 0:3], w_flat[:, 0:3]], axis=1)[step]  # (ns, 6)
+        KM = np.concatenate([(2.0 * dt * dt) * K, (2.0 * dt) * M], axis=1)  # (ns, 6, 3)
+        gp = np.einsum("pcd,pc->pd", KM, w_rot)
+        gp += ((2.0 * dt * dt / m) * w_lever[:, 3:6] + (2.0 * dt / m) * w_flat[:, 3:6])[step]
+        g = gp.reshape(-1)
+        if cfg.force_reference == "gravity" and ns:
+            per_step = np.bincount(step, minlength=N)
+            g[2::3] -= 2.0 * cfg.R * m * cfg.gravity / per_step[step]
 
-    def _stack_ref(self, xr: FloatArray, gravity_state: float) -> FloatArray:
-        N = self.cfg.horizon
-        X = np.empty((N, N_STATE))
-        X[:, :12] = xr[:, :12]
-        X[:, 12] = gravity_state
-        return X.reshape(-1)
+        C, u = self._constraints(ns)
+        problem = QPProblem(H=H, g=g, C=C, u=u)
+        return CondensedMPC(
+            problem=problem,
+            free_response=free,
+            columns=cols,
+            lever_map=M,
+            step_of_foot=step,
+            yaw=yaw,
+        )
+
+    def _free_response(self, x: FloatArray, Rz: FloatArray) -> FloatArray:
+        """A_d^(k+1) x0 for k = 0..N−1, in closed form, (N, 13)."""
+        d1 = np.zeros(N_STATE)  # A x0
+        d1[0:3] = Rz.T @ x[6:9]
+        d1[3:6] = x[9:12]
+        d1[11] = x[12]
+        free = x + self._t[1:, None] * d1
+        free[:, 5] += self._half_t2 * x[12]  # ½ t² A² x0
+        return free
+
+    def predict(self, cond: CondensedMPC, u: FloatArray) -> FloatArray:
+        """Predicted states x_1..x_N, (N, 13), for the QP variables ``u`` (stance forces)."""
+        N, dt, m = self.cfg.horizon, self.cfg.dt, self.mass
+        f = u.reshape(-1, 3)
+        torque = np.einsum("pcd,pd->pc", cond.lever_map, f)
+        tau = np.zeros((N, 3))
+        force = np.zeros((N, 3))
+        np.add.at(tau, cond.step_of_foot, torque)
+        np.add.at(force, cond.step_of_foot, f)
+        x = cond.free_response.copy()
+        Rz = rot_z(cond.yaw)
+        x[:, 0:3] += (dt * dt) * (self._L.T @ tau) @ Rz
+        x[:, 3:6] += (dt * dt / m) * (self._L.T @ force)
+        x[:, 6:9] += dt * (self._U.T @ tau)
+        x[:, 9:12] += (dt / m) * (self._U.T @ force)
+        return x
 
     def solve(
         self, x0: ArrayLike, x_ref: ArrayLike, feet_world: ArrayLike, contact: ArrayLike
@@ -322,7 +376,7 @@ class ConvexMPC:
         result = self.backend.solve(cond.problem)
         if result.ok:
             flat[cond.columns] = result.x
-            pred = cond.free_response + (cond.B_qp @ result.x).reshape(N, N_STATE)
+            pred = self.predict(cond, result.x)
         else:
             pred = np.full((N, N_STATE), np.nan)
         horizon = flat.reshape(N, N_LEGS, 3)

@@ -17,6 +17,7 @@ calls (warm start) and never raise on a numerical failure: the failure is the re
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from abc import ABC, abstractmethod
@@ -41,11 +42,15 @@ _INF_CLIP = 1e30  # what "infinite" means for solvers that want finite numbers (
 
 
 def _vec(v: Any) -> FloatArray | None:
-    return None if v is None else np.asarray(v, dtype=np.float64).reshape(-1)
+    if v is None or (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.ndim == 1):
+        return v
+    return np.asarray(v, dtype=np.float64).reshape(-1)
 
 
 def _mat(m: Any) -> FloatArray | None:
-    return None if m is None else np.asarray(m, dtype=np.float64)
+    if m is None or (isinstance(m, np.ndarray) and m.dtype == np.float64):
+        return m
+    return np.asarray(m, dtype=np.float64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,12 +164,15 @@ class QPProblem:
         )
 
     @cached_property
-    def one_sided(self) -> tuple[FloatArray, FloatArray, IntArray, FloatArray]:
+    def one_sided(self) -> tuple[FloatArray, FloatArray, IntArray | None, FloatArray | None]:
         """``(G, h, rows, signs)`` with G x ≤ h, finite h only.
 
-        Row k of G is ``signs[k]`` times row ``rows[k]`` of :attr:`stacked`'s G.
+        Row k of G is ``signs[k]`` times row ``rows[k]`` of :attr:`stacked`'s G; ``rows`` and
+        ``signs`` are None when G is that matrix itself (C with finite u only, no bounds).
         """
         G, lo, hi = self.stacked
+        if self.l is None and not self.box_index.size and np.isfinite(hi).all():
+            return G, hi, None, None
         up = np.flatnonzero(np.isfinite(hi))
         down = np.flatnonzero(np.isfinite(lo))
         rows = np.concatenate([up, down])
@@ -175,6 +183,15 @@ class QPProblem:
             rows,
             signs,
         )
+
+    def one_sided_duals_to_stacked(self, z: FloatArray) -> FloatArray:
+        """Map multipliers of :attr:`one_sided`'s rows (≥ 0) onto :attr:`stacked`'s rows."""
+        _, _, rows, signs = self.one_sided
+        if rows is None or signs is None:
+            return z
+        z_rows = np.zeros(self.stacked[0].shape[0])
+        np.add.at(z_rows, rows, signs * z)
+        return z_rows
 
     def split_stacked_duals(self, z: FloatArray) -> tuple[FloatArray | None, FloatArray | None]:
         """Split multipliers of the :attr:`stacked` rows into ``(z_ineq, z_box)``."""
@@ -205,8 +222,8 @@ class QPProblem:
         """Cheap checks that need no solver: NaN/inf data, crossed limits."""
         for name in ("H", "g", "A", "b", "C"):
             v = getattr(self, name)
-            if v is not None and not np.isfinite(v).all():
-                return "nan", f"non-finite entries in {name}"
+            if v is not None and not math.isfinite(v.sum()):  # NaN/inf propagate through sums
+                return "nan", f"non-finite (or overflowing) entries in {name}"
         for name in ("l", "u", "lb", "ub"):
             v = getattr(self, name)
             if v is not None and np.isnan(v).any():
@@ -425,7 +442,9 @@ class OsqpBackend(QPBackend):
 
     eps_abs, eps_rel: ADMM stopping tolerances.
     max_iter: ADMM iteration limit.
-    polish: Polish the solution (active-set refinement; gives solutions accurate to ~1e-9).
+    polish: Polish the solution (active-set refinement). Off by default: OSQP 1.x prints
+        "Polishing not needed ..." to stdout on every solve with no active constraint, even
+        with verbose off (osqp/osqp#785).
     warm_start: Warm start ADMM from the previous solution.
     """
 
@@ -433,10 +452,10 @@ class OsqpBackend(QPBackend):
 
     def __init__(
         self,
-        eps_abs: float = 1e-6,
-        eps_rel: float = 1e-6,
+        eps_abs: float = 1e-7,
+        eps_rel: float = 1e-7,
         max_iter: int = 20000,
-        polish: bool = True,
+        polish: bool = False,
         warm_start: bool = True,
         verbose: bool = False,
         **settings: Any,
@@ -520,7 +539,7 @@ class OsqpBackend(QPBackend):
 _CASADI_DEFAULTS: dict[str, dict[str, Any]] = {
     "qpoases": {"printLevel": "none", "sparse": False},
     "osqp": {
-        "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True},
+        "osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": False},
         "warm_start_primal": True,
     },
     "proxqp": {"proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0, "eps_primal_inf": 1e-12}},
@@ -710,13 +729,59 @@ class DaqpBackend(QPBackend):
 
 
 # --------------------------------------------------------------------------------------------
+# quadprog (direct)
+# --------------------------------------------------------------------------------------------
+
+
+class QuadprogBackend(QPBackend):
+    """Goldfarb–Idnani dual active set (quadprog) called directly; H must be positive definite.
+
+    Stateless (quadprog has no warm start); two-sided rows and bounds become one-sided rows.
+    """
+
+    name = "quadprog"
+
+    def __init__(self) -> None:
+        import quadprog
+
+        self._quadprog = quadprog
+
+    def _solve(self, problem: QPProblem) -> _Raw:
+        G, h, _, _ = problem.one_sided
+        me = problem.n_eq
+        if problem.A is not None and problem.b is not None:
+            Cq: FloatArray | None = np.vstack([problem.A, -G]).T
+            bq: FloatArray | None = np.concatenate([problem.b, -h])
+        elif G.shape[0]:
+            Cq, bq = -G.T, -h
+        else:
+            Cq, bq = None, None
+        try:
+            x, _, _, iters, lag, _ = self._quadprog.solve_qp(problem.H, -problem.g, Cq, bq, me)
+        except ValueError as exc:
+            text = str(exc)
+            status: QPStatus = "infeasible" if "inconsistent" in text else "error"
+            return _Raw(None, status, message=text)
+        lag = np.asarray(lag, dtype=np.float64)
+        z_ineq, z_box = problem.split_stacked_duals(problem.one_sided_duals_to_stacked(lag[me:]))
+        return _Raw(
+            x=np.asarray(x, dtype=np.float64),
+            status="solved",
+            y_eq=-lag[:me] if me else None,
+            z_ineq=z_ineq,
+            z_box=z_box,
+            iterations=int(iters[0]),
+        )
+
+
+# --------------------------------------------------------------------------------------------
 # Any qpsolvers solver
 # --------------------------------------------------------------------------------------------
 
 QPSOLVERS_PREFIX = "qpsolvers:"
 
 _QPSOLVERS_DEFAULTS: dict[str, dict[str, Any]] = {
-    "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True},
+    "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": False},  # osqp/osqp#785
     "proxqp": {"eps_abs": 1e-9, "eps_rel": 0.0},
 }
 
@@ -755,14 +820,17 @@ class QpsolversBackend(QPBackend):
         self._x0 = None
 
     def _solve(self, problem: QPProblem) -> _Raw:
-        G, h, rows, signs = problem.one_sided
-        H: Any = problem.H
-        A: Any = problem.A
-        Gm: Any = G if G.shape[0] else None
+        G, h, _, _ = problem.one_sided
+        wr = ["W"]  # some wrapped solvers (DAQP) reject read-only buffers
+        H: Any = np.require(problem.H, None, wr)
+        A: Any = None if problem.A is None else np.require(problem.A, None, wr)
+        b = None if problem.b is None else np.require(problem.b, None, wr)
+        Gm: Any = np.require(G, None, wr) if G.shape[0] else None
+        h = np.require(h, None, wr)
         if self._sparse:
             csc = self._sp.csc_matrix
             H, A, Gm = csc(H), None if A is None else csc(A), None if Gm is None else csc(Gm)
-        qp = self._qpsolvers.Problem(H, problem.g, Gm, h if Gm is not None else None, A, problem.b)
+        qp = self._qpsolvers.Problem(H, problem.g, Gm, h if Gm is not None else None, A, b)
         warm = self._warm and self._x0 is not None and self._x0.size == problem.n
         with warnings.catch_warnings():  # qpsolvers warns on failures; the status says it
             warnings.simplefilter("ignore")
@@ -776,10 +844,8 @@ class QpsolversBackend(QPBackend):
             return _Raw(None, status, message="qpsolvers: found=False")
         x = np.asarray(sol.x, dtype=np.float64)
         self._x0 = x
-        z_rows = np.zeros(problem.stacked[0].shape[0])
-        if sol.z is not None and rows.size:
-            np.add.at(z_rows, rows, signs * np.asarray(sol.z))
-        z_ineq, z_box = problem.split_stacked_duals(z_rows)
+        z_one = np.asarray(sol.z, dtype=np.float64) if sol.z is not None else np.zeros(h.size)
+        z_ineq, z_box = problem.split_stacked_duals(problem.one_sided_duals_to_stacked(z_one))
         y_eq = np.asarray(sol.y, dtype=np.float64) if problem.n_eq and sol.y is not None else None
         return _Raw(x=x, status="solved", y_eq=y_eq, z_ineq=z_ineq, z_box=z_box)
 
@@ -793,6 +859,7 @@ QP_BACKENDS: dict[str, Callable[..., QPBackend]] = {
     "osqp": OsqpBackend,
     "casadi": CasadiBackend,
     "daqp": DaqpBackend,
+    "quadprog": QuadprogBackend,
 }
 """Backends by name; ``"qpsolvers:<solver>"`` names are resolved by :func:`make_backend`."""
 

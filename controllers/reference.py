@@ -91,26 +91,35 @@ class BodyReference:
         if self._pos is None:
             self.reset(com, yaw, float(np.mean(footholds[:, 2]) - foot_radius))
         assert self._pos is not None
-        dv = np.array([command.vx, command.vy]) - self._v
-        self._v += np.clip(dv, -cfg.max_accel * dt, cfg.max_accel * dt)
-        dw = command.yaw_rate - self._yaw_rate
-        self._yaw_rate += float(np.clip(dw, -cfg.max_yaw_accel * dt, cfg.max_yaw_accel * dt))
+        a = cfg.max_accel * dt
+        v_now = self._v
+        v_now[0] += min(a, max(-a, command.vx - v_now[0]))
+        v_now[1] += min(a, max(-a, command.vy - v_now[1]))
+        aw = cfg.max_yaw_accel * dt
+        self._yaw_rate += min(aw, max(-aw, command.yaw_rate - self._yaw_rate))
         self._yaw += self._yaw_rate * dt
-        self._yaw = yaw + np.clip(_wrap(self._yaw - yaw), -cfg.max_yaw_lead, cfg.max_yaw_lead)
-        v = Command(float(self._v[0]), float(self._v[1])).world_velocity(self._yaw)
-        p = self._pos
-        p[0:2] += v[0:2] * dt
-        lead = p[0:2] - com[0:2]
-        dist = float(np.hypot(*lead))
-        if dist > cfg.max_lead:
-            p[0:2] = com[0:2] + lead * (cfg.max_lead / dist)
-        # Ground plane through the footholds: z = a + b x + c y (least squares).
-        ground = float(np.mean(footholds[:, 2])) - foot_radius
-        G = np.column_stack([np.ones(4), footholds[:, 0:2] - footholds[:, 0:2].mean(axis=0)])
-        coef = np.linalg.lstsq(G, footholds[:, 2], rcond=None)[0]
+        lead_yaw = _wrap(self._yaw - yaw)
+        if abs(lead_yaw) > cfg.max_yaw_lead:
+            self._yaw = yaw + np.copysign(cfg.max_yaw_lead, lead_yaw)
         c, s = np.cos(self._yaw), np.sin(self._yaw)
-        slope_fwd = coef[1] * c + coef[2] * s
-        pitch = float(np.clip(-np.arctan(slope_fwd), -cfg.max_pitch, cfg.max_pitch))
+        v = np.array([c * v_now[0] - s * v_now[1], s * v_now[0] + c * v_now[1], 0.0])
+        p = self._pos
+        p[0] += v[0] * dt
+        p[1] += v[1] * dt
+        lx, ly = p[0] - com[0], p[1] - com[1]
+        dist = np.hypot(lx, ly)
+        if dist > cfg.max_lead:
+            p[0] = com[0] + lx * (cfg.max_lead / dist)
+            p[1] = com[1] + ly * (cfg.max_lead / dist)
+        # Ground slope along the heading: least-squares line of foothold z over the foothold
+        # positions projected on the heading.
+        z = footholds[:, 2]
+        ground = z.mean() - foot_radius
+        sx = footholds[:, 0] * c + footholds[:, 1] * s
+        sx = sx - sx.mean()
+        var = sx @ sx
+        slope_fwd = (sx @ (z - z.mean())) / var if var > 1e-6 else 0.0
+        pitch = min(cfg.max_pitch, max(-cfg.max_pitch, -np.arctan(slope_fwd)))
         alpha = min(1.0, dt / cfg.terrain_filter)
         self._ground += alpha * (ground - self._ground)
         self._pitch += alpha * (pitch - self._pitch)

@@ -103,6 +103,11 @@ class LocomotionStack:
         self._wbc_bad = 0
         self.last_target: BodyTarget | None = None
 
+    @property
+    def failing_ticks(self) -> int:
+        """Consecutive ticks the WBC has failed (0 when the last tick solved)."""
+        return self._wbc_bad
+
     # -- gait --------------------------------------------------------------------------------
     def _gait_at(self, t: float) -> tuple[Gait, float]:
         if t < self.cfg.stand_time:
@@ -151,7 +156,7 @@ class LocomotionStack:
         forces = self._current_forces(contact)
         ref = self._wbc_reference(state, target, contact, forces, footholds, gait, tau_g)
         t0 = time.perf_counter()
-        out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos)
+        out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos, state.R)
         self.counters.wbc_us.append((time.perf_counter() - t0) * 1e6)
         self._tick += 1
         if out.ok and np.all(np.isfinite(out.tau)):

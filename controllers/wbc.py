@@ -21,7 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from controllers.qp import QPProblem, QPResult, make_backend
+import time
+
+from controllers.hotqp import HOT_BACKENDS, make_hot
+from controllers.qp import QPProblem, make_backend
 from sim.robot import PinRobot
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -31,8 +34,10 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 class WBCConfig:
     """Whole-body controller weights and gains."""
 
-    backend: str = "proxsuite"
-    """QP backend name (controllers.qp.QP_BACKENDS, or qpsolvers:<name>)."""
+    backend: str = "daqp"
+    """QP backend name: "daqp" or "proxsuite" (hot-path workspaces, controllers.hotqp), or any
+    controllers.qp backend ("osqp", "casadi", "qpsolvers:<name>"). DAQP is the default because
+    it solves this 30-variable QP in less than half ProxSuite's time (bench.perf shows both)."""
     mu: float = 0.5
     """Friction coefficient of the pyramid (the simulator's is 0.8)."""
     fz_min: float = 0.0
@@ -87,12 +92,16 @@ class WBCOutput:
     qdd: np.ndarray
     forces: np.ndarray
     """(4, 3) contact forces of the solution [N]."""
-    result: QPResult
-    problem: QPProblem
+    status: str
+    """QP status (controllers.qp.QPStatus)."""
+    solve_time_s: float
+    iterations: int
+    problem: QPProblem | None
+    """The QP, kept when it failed (or always with keep_problem=True), for inspection."""
 
     @property
     def ok(self) -> bool:
-        return self.result.ok
+        return self.status == "solved"
 
 
 class WholeBodyController:
@@ -103,12 +112,23 @@ class WholeBodyController:
         self.cfg = cfg
         self.model = robot.model
         self.data = robot.model.createData()
-        self.backend = make_backend(cfg.backend)
         nv = self.model.nv
+        if cfg.backend in HOT_BACKENDS:
+            self._hot = make_hot(cfg.backend, nv + 12, 18, 32)
+            self.backend = None
+        else:
+            self._hot = None
+            self.backend = make_backend(cfg.backend)
+        self.keep_problem = False
         self.nv = nv
         self.n = nv + 12
         self._a0 = np.zeros(nv)
-        self._jv = np.asarray(robot.v_idx)
+        jv = np.asarray(robot.v_idx)
+        # A contiguous index range becomes a slice: views instead of fancy-index copies.
+        contiguous = bool(np.all(np.diff(jv) == 1))
+        self._jv = slice(int(jv[0]), int(jv[-1]) + 1) if contiguous else jv
+        qi = np.asarray(robot.q_idx)
+        self._jq = slice(int(qi[0]), int(qi[-1]) + 1) if np.all(np.diff(qi) == 1) else qi
         self._tau_max = robot.torque_limits()
         self._q_nom = np.tile(robot.desc.stand_q, 4)
         self._damping = robot.desc.damping
@@ -141,11 +161,11 @@ class WholeBodyController:
         self._Jc = np.zeros((12, nv))
         self._dJv = np.zeros(12)
         self._fz_rows = 12 + 5 * np.arange(4) + 4
-        self._patterns: dict[int, tuple[np.ndarray, ...]] = {}
+        self._patterns: dict[bytes, tuple[np.ndarray, ...]] = {}
 
     def _stance_pattern(self, stance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cached per stance mask: row mask (12,), swing force-identity block, fz lower/upper."""
-        key = int(stance @ (1, 2, 4, 8))
+        key = stance.tobytes()
         pat = self._patterns.get(key)
         if pat is None:
             rows = np.repeat(stance.astype(float), 3)
@@ -158,9 +178,17 @@ class WholeBodyController:
         return pat
 
     def compute(
-        self, q: np.ndarray, v: np.ndarray, ref: WBCReference, foot_pos: np.ndarray
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        ref: WBCReference,
+        foot_pos: np.ndarray,
+        R: np.ndarray,
     ) -> WBCOutput:
-        """Torques for Pinocchio state (q, v) tracking `ref`; `foot_pos` (4, 3) world [m]."""
+        """Torques for Pinocchio state (q, v) tracking `ref`.
+
+        foot_pos: (4, 3) measured foot positions, world [m]; R: base rotation (body -> world).
+        """
         cfg, m, d, nv = self.cfg, self.model, self.data, self.nv
         pin.computeAllTerms(m, d, q, v)
         pin.centerOfMass(m, d, q, v, self._a0)
@@ -199,10 +227,11 @@ class WholeBodyController:
             - d.acom[0]
         )
         Jt[0:3, 0:nv] = d.Jcom
-        Rb = pin.Quaternion(q[3:7]).toRotationMatrix()
-        omega = Rb @ v[3:6]
-        rt[3:6] = self._kp_ori * pin.log3(ref.R @ Rb.T) + self._kd_ori * (ref.omega - omega)
-        Jt[3:6, 3:6] = Rb
+        omega = R @ v[3:6]
+        E = ref.R @ R.T
+        e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+        rt[3:6] = self._kp_ori * e_rot + self._kd_ori * (ref.omega - omega)
+        Jt[3:6, 3:6] = R
         foot_vel = Jc @ v
         rt[6:18] = (
             ref.foot_acc.reshape(12)
@@ -213,17 +242,46 @@ class WholeBodyController:
         Jt[6:18, 0:nv] = Jc
         wt[6:18] = w_sw
         rt[18:30] = ref.forces.reshape(12)
-        rt[30:42] = cfg.kp_posture * (self._q_nom - q[self.robot.q_idx]) - cfg.kd_posture * v[jv]
+        rt[30:42] = cfg.kp_posture * (self._q_nom - q[self._jq]) - cfg.kd_posture * v[jv]
         Jw = Jt * wt[:, None]
         H = Jt.T @ Jw
         H += self._reg
         g = -(Jw.T @ rt)
-        problem = QPProblem(H=H, g=g, A=A.copy(), b=b.copy(), C=C.copy(), l=lo.copy(), u=up.copy())
-        result = self.backend.solve(problem)
-        x = result.x
+        problem = None
+        t0 = time.perf_counter()
+        if self._hot is not None:
+            x, status = self._hot.solve(H, g, A, b, C, lo, up)
+            iters = self._hot.iterations
+        else:
+            problem = self._problem(H, g)
+            result = self.backend.solve(problem)
+            x, status, iters = result.x, result.status, result.iterations
+        solve_time = time.perf_counter() - t0
+        if status != "solved" or self.keep_problem:
+            problem = problem or self._problem(H, g)
         qdd, f = x[0:nv], x[nv:]
-        if result.ok:
+        if status == "solved":
             tau = Mj @ qdd + hj - JjT @ f
         else:
             tau = np.full(12, np.nan)
-        return WBCOutput(tau=tau, qdd=qdd, forces=f.reshape(4, 3), result=result, problem=problem)
+        return WBCOutput(
+            tau=tau,
+            qdd=qdd,
+            forces=f.reshape(4, 3),
+            status=status,
+            solve_time_s=solve_time,
+            iterations=iters,
+            problem=problem,
+        )
+
+    def _problem(self, H: np.ndarray, g: np.ndarray) -> QPProblem:
+        """The current QP as a standalone problem (arrays copied)."""
+        return QPProblem(
+            H=H.copy(),
+            g=g.copy(),
+            A=self._A.copy(),
+            b=self._b.copy(),
+            C=self._C.copy(),
+            l=self._l.copy(),
+            u=self._u.copy(),
+        )

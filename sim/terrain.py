@@ -144,7 +144,16 @@ class Heightfield:
         """
         if np.ndim(x) == 0 and np.ndim(y) == 0:
             return self._height_scalar(float(x), float(y))  # type: ignore[arg-type]
-        i, j, fu, fv, lower, _ = self._cells(x, y)
+        ny, nx = self.shape
+        res = self.resolution
+        uc = np.clip((np.asarray(x, dtype=np.float64) - self.origin[0]) / res, 0.0, nx - 1.0)
+        vc = np.clip((np.asarray(y, dtype=np.float64) - self.origin[1]) / res, 0.0, ny - 1.0)
+        uc, vc = np.broadcast_arrays(uc, vc)
+        i = np.minimum(uc.astype(np.intp), nx - 2)
+        j = np.minimum(vc.astype(np.intp), ny - 2)
+        fu = uc - i
+        fv = vc - j
+        lower = fu >= fv
         H = self.heights
         h00 = H[j, i]
         h11 = H[j + 1, i + 1]

@@ -68,7 +68,7 @@ class World:
         self._classify_geoms()
         self.diverged = False
         self._foot_force = np.zeros((4, 3))
-        self._cf = np.zeros(6)
+        self._warn_idx = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
         self._pin_maps = (
             self.index.qpos, self.index.dof, self.robot.q_idx, self.robot.v_idx,
             self.robot.model.nq, self.robot.model.nv,
@@ -127,8 +127,7 @@ class World:
         self._read_forces()
         mujoco.mj_step1(self.model, d)
         if not self.diverged:
-            warn = d.warning
-            bad = any(warn[w].number > 0 for w in _DIVERGENCE_WARNINGS)
+            bad = d.warning.number[self._warn_idx].any()
             if bad or not np.isfinite(d.qpos).all() or np.abs(d.qvel).max() > self.cfg.max_speed:
                 self.diverged = True
 
@@ -137,18 +136,13 @@ class World:
         self.data.xfrc_applied[self.index.base_body, 0:3] = force
 
     def _read_forces(self) -> None:
+        """Contact force on each foot body, world frame, from MuJoCo's cfrc_ext."""
         d = self.data
-        ff = self._foot_force
-        ff[:] = 0.0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = c.geom
-            leg = self._geom_leg[g2] if self._geom_leg[g2] >= 0 else self._geom_leg[g1]
-            if leg < 0 or c.efc_address < 0:
-                continue
-            mujoco.mj_contactForce(self.model, d, i, self._cf)
-            f = c.frame.reshape(3, 3).T @ self._cf[0:3]
-            ff[leg] += f if self._geom_leg[g2] >= 0 else -f
+        if d.ncon == 0:
+            self._foot_force[:] = 0.0
+            return
+        mujoco.mj_rnePostConstraint(self.model, d)
+        self._foot_force[:] = d.cfrc_ext[self.index.foot_bodies, 3:6]
 
     def state(self) -> RobotState:
         """State of the robot now (the contact list belongs to this state)."""
@@ -161,14 +155,11 @@ class World:
         nonfoot = trunk = False
         if d.ncon:
             geoms = d.contact.geom
-            for g1, g2 in geoms:
-                other = g2 if g1 == self.terrain_geom else g1
-                leg = self._geom_leg[other]
-                if leg >= 0:
-                    contact[leg] = True
-                else:
-                    nonfoot = True
-                    trunk = trunk or bool(self._geom_trunk[other])
+            other = np.where(geoms[:, 0] == self.terrain_geom, geoms[:, 1], geoms[:, 0])
+            legs = self._geom_leg[other]
+            contact[legs[legs >= 0]] = True
+            nonfoot = bool((legs < 0).any())
+            trunk = bool(self._geom_trunk[other].any())
         q_pin, v_pin = mj_to_pin(qpos, qvel, *self._pin_maps)
         return RobotState(
             t=float(d.time),

@@ -1,0 +1,229 @@
+"""Run one trial and print its row as JSON.
+
+    python -m bench.trial --planner raibert --terrain flat --difficulty 0 --seed 0 \
+        --duration 20 --vx 0.5 [--vy 0.3] [--yaw-rate 0.5] [--path square|circle|figure8]
+
+The benchmark suite calls `run_trial` for every trial of its grid: the row printed here is
+the row it records.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bench.observers import CoreMetrics, Observer
+from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
+from controllers.path import PathFollower, make_path
+from controllers.stack import LocomotionStack, StackConfig
+from planners import PLANNERS, make_planner
+from planners.base import PlanContext
+from sim.exceptions import ConfigError, StepbenchError
+from sim.state import Command
+from sim.terrain import Heightfield, load_npy
+from sim.terrain_families import TerrainConfig, make_terrain
+from sim.world import World, WorldConfig
+
+OUTCOMES = ("success", "fall", "diverged", "solver_failure", "no_progress", "crashed", "timeout")
+MIN_BASE_CLEARANCE = 0.10
+"""Base height above the terrain under it below which the robot has fallen [m]."""
+MAX_TILT = 1.0
+"""|roll| or |pitch| beyond which the robot has fallen [rad]."""
+SOLVER_FAILURE_TICKS = 50
+"""Consecutive WBC failures (fallback to damping) that end a trial as solver_failure."""
+PLAN_EVERY = 5
+"""Simulation ticks between planner calls (100 Hz; Quad-SDK's local planner runs slower)."""
+NO_PROGRESS_FRACTION = 0.25
+"""A trial that covers less than this fraction of the commanded distance made no progress."""
+
+
+@dataclass
+class TrialContext:
+    """What observers can see while a trial runs."""
+
+    spec: TrialSpec
+    world: World
+    stack: LocomotionStack
+    follower: PathFollower | None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def terrain_for(spec: TrialSpec) -> Heightfield:
+    """The trial's heightfield (sized to the path for path trials)."""
+    if spec.terrain_file is not None:
+        return load_npy(spec.terrain_file, float(spec.terrain_resolution or 0.0))
+    cfg = TerrainConfig()
+    if spec.path is not None:
+        pts = make_path(spec.path)
+        ymax = float(np.abs(pts[:, 1]).max()) + 1.5
+        cfg = TerrainConfig(
+            width=2 * ymax,
+            pad_start=float(pts[:, 0].min()) - 1.5,
+            length=float(pts[:, 0].max()) + 1.5 - cfg.pad_end,
+        )
+    return make_terrain(spec.terrain, spec.difficulty, spec.seed, cfg)
+
+
+def _plan_context(
+    state, terrain: Heightfield, cmd: Command, stack: LocomotionStack, body_h: float
+) -> PlanContext:
+    timing = stack.timing(state.t)
+    return PlanContext(
+        state=state,
+        terrain=terrain,
+        command=cmd,
+        contact=timing.contact,
+        time_to_touchdown=timing.time_to_touchdown,
+        stance_time=timing.stance_time,
+        swing_time=timing.swing_time,
+        hips_body=stack.hips_body,
+        body_height=body_h,
+        foot_radius=stack.foot_radius,
+    )
+
+
+def run_trial(
+    spec: TrialSpec,
+    *,
+    stack_cfg: StackConfig | None = None,
+    observers: Sequence[Observer] = (),
+    planner_factory: Callable[[TrialSpec], Any] | None = None,
+) -> dict[str, Any]:
+    """Simulate one trial; return its row (outcome + metrics). Never raises on a fall."""
+    spec.validate(tuple(PLANNERS))
+    wall0 = time.perf_counter()
+    terrain = terrain_for(spec)
+    world = World(terrain, WorldConfig())
+    state = world.reset()
+    cfg = stack_cfg or StackConfig(gait=spec.gait)
+    stack = LocomotionStack(world.robot, world.dt, cfg)
+    planner = planner_factory(spec) if planner_factory else make_planner(spec.planner)
+    planner.reset(spec.seed)
+    follower = PathFollower(make_path(spec.path)) if spec.path else None
+    if follower is not None:
+        follower.cfg = follower.cfg.__class__(speed=spec.path_speed)
+    ctx = TrialContext(spec, world, stack, follower)
+    core = CoreMetrics()
+    obs: list[Observer] = [core, *observers]
+    for o in obs:
+        o.start(ctx, state)
+    fixed_cmd = Command(spec.vx, spec.vy, spec.yaw_rate)
+    n_ticks = int(round(spec.duration / world.dt))
+    x_end = terrain.extent[1] - 0.6
+    outcome = "success"
+    body_h = cfg.reference.com_height
+    plan = None
+    cmd = fixed_cmd
+    for tick in range(n_ticks):
+        replan = tick % PLAN_EVERY == 0
+        if follower is not None and replan:
+            cmd = follower.command(state.pos[0:2], state.rpy[2])
+        if replan:
+            plan = planner.plan(_plan_context(state, terrain, cmd, stack, body_h))
+        assert plan is not None
+        tau = stack.step(state, plan.footholds, cmd)
+        for o in obs:
+            o.on_step(ctx, state, cmd, plan, tau)
+        world.step(tau)
+        state = world.state()
+        if world.diverged:
+            outcome = "diverged"
+            break
+        ground = float(terrain.height(state.pos[0], state.pos[1]))
+        if (
+            state.trunk_contact
+            or state.pos[2] - ground < MIN_BASE_CLEARANCE
+            or abs(state.rpy[0]) > MAX_TILT
+            or abs(state.rpy[1]) > MAX_TILT
+        ):
+            outcome = "fall"
+            break
+        if stack.failing_ticks >= SOLVER_FAILURE_TICKS:
+            outcome = "solver_failure"
+            break
+        if follower is not None and follower.done:
+            break
+        if follower is None and state.pos[0] > x_end:
+            break
+    row: dict[str, Any] = {"trial_id": spec.trial_id, **spec.to_dict()}
+    row.update(core.summary(ctx, state))
+    if outcome == "success" and row["progress"] < NO_PROGRESS_FRACTION:
+        outcome = "no_progress"
+    for o in obs[1:]:
+        row.update(o.summary(ctx, state))
+    wall = time.perf_counter() - wall0
+    row.update(
+        outcome=outcome,
+        success=outcome == "success",
+        wall_s=wall,
+        rtf=row["duration_s"] / wall if wall > 0 else float("nan"),
+    )
+    return row
+
+
+def parse_args(argv: Sequence[str] | None) -> TrialSpec:
+    p = argparse.ArgumentParser(prog="python -m bench.trial", description=__doc__.split("\n")[0])
+    p.add_argument("--planner", default="raibert", help=f"one of {', '.join(PLANNERS)}")
+    p.add_argument("--terrain", default="flat")
+    p.add_argument("--difficulty", type=float, default=0.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=20.0)
+    p.add_argument("--vx", type=float, default=0.5)
+    p.add_argument("--vy", type=float, default=0.0)
+    p.add_argument("--yaw-rate", type=float, default=0.0)
+    p.add_argument("--path", default=None, help=f"one of {', '.join(PATH_NAMES)}")
+    p.add_argument("--path-speed", type=float, default=0.25)
+    p.add_argument("--gait", default="trot", help=f"one of {', '.join(GAIT_NAMES)}")
+    p.add_argument("--terrain-file", default=None)
+    p.add_argument("--terrain-resolution", type=float, default=None)
+    p.add_argument("--checkpoint", default=None)
+    a = p.parse_args(argv)
+    return TrialSpec(
+        planner=a.planner,
+        terrain="file" if a.terrain_file else a.terrain,
+        difficulty=a.difficulty,
+        seed=a.seed,
+        duration=a.duration,
+        vx=a.vx,
+        vy=a.vy,
+        yaw_rate=a.yaw_rate,
+        path=a.path,
+        path_speed=a.path_speed,
+        gait=a.gait,
+        terrain_file=a.terrain_file,
+        terrain_resolution=a.terrain_resolution,
+        checkpoint=a.checkpoint,
+    ).validate(tuple(PLANNERS))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        spec = parse_args(argv)
+        row = run_trial(spec)
+    except StepbenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(row, default=_json_default))
+    return 0
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o).__name__)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+
+__all__ = ["OUTCOMES", "ConfigError", "TrialContext", "main", "run_trial", "terrain_for"]

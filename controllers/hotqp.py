@@ -1,0 +1,134 @@
+"""Persistent workspaces for the fixed-size QP solved every control tick.
+
+The generic `controllers.qp` layer validates and converts each problem (~30 µs); at 500 Hz the
+WBC cannot afford it. These workspaces take the raw arrays of a problem whose dimensions never
+change, warm start from the previous tick, and still report failure as a status string
+("solved", "infeasible", "max_iter", "nan", "error"), never as an exception.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from controllers.exceptions import ConfigError
+
+
+class HotQP:
+    """min ½xᵀHx + gᵀx  s.t.  A x = b,  l ≤ C x ≤ u, fixed (n, n_eq, n_in)."""
+
+    name = "?"
+
+    def __init__(self, n: int, n_eq: int, n_in: int) -> None:
+        self.n, self.n_eq, self.n_in = n, n_eq, n_in
+        self.iterations = 0
+
+    def solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Drop the warm start (after a failure)."""
+
+
+class ProxHot(HotQP):
+    """ProxSuite dense ProxQP, warm started with the previous result."""
+
+    name = "proxsuite"
+
+    def __init__(self, n: int, n_eq: int, n_in: int, eps_abs: float = 1e-6) -> None:
+        super().__init__(n, n_eq, n_in)
+        import proxsuite
+
+        self._px = proxsuite.proxqp
+        self._eps = eps_abs
+        self._qp: Any = None
+        out = self._px.QPSolverOutput
+        self._status = {
+            out.PROXQP_SOLVED: "solved",
+            out.PROXQP_MAX_ITER_REACHED: "max_iter",
+            out.PROXQP_PRIMAL_INFEASIBLE: "infeasible",
+            out.PROXQP_DUAL_INFEASIBLE: "infeasible",
+            out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: "infeasible",
+        }
+
+    def reset(self) -> None:
+        self._qp = None
+
+    def solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
+        try:
+            if self._qp is None:
+                qp = self._px.dense.QP(self.n, self.n_eq, self.n_in)
+                s = qp.settings
+                s.eps_abs = self._eps
+                s.eps_rel = 0.0
+                s.eps_primal_inf = 1e-12  # ProxSuite 0.8 false PRIMAL_INFEASIBLE otherwise
+                s.eps_dual_inf = 1e-12
+                s.max_iter = 200
+                s.initial_guess = self._px.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+                qp.init(H, g, A, b, C, lo, up)
+                qp.solve()
+                qp.settings.initial_guess = self._px.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                self._qp = qp
+            else:
+                qp = self._qp
+                qp.update(H, g, A, b, C, lo, up)
+                qp.solve()
+            res = qp.results
+            self.iterations = int(res.info.iter)
+            status = self._status.get(res.info.status, "error")
+            x = np.array(res.x)
+        except Exception:  # failure is data
+            x, status = np.full(self.n, np.nan), "error"
+        if status == "solved" and not np.isfinite(x).all():
+            status = "nan"
+        if status != "solved":
+            self.reset()
+        return x, status
+
+
+class DaqpHot(HotQP):
+    """DAQP dual active set (dense), cold started (its cold solve is ~17 µs here)."""
+
+    name = "daqp"
+
+    def __init__(self, n: int, n_eq: int, n_in: int) -> None:
+        super().__init__(n, n_eq, n_in)
+        import daqp
+
+        self._daqp = daqp
+        self._A = np.zeros((n_eq + n_in, n))
+        self._bu = np.zeros(n_eq + n_in)
+        self._bl = np.zeros(n_eq + n_in)
+        self._sense = np.concatenate([np.full(n_eq, 5), np.zeros(n_in)]).astype(np.int32)
+
+    def solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
+        ne = self.n_eq
+        self._A[:ne] = A
+        self._A[ne:] = C
+        self._bu[:ne] = b
+        self._bl[:ne] = b
+        np.minimum(up, 1e30, out=self._bu[ne:])
+        np.maximum(lo, -1e30, out=self._bl[ne:])
+        try:
+            x, _, exitflag, info = self._daqp.solve(H, g, self._A, self._bu, self._bl, self._sense)
+            self.iterations = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
+            status = "solved" if exitflag in (1, 2) else ("infeasible" if exitflag == -1 else "error")
+            x = np.asarray(x, dtype=float)
+        except Exception:  # failure is data
+            x, status = np.full(self.n, np.nan), "error"
+        if status == "solved" and not np.isfinite(x).all():
+            status = "nan"
+        return x, status
+
+
+HOT_BACKENDS = {"proxsuite": ProxHot, "daqp": DaqpHot}
+
+
+def make_hot(name: str, n: int, n_eq: int, n_in: int) -> HotQP:
+    try:
+        return HOT_BACKENDS[name](n, n_eq, n_in)
+    except KeyError:
+        raise ConfigError(
+            f"no hot-path workspace {name!r}; valid: {', '.join(HOT_BACKENDS)}"
+        ) from None
