@@ -88,7 +88,9 @@ class CoreMetrics:
             "progress": float(min(1.0, progress)),
             "vel_err_mean": vel_err,
             "yaw_rate_err_mean": yaw_err,
-            "cross_track_rms": float(np.sqrt(np.mean(xt**2))) if ctx.follower and k else float("nan"),
+            "cross_track_rms": float(np.sqrt(np.mean(xt**2)))
+            if ctx.follower and k
+            else float("nan"),
             "mpc_ms_p50": _pct(c.mpc_ms, 50),
             "mpc_ms_p99": _pct(c.mpc_ms, 99),
             "wbc_us_p50": _pct(c.wbc_us, 50),

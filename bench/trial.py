@@ -210,8 +210,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except StepbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(row, default=_json_default))
+    print(json.dumps(_finite_or_none(row), default=_json_default))
     return 0
+
+
+def _finite_or_none(row: dict[str, Any]) -> dict[str, Any]:
+    """NaN and inf become null: the output is strict JSON."""
+    return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in row.items()}
 
 
 def _json_default(o: Any) -> Any:

@@ -24,7 +24,32 @@ class HotQP:
         self.n, self.n_eq, self.n_in = n, n_eq, n_in
         self.iterations = 0
 
+    tol: float = 1e-4
+    """Largest constraint violation a "solved" result may have."""
+
     def solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
+        """Solve; the status is checked against the data, not taken on trust."""
+        if (lo > up).any():
+            self.reset()
+            return np.full(self.n, np.nan), "infeasible"
+        x, status = self._solve(H, g, A, b, C, lo, up)
+        if status == "solved":
+            if not np.isfinite(x).all():
+                status = "nan"
+            else:
+                Cx = C @ x
+                viol = max(
+                    np.abs(A @ x - b).max(initial=0.0),
+                    (Cx - up).max(initial=0.0),
+                    (lo - Cx).max(initial=0.0),
+                )
+                if viol > self.tol * (1.0 + np.abs(b).max(initial=0.0)):
+                    status = "infeasible"
+        if status != "solved":
+            self.reset()
+        return x, status
+
+    def _solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
         raise NotImplementedError
 
     def reset(self) -> None:
@@ -55,7 +80,7 @@ class ProxHot(HotQP):
     def reset(self) -> None:
         self._qp = None
 
-    def solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
+    def _solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
         try:
             if self._qp is None:
                 qp = self._px.dense.QP(self.n, self.n_eq, self.n_in)
@@ -80,10 +105,6 @@ class ProxHot(HotQP):
             x = np.array(res.x)
         except Exception:  # failure is data
             x, status = np.full(self.n, np.nan), "error"
-        if status == "solved" and not np.isfinite(x).all():
-            status = "nan"
-        if status != "solved":
-            self.reset()
         return x, status
 
 
@@ -102,7 +123,7 @@ class DaqpHot(HotQP):
         self._bl = np.zeros(n_eq + n_in)
         self._sense = np.concatenate([np.full(n_eq, 5), np.zeros(n_in)]).astype(np.int32)
 
-    def solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
+    def _solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
         ne = self.n_eq
         self._A[:ne] = A
         self._A[ne:] = C
@@ -113,12 +134,12 @@ class DaqpHot(HotQP):
         try:
             x, _, exitflag, info = self._daqp.solve(H, g, self._A, self._bu, self._bl, self._sense)
             self.iterations = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
-            status = "solved" if exitflag in (1, 2) else ("infeasible" if exitflag == -1 else "error")
+            status = (
+                "solved" if exitflag in (1, 2) else ("infeasible" if exitflag == -1 else "error")
+            )
             x = np.asarray(x, dtype=float)
         except Exception:  # failure is data
             x, status = np.full(self.n, np.nan), "error"
-        if status == "solved" and not np.isfinite(x).all():
-            status = "nan"
         return x, status
 
 

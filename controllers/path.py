@@ -123,5 +123,7 @@ class PathFollower:
         alpha = (alpha + np.pi) % (2 * np.pi) - np.pi
         curvature = 2.0 * np.sin(alpha) / max(float(np.hypot(*d)), 1e-3)
         v = self.cfg.speed * max(0.0, float(np.cos(alpha)))
-        w = float(np.clip(self.cfg.speed * curvature, -self.cfg.max_yaw_rate, self.cfg.max_yaw_rate))
+        w = float(
+            np.clip(self.cfg.speed * curvature, -self.cfg.max_yaw_rate, self.cfg.max_yaw_rate)
+        )
         return Command(vx=v, yaw_rate=w)

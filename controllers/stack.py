@@ -102,6 +102,7 @@ class LocomotionStack:
         self._last_tau = np.zeros(12)
         self._wbc_bad = 0
         self.last_target: BodyTarget | None = None
+        self._zero3 = np.zeros(3)
 
     @property
     def failing_ticks(self) -> int:
@@ -176,9 +177,7 @@ class LocomotionStack:
     ) -> None:
         mcfg = self.cfg.mpc
         n, dt = mcfg.horizon, mcfg.dt
-        x0 = np.concatenate(
-            [state.rpy, state.com, state.omega, state.vel, [-GRAVITY]]
-        )
+        x0 = np.concatenate([state.rpy, state.com, state.omega, state.vel, [-GRAVITY]])
         x_ref = target.horizon(n, dt)
         contact = self._contact_table(t, n, dt)
         # Lever arms: a foot in stance now keeps its position until it lifts off; after that
@@ -247,6 +246,7 @@ class LocomotionStack:
             com_acc=np.zeros(3),
             R=rpy_to_rot(target.rpy),
             omega=target.omega,
+            ang_acc=self._zero3,
             stance=contact,
             forces=forces,
             foot_pos=pos,

@@ -22,19 +22,14 @@ class SwingConfig:
     """Apex stays at least this far below the hip when a hip height is given [m]."""
 
 
-def _smoothstep(s: np.ndarray):
-    """Cubic 3s^2 - 2s^3 and its first two derivatives w.r.t. s."""
-    return 3 * s**2 - 2 * s**3, 6 * s - 6 * s**2, 6 - 12 * s
-
-
 def swing_apex(
     z0: np.ndarray, zf: np.ndarray, cfg: SwingConfig, hip_z: np.ndarray | None = None
 ) -> np.ndarray:
     """Apex height of each swing [m]."""
-    apex = np.maximum(z0, zf) + cfg.clearance
+    top = np.maximum(z0, zf)
+    apex = top + cfg.clearance
     if hip_z is not None:
-        apex = np.minimum(apex, hip_z - cfg.max_apex_below_hip)
-        apex = np.maximum(apex, np.maximum(z0, zf) + 0.02)
+        apex = np.maximum(np.minimum(apex, hip_z - cfg.max_apex_below_hip), top + 0.02)
     return apex
 
 
@@ -46,24 +41,18 @@ def swing_reference(
     p0, pf: (n, 3) lift-off and touchdown points [m]; apex: (n,) apex heights [m];
     s: (n,) swing progress in [0, 1]; duration: swing time [s].
     Returns (pos, vel, acc), each (n, 3), world frame, in [m], [m/s], [m/s^2].
+    xy follow the cubic b(s) = 3s² − 2s³; z follows the same cubic on each half, from the
+    lift-off height to the apex and from the apex to the touchdown height.
     """
     s = np.clip(s, 0.0, 1.0)
-    b, db, ddb = _smoothstep(s)
-    T = duration
-    pos = np.empty_like(p0)
-    vel = np.empty_like(p0)
-    acc = np.empty_like(p0)
-    d = pf[:, 0:2] - p0[:, 0:2]
-    pos[:, 0:2] = p0[:, 0:2] + b[:, None] * d
-    vel[:, 0:2] = (db / T)[:, None] * d
-    acc[:, 0:2] = (ddb / T**2)[:, None] * d
     up = s < 0.5
-    s2 = np.where(up, 2 * s, 2 * s - 1)
-    b2, db2, ddb2 = _smoothstep(s2)
-    za = np.where(up, p0[:, 2], apex)
-    zb = np.where(up, apex, pf[:, 2])
-    dz = zb - za
-    pos[:, 2] = za + b2 * dz
-    vel[:, 2] = db2 * dz * 2 / T
-    acc[:, 2] = ddb2 * dz * 4 / T**2
+    s2 = np.where(up, 2.0 * s, 2.0 * s - 1.0)
+    # Columns: xy use (s, 1/T); z uses (s2, 2/T) between the half's end points.
+    S = np.column_stack([s, s, s2])
+    start = np.column_stack([p0[:, 0:2], np.where(up, p0[:, 2], apex)])
+    delta = np.column_stack([pf[:, 0:2] - p0[:, 0:2], np.where(up, apex, pf[:, 2]) - start[:, 2]])
+    rate = np.array([1.0, 1.0, 2.0]) / duration
+    pos = start + (3.0 - 2.0 * S) * S * S * delta
+    vel = (6.0 * S * (1.0 - S)) * delta * rate
+    acc = (6.0 - 12.0 * S) * delta * rate * rate
     return pos, vel, acc

@@ -16,12 +16,11 @@ backend's workspace is reused and warm started from tick to tick.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-
-import time
 
 from controllers.hotqp import HOT_BACKENDS, make_hot
 from controllers.qp import QPProblem, make_backend
@@ -73,6 +72,8 @@ class WBCReference:
     """Desired base orientation (body -> world)."""
     omega: np.ndarray
     """Desired base angular velocity, world [rad/s]."""
+    ang_acc: np.ndarray
+    """Feed-forward base angular acceleration, world [rad/s^2]."""
     stance: np.ndarray
     """(4,) bool: feet constrained to stay put."""
     forces: np.ndarray
@@ -230,7 +231,7 @@ class WholeBodyController:
         omega = R @ v[3:6]
         E = ref.R @ R.T
         e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-        rt[3:6] = self._kp_ori * e_rot + self._kd_ori * (ref.omega - omega)
+        rt[3:6] = ref.ang_acc + self._kp_ori * e_rot + self._kd_ori * (ref.omega - omega)
         Jt[3:6, 3:6] = R
         foot_vel = Jc @ v
         rt[6:18] = (

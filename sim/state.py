@@ -45,19 +45,28 @@ def rpy_to_rot(rpy: np.ndarray) -> np.ndarray:
 
 
 def mj_to_pin(
-    qpos: np.ndarray, qvel: np.ndarray, mj_qpos: np.ndarray, mj_dof: np.ndarray,
-    pin_q: np.ndarray, pin_v: np.ndarray, nq: int, nv: int,
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    mj_qpos: np.ndarray,
+    mj_dof: np.ndarray,
+    pin_q: np.ndarray,
+    pin_v: np.ndarray,
+    nq: int,
+    nv: int,
+    R: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Convert a MuJoCo (qpos, qvel) to a Pinocchio (q, v); joints mapped by index arrays.
 
-    mj_qpos/mj_dof: MuJoCo indices of the canonical joints; pin_q/pin_v: Pinocchio indices.
+    mj_qpos/mj_dof: MuJoCo indices of the canonical joints; pin_q/pin_v: Pinocchio indices;
+    R: the base rotation if already known (else computed from the quaternion).
     """
     q = np.empty(nq)
     v = np.empty(nv)
     q[0:3] = qpos[0:3]
     q[3:6] = qpos[4:7]
     q[6] = qpos[3]
-    R = quat_wxyz_to_rot(qpos[3:7])
+    if R is None:
+        R = quat_wxyz_to_rot(qpos[3:7])
     v[0:3] = R.T @ qvel[0:3]
     v[3:6] = qvel[3:6]
     q[pin_q] = qpos[mj_qpos]
@@ -66,8 +75,14 @@ def mj_to_pin(
 
 
 def pin_to_mj(
-    q: np.ndarray, v: np.ndarray, mj_qpos: np.ndarray, mj_dof: np.ndarray,
-    pin_q: np.ndarray, pin_v: np.ndarray, nq: int, nv: int,
+    q: np.ndarray,
+    v: np.ndarray,
+    mj_qpos: np.ndarray,
+    mj_dof: np.ndarray,
+    pin_q: np.ndarray,
+    pin_v: np.ndarray,
+    nq: int,
+    nv: int,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Inverse of `mj_to_pin`."""
     qpos = np.empty(nq)

@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from sim.mjcf import TERRAIN_CONTYPE, ContactParams, MjIndex, robot_spec
 from sim.robot import PinRobot, load_pinocchio
-from sim.state import RobotState, mj_to_pin, quat_wxyz_to_rot, rot_to_rpy
+from sim.state import RobotState, mj_to_pin, rot_to_rpy
 from sim.terrain import Heightfield
 
 _DIVERGENCE_WARNINGS = (
@@ -70,8 +70,12 @@ class World:
         self._foot_force = np.zeros((4, 3))
         self._warn_idx = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
         self._pin_maps = (
-            self.index.qpos, self.index.dof, self.robot.q_idx, self.robot.v_idx,
-            self.robot.model.nq, self.robot.model.nv,
+            self.index.qpos,
+            self.index.dof,
+            self.robot.q_idx,
+            self.robot.v_idx,
+            self.robot.model.nq,
+            self.robot.model.nv,
         )
 
     @property
@@ -106,7 +110,7 @@ class World:
         return qpos
 
     def reset(self, qpos: np.ndarray | None = None, qvel: np.ndarray | None = None) -> RobotState:
-        """Put the robot at `qpos` (default: stand pose above the spawn point) and return its state."""
+        """Put the robot at `qpos` (default: the stand pose above the spawn point); its state."""
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = self.stand_configuration() if qpos is None else qpos
         if qvel is not None:
@@ -150,7 +154,7 @@ class World:
         ix = self.index
         qpos, qvel = d.qpos, d.qvel
         quat = qpos[3:7].copy()
-        R = quat_wxyz_to_rot(quat)
+        R = d.xmat[ix.base_body].reshape(3, 3).copy()
         contact = np.zeros(4, dtype=bool)
         nonfoot = trunk = False
         if d.ncon:
@@ -160,7 +164,7 @@ class World:
             contact[legs[legs >= 0]] = True
             nonfoot = bool((legs < 0).any())
             trunk = bool(self._geom_trunk[other].any())
-        q_pin, v_pin = mj_to_pin(qpos, qvel, *self._pin_maps)
+        q_pin, v_pin = mj_to_pin(qpos, qvel, *self._pin_maps, R=R)
         return RobotState(
             t=float(d.time),
             pos=qpos[0:3].copy(),
@@ -180,4 +184,3 @@ class World:
             nonfoot_contact=nonfoot,
             trunk_contact=trunk,
         )
-

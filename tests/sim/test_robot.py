@@ -36,7 +36,9 @@ def test_total_mass(models):
 
 def test_name_maps_follow_names(models):
     robot, model, ix = models
-    for k, jn in enumerate(f"{leg}_{kind}_joint" for leg in LEGS for kind in ("hip", "thigh", "calf")):
+    for k, jn in enumerate(
+        f"{leg}_{kind}_joint" for leg in LEGS for kind in ("hip", "thigh", "calf")
+    ):
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn)
         assert model.jnt_qposadr[jid] == ix.qpos[k]
         assert model.actuator_trnid[ix.act[k], 0] == jid
@@ -72,7 +74,9 @@ def test_models_agree_on_random_states(models):
         q, v = mj_to_pin(qpos, qvel, *maps, pm.nq, pm.nv)
         pin.framesForwardKinematics(pm, pdata, q)
         for leg, f in enumerate(robot.foot_frames):
-            assert np.allclose(pdata.oMf[f].translation, data.geom_xpos[ix.foot_geoms[leg]], atol=1e-8)
+            assert np.allclose(
+                pdata.oMf[f].translation, data.geom_xpos[ix.foot_geoms[leg]], atol=1e-8
+            )
         # Velocity map v_mj = T v_pin with T = blockdiag(R, I, P) (P a permutation).
         R = quat_wxyz_to_rot(qpos[3:7])
         T = np.zeros((model.nv, pm.nv))
