@@ -286,8 +286,8 @@ class PlanMetrics:
         return {
             "residual_norm_mean": float(np.mean(self._norms)) if self._norms else 0.0,
             "residual_norm_max": max(self._norms) if self._norms else 0.0,
-            "guard_clamps": sum(v for k, v in c.items() if "clamp" in k),
-            "guard_scalings": sum(v for k, v in c.items() if "scal" in k),
+            "guard_clamps": c.get("guard_clamps", 0),
+            "guard_scalings": c.get("guard_scalings", 0),
             "planner_counters": json.dumps(dict(sorted(c.items())), separators=(",", ":")),
         }
 

@@ -95,8 +95,13 @@ def run_trial(
     stack_cfg: StackConfig | None = None,
     observers: Sequence[Observer] = (),
     planner_factory: Callable[[TrialSpec], Any] | None = None,
+    setup: Callable[[TrialContext], None] | None = None,
 ) -> dict[str, Any]:
-    """Simulate one trial; return its row (outcome + metrics). Never raises on a fall."""
+    """Simulate one trial; return its row (outcome + metrics). Never raises on a fall.
+
+    setup: called with the trial context once the world, stack and planner exist (tools use
+    it to instrument a trial, e.g. bench.perf records the controllers' inputs).
+    """
     spec.validate(tuple(PLANNERS))
     wall0 = time.perf_counter()
     terrain = terrain_for(spec)
@@ -110,6 +115,8 @@ def run_trial(
     if follower is not None:
         follower.cfg = follower.cfg.__class__(speed=spec.path_speed)
     ctx = TrialContext(spec, world, stack, follower)
+    if setup is not None:
+        setup(ctx)
     core = CoreMetrics()
     obs: list[Observer] = [core, *observers]
     for o in obs:

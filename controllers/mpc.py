@@ -29,7 +29,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -90,7 +90,9 @@ class MPCConfig:
         if not self.gravity > 0:
             raise ConfigError(f"gravity must be > 0, got {self.gravity}")
         if self.force_reference not in ("zero", "gravity"):
-            raise ConfigError(f"force_reference must be 'zero' or 'gravity', got {self.force_reference!r}")
+            raise ConfigError(
+                f"force_reference must be 'zero' or 'gravity', got {self.force_reference!r}"
+            )
         check_backend_name(self.backend)
 
 
@@ -139,6 +141,21 @@ class CondensedMPC:
     lever_map: FloatArray
     step_of_foot: NDArray[np.intp]
     yaw: float
+
+
+class _Pattern(NamedTuple):
+    """Contact-table-dependent parts of the QP (read-only arrays)."""
+
+    pairs: NDArray[np.intp]  # flat (step, leg) index of each stance foot-step
+    step: NDArray[np.intp]  # horizon step of each stance foot-step
+    cols: NDArray[np.intp]  # flat (N × 4 × 3) force index of each QP variable
+    tables: FloatArray  # (3, n, n): 2 dt⁴ α, 2 dt² β, constant part of H
+    C: FloatArray  # friction and normal-force rows
+    u: FloatArray  # their upper limits
+    g_force: FloatArray | None  # −2 R U_g (force_reference "gravity")
+
+
+_PATTERN_CACHE = 64  # contact tables kept; a periodic gait uses a few
 
 
 def rot_z(yaw: float) -> FloatArray:
@@ -192,8 +209,7 @@ class ConvexMPC:
         self._pair_tables = np.stack([2.0 * dt**4 * a_cols, 2.0 * dt**2 * b_cols, const])
         self._q_rot = q[0:3, None]
         self._q_ang = q[6:9, None]
-        self._ar3 = np.arange(3)
-        self._cons: dict[int, tuple[FloatArray, FloatArray]] = {}
+        self._patterns: dict[bytes, _Pattern] = {}
         mu = cfg.mu
         self._friction_block = np.array(
             [
@@ -208,20 +224,34 @@ class ConvexMPC:
 
     # ----------------------------------------------------------------------------------------
 
-    def _constraints(self, n_stance: int) -> tuple[FloatArray, FloatArray]:
-        """Block-diagonal friction pyramid and normal-force limits as C x ≤ u.
-
-        Six one-sided rows per stance foot-step (cached per stance count, read-only).
-        """
-        cached = self._cons.get(n_stance)
-        if cached is None:
-            C = np.kron(np.eye(n_stance), self._friction_block)
-            u = np.tile([0.0, 0.0, 0.0, 0.0, self.cfg.fz_max, -self.cfg.fz_min], n_stance)
-            C.flags.writeable = False
-            u.flags.writeable = False
-            cached = (C, u)
-            self._cons[n_stance] = cached
-        return cached
+    def _pattern(self, contact: NDArray[np.bool_]) -> _Pattern:
+        """Everything that depends on the contact table only (cached per table)."""
+        key = contact.tobytes()
+        pat = self._patterns.get(key)
+        if pat is not None:
+            return pat
+        cfg = self.cfg
+        pairs = np.flatnonzero(contact.reshape(-1))
+        step = pairs // N_LEGS
+        ns = pairs.size
+        cols = (3 * pairs[:, None] + np.arange(3)).reshape(-1)
+        tables = self._pair_tables.take(cols, axis=1).take(cols, axis=2)
+        g_force = None
+        if cfg.force_reference == "gravity" and ns:
+            g_force = np.zeros(3 * ns)
+            per_step = np.bincount(step, minlength=cfg.horizon)
+            g_force[2::3] = -2.0 * cfg.R * self.mass * cfg.gravity / per_step[step]
+        # Six one-sided rows per stance foot-step: friction pyramid, f_z ≤ max, −f_z ≤ −min.
+        C = np.kron(np.eye(ns), self._friction_block)
+        u = np.tile([0.0, 0.0, 0.0, 0.0, cfg.fz_max, -cfg.fz_min], ns)
+        for a in (pairs, step, cols, tables, C, u, g_force):
+            if a is not None:
+                a.flags.writeable = False
+        pat = _Pattern(pairs, step, cols, tables, C, u, g_force)
+        if len(self._patterns) >= _PATTERN_CACHE:
+            self._patterns.clear()
+        self._patterns[key] = pat
+        return pat
 
     def _check_inputs(
         self, x0: ArrayLike, x_ref: ArrayLike, feet_world: ArrayLike, contact: ArrayLike
@@ -271,17 +301,14 @@ class ConvexMPC:
         I_inv = Rz @ self._inertia_inv @ Rz.T  # I_w⁻¹
 
         # Stance foot-steps (QP variables come in the order of the flat (N, 4, 3) forces).
-        pairs = np.flatnonzero(con.reshape(-1))
-        step = pairs // N_LEGS
-        ns = pairs.size
-        n = 3 * ns
-        cols = (3 * pairs[:, None] + self._ar3).reshape(-1)
+        pat = self._pattern(con)
+        step, ns, n = pat.step, pat.step.size, pat.cols.size
 
         # Lever arms r = foot − COM at the start of the step; M = I_w⁻¹ [r]×, K = R_zᵀ M.
         com = np.empty((N, 3))
         com[0] = x[3:6]
         com[1:] = xr[:-1, 3:6]
-        r = feet.reshape(-1, 3)[pairs] - com[step]
+        r = feet.reshape(-1, 3)[pat.pairs] - com[step]
         skew = np.zeros((ns, 9))
         skew[:, 1], skew[:, 2], skew[:, 3] = -r[:, 2], r[:, 1], r[:, 2]
         skew[:, 5], skew[:, 6], skew[:, 7] = -r[:, 0], -r[:, 1], r[:, 0]
@@ -292,7 +319,7 @@ class ConvexMPC:
 
         # H = 2 (B_qpᵀ S B_qp + R I): per-column tables hold 2 dt⁴ α, 2 dt² β and the
         # position/velocity/R terms, which depend on the steps only.
-        tab = self._pair_tables.take(cols, axis=1).take(cols, axis=2)
+        tab = pat.tables
         H = tab[0] * (Kst.T @ (self._q_rot * Kst))
         H += tab[1] * (Mst.T @ (self._q_ang * Mst))
         H += tab[2]
@@ -307,16 +334,14 @@ class ConvexMPC:
         gp = np.einsum("pcd,pc->pd", KM, w_rot)
         gp += ((2.0 * dt * dt / m) * w_lever[:, 3:6] + (2.0 * dt / m) * w_flat[:, 3:6])[step]
         g = gp.reshape(-1)
-        if cfg.force_reference == "gravity" and ns:
-            per_step = np.bincount(step, minlength=N)
-            g[2::3] -= 2.0 * cfg.R * m * cfg.gravity / per_step[step]
+        if pat.g_force is not None:
+            g += pat.g_force
 
-        C, u = self._constraints(ns)
-        problem = QPProblem(H=H, g=g, C=C, u=u)
+        problem = QPProblem(H=H, g=g, C=pat.C, u=pat.u)
         return CondensedMPC(
             problem=problem,
             free_response=free,
-            columns=cols,
+            columns=pat.cols,
             lever_map=M,
             step_of_foot=step,
             yaw=yaw,

@@ -170,9 +170,10 @@ class QPProblem:
         Row k of G is ``signs[k]`` times row ``rows[k]`` of :attr:`stacked`'s G; ``rows`` and
         ``signs`` are None when G is that matrix itself (C with finite u only, no bounds).
         """
+        if self.l is None and not self.has_bounds and self.C is not None and self.u is not None:
+            if np.isfinite(self.u).all():
+                return self.C, self.u, None, None
         G, lo, hi = self.stacked
-        if self.l is None and not self.box_index.size and np.isfinite(hi).all():
-            return G, hi, None, None
         up = np.flatnonzero(np.isfinite(hi))
         down = np.flatnonzero(np.isfinite(lo))
         rows = np.concatenate([up, down])
@@ -189,7 +190,7 @@ class QPProblem:
         _, _, rows, signs = self.one_sided
         if rows is None or signs is None:
             return z
-        z_rows = np.zeros(self.stacked[0].shape[0])
+        z_rows = np.zeros(self.n_in + self.box_index.size)
         np.add.at(z_rows, rows, signs * z)
         return z_rows
 
@@ -350,7 +351,8 @@ class ProxsuiteBackend(QPBackend):
 
     Bounds go into C's rows (ProxQP's box path does not mix well with warm starts).
 
-    eps_abs: Absolute stopping tolerance.
+    eps_abs: Absolute stopping tolerance; 1e-6 left errors in x of up to 3e-4 on 4-variable
+        QPs with near-active bounds, 1e-8 gives ~1e-7.
     eps_rel: Relative stopping tolerance.
     eps_primal_inf: Primal infeasibility tolerance; ProxSuite 0.8's default (1e-4) reports
         false PRIMAL_INFEASIBLE on well-posed MPC problems.
@@ -363,7 +365,7 @@ class ProxsuiteBackend(QPBackend):
 
     def __init__(
         self,
-        eps_abs: float = 1e-6,
+        eps_abs: float = 1e-8,
         eps_rel: float = 0.0,
         eps_primal_inf: float = 1e-12,
         eps_dual_inf: float = 1e-12,
@@ -374,6 +376,7 @@ class ProxsuiteBackend(QPBackend):
         import proxsuite
 
         self._proxqp = proxsuite.proxqp
+        self._guess = proxsuite.proxqp.InitialGuess
         self._settings = {
             "eps_abs": eps_abs,
             "eps_rel": eps_rel,
@@ -408,7 +411,7 @@ class ProxsuiteBackend(QPBackend):
             qp = self._proxqp.dense.QP(*key)
             for k, v in self._settings.items():
                 setattr(qp.settings, k, v)
-            qp.settings.initial_guess = self._proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+            qp.settings.initial_guess = self._guess.EQUALITY_CONSTRAINED_INITIAL_GUESS
             qp.init(problem.H, problem.g, problem.A, problem.b, Gm, lo_v, hi_v)
             qp.solve()
             self._qp, self._key = qp, key
@@ -416,7 +419,7 @@ class ProxsuiteBackend(QPBackend):
             qp = self._qp
             qp.update(problem.H, problem.g, problem.A, problem.b, Gm, lo_v, hi_v)
             if self._warm:
-                qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                qp.settings.initial_guess = self._guess.WARM_START_WITH_PREVIOUS_RESULT
             qp.solve()
         res = qp.results
         status = self._status.get(res.info.status, "error")

@@ -11,6 +11,7 @@ from sim.exceptions import ConfigError
 
 PLANNERS: dict[str, Callable[..., FootstepPlanner]] = {
     "raibert": RaibertPlanner,
+    "quadsdk": __import__("planners.quadsdk", fromlist=["QuadSDKPlanner"]).QuadSDKPlanner,
 }
 
 

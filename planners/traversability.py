@@ -60,9 +60,12 @@ class TraversabilityConfig:
     edge_height: float = 0.05
     """Height span among a vertex and its 8 neighbours that makes it a step vertex [m]. A
     25 deg ramp spans 0.037 m over two 0.04 m cells, a step is as steep as the grid allows."""
-    edge_radius: float = 0.04
-    """Half width of the edge band beyond the step vertices [m]: with 0.04 m cells the band
-    covers two vertices on each side of a vertical step, footholds keep >= 0.08 m from it."""
+    edge_radius: float = 0.0
+    """Width of the edge band beyond the step vertices [m]. 0: the band is the step vertices
+    themselves (the last vertex before a vertical step on either side), so a foothold keeps
+    one cell (0.04 m) from the top of a wall. One more cell (0.04) made the invalid strip of a
+    0.2 m trench 0.36 m wide, wider than the hind legs can straddle within their hip-torque
+    limit: 1/10 gaps trials at difficulty 0.5 succeeded instead of 10/10."""
     edge_factor: float = 0.0
     """Traversability multiplier inside the edge band."""
 

@@ -1,0 +1,338 @@
+"""Where trials run: one isolated worker per trial, locally or on Ray.
+
+A worker that crashes (segfault, os._exit, an exception) or runs past the per-trial timeout
+yields a row with outcome `crashed` / `timeout`; every other trial still runs. The local
+executor starts a fresh process per trial (multiprocessing forkserver, with the simulator
+preloaded so a start costs a fork, not an import) and talks to it through a Pipe, so no
+pool can break (ProcessPoolExecutor's BrokenProcessPool fails every pending trial).
+
+Test-only hook: `TrialTask.test_hook` "ACTION@FIELD=VALUE[;...]" (ACTION one of exit, segv,
+raise, hang) makes the trials whose spec FIELD equals VALUE misbehave at tick 10. The runner fills
+it from the STEPBENCH_TEST_HOOK environment variable.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing as mp
+import os
+import signal
+import socket
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any, Protocol
+
+from bench.schema import complete_row, failure_row
+from bench.spec import TrialSpec
+from bench.stability import MetricsConfig, suite_observers
+from sim.exceptions import ConfigError
+
+HOOK_ENV = "STEPBENCH_TEST_HOOK"
+HOOK_ACTIONS = ("exit", "segv", "raise", "hang")
+HOOK_TICK = 10
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class TrialTask:
+    """One trial to run: its place in the grid, its spec and how to measure it."""
+
+    index: int
+    spec: TrialSpec
+    metrics: MetricsConfig = MetricsConfig()
+    test_hook: str | None = None
+
+
+# -- in the worker ---------------------------------------------------------------------------
+class _Misbehave:
+    """Observer that crashes or hangs its trial at tick HOOK_TICK (tests only)."""
+
+    def __init__(self, action: str) -> None:
+        self.action = action
+
+    def start(self, ctx, state) -> None:
+        self._k = 0
+
+    def on_step(self, ctx, state, cmd, plan, tau) -> None:
+        self._k += 1
+        if self._k != HOOK_TICK:
+            return
+        if self.action == "exit":
+            os._exit(3)
+        if self.action == "segv":
+            ctypes.string_at(0)
+        if self.action == "raise":
+            raise RuntimeError("test hook raised")
+        time.sleep(3600)
+
+    def summary(self, ctx, state) -> dict[str, Any]:
+        return {}
+
+
+def parse_hook(hook: str | None) -> list[tuple[str, str, str]]:
+    """[(action, field, value), ...] of a test hook string ("A@F=V;A@F=V"), [] for none."""
+    out = []
+    for part in (hook or "").split(";"):
+        if not part:
+            continue
+        action, _, cond = part.partition("@")
+        key, _, value = cond.partition("=")
+        if action not in HOOK_ACTIONS or key not in TrialSpec.__dataclass_fields__:
+            raise ConfigError(
+                f"{HOOK_ENV}={hook!r}: want ACTION@FIELD=VALUE[;...], ACTION one of "
+                f"{', '.join(HOOK_ACTIONS)}"
+            )
+        out.append((action, key, value))
+    return out
+
+
+def execute(task: TrialTask, extra_observers: Sequence[Any] = ()) -> dict[str, Any]:
+    """Run one trial in this process; return its complete row.
+
+    `extra_observers` run after the suite's (bench.replay's video recorder); they add no
+    columns.
+    """
+    from bench.trial import run_trial
+
+    observers: list[Any] = [*suite_observers(task.metrics), *extra_observers]
+    fields = task.spec.to_dict()
+    for action, key, value in parse_hook(task.test_hook):
+        if str(fields[key]) == value:
+            observers.append(_Misbehave(action))
+    return complete_row(run_trial(task.spec, observers=observers))
+
+
+def _child(conn: Connection, task: TrialTask) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    try:
+        msg: tuple[str, Any] = ("ok", execute(task))
+    except BaseException as exc:  # noqa: BLE001 - every failure is a row
+        msg = ("error", f"{type(exc).__name__}: {exc}")
+    conn.send(msg)
+    conn.close()
+
+
+def _exit_reason(code: int | None) -> str:
+    if code is not None and code < 0:
+        try:
+            return f"worker killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"worker killed by signal {-code}"
+    return f"worker exited with code {code} before reporting"
+
+
+# -- executors -------------------------------------------------------------------------------
+Result = tuple[TrialTask, dict[str, Any]]
+
+
+class Executor(Protocol):
+    """Runs tasks, yielding (task, row) as each finishes, in completion order."""
+
+    def run(self, tasks: Sequence[TrialTask], timeout_s: float) -> Iterator[Result]: ...
+
+    def close(self) -> None: ...
+
+
+class LocalExecutor:
+    """`workers` concurrent trials, each in its own fresh process."""
+
+    def __init__(self, workers: int = 1, address: str | None = None) -> None:
+        if workers <= 0:
+            raise ConfigError(f"--workers must be >= 1, got {workers}")
+        if address is not None:
+            raise ConfigError("--address is for --executor ray only")
+        self.workers = workers
+        for var in _THREAD_VARS:  # one BLAS thread per worker; inherited by the forkserver
+            os.environ.setdefault(var, "1")
+        self._ctx = mp.get_context("forkserver")
+        self._ctx.set_forkserver_preload(["bench.executors", "bench.trial"])
+
+    def _start(self, task: TrialTask):
+        parent, child = self._ctx.Pipe(duplex=False)
+        proc = self._ctx.Process(target=_child, args=(child, task), daemon=True)
+        proc.start()
+        child.close()
+        return parent, proc
+
+    def run(self, tasks: Sequence[TrialTask], timeout_s: float) -> Iterator[Result]:
+        pending = deque(tasks)
+        running: dict[Connection, tuple[TrialTask, Any, float]] = {}
+        try:
+            while pending or running:
+                while pending and len(running) < self.workers:
+                    task = pending.popleft()
+                    conn, proc = self._start(task)
+                    running[conn] = (task, proc, time.monotonic() + timeout_s)
+                next_deadline = min(d for _, _, d in running.values())
+                waitables = [*running, *(p.sentinel for _, p, _ in running.values())]
+                ready = set(wait(waitables, timeout=max(0.0, next_deadline - time.monotonic())))
+                now = time.monotonic()
+                for conn, (task, proc, deadline) in list(running.items()):
+                    if conn in ready or proc.sentinel in ready:
+                        row = self._collect(task, conn, proc)
+                    elif now >= deadline:
+                        proc.kill()
+                        proc.join()
+                        row = failure_row(
+                            task.spec, "timeout", f"no result within {timeout_s:g} s of wall time"
+                        )
+                    else:
+                        continue
+                    del running[conn]
+                    conn.close()
+                    yield task, row
+        finally:
+            for conn, (_, proc, _) in running.items():
+                proc.kill()
+                proc.join()
+                conn.close()
+
+    @staticmethod
+    def _collect(task: TrialTask, conn: Connection, proc) -> dict[str, Any]:
+        msg = None
+        if conn.poll():
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                msg = None
+        proc.join(timeout=10.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
+        if msg is None:
+            return failure_row(task.spec, "crashed", _exit_reason(proc.exitcode))
+        kind, payload = msg
+        if kind == "ok":
+            return payload
+        return failure_row(task.spec, "crashed", payload)
+
+    def close(self) -> None:
+        pass
+
+
+def _ray_execute(task: TrialTask) -> dict[str, Any]:
+    return execute(task)
+
+
+def _check_reachable(address: str | None, timeout_s: float = 5.0) -> None:
+    """Fail fast on a HOST:PORT (or ray://HOST:PORT) that does not answer: ray.init retries
+    an unreachable address for minutes."""
+    if address is None or address == "auto" or address == "local":
+        return
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ConfigError(f"--address {address!r}: want auto, HOST:PORT or ray://HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise ConfigError(f"--address {address}: no Ray cluster answers ({exc})") from None
+
+
+class RayExecutor:
+    """Trials as Ray tasks (one CPU each, no retries); a dead Ray worker is a crashed row.
+
+    `address` None starts a local Ray instance with `workers` CPUs; otherwise connects to that
+    cluster ("auto", "ray://host:10001", ...) and keeps `workers` trials in flight.
+    """
+
+    def __init__(self, workers: int = 1, address: str | None = None) -> None:
+        if workers <= 0:
+            raise ConfigError(f"--workers must be >= 1, got {workers}")
+        try:
+            import ray
+        except ImportError:
+            raise ConfigError("--executor ray needs the ray package (pip install ray)") from None
+        self._ray = ray
+        self.workers = workers
+        self._owns = False
+        if not ray.is_initialized():
+            _check_reachable(address)
+            kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            if address is None:
+                kw["num_cpus"] = workers
+            try:
+                ray.init(address=address, **kw)
+            except Exception as exc:  # noqa: BLE001 - any connection failure is bad input
+                raise ConfigError(
+                    f"cannot start or reach Ray at {address or 'local'}: {exc}"
+                ) from None
+            self._owns = True
+        self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_execute)
+
+    def run(self, tasks: Sequence[TrialTask], timeout_s: float) -> Iterator[Result]:
+        ray = self._ray
+        pending = deque(tasks)
+        running: dict[Any, tuple[TrialTask, float]] = {}
+        try:
+            while pending or running:
+                while pending and len(running) < self.workers:
+                    task = pending.popleft()
+                    running[self._remote.remote(task)] = (task, time.monotonic() + timeout_s)
+                next_deadline = min(d for _, d in running.values())
+                ready, _ = ray.wait(
+                    list(running),
+                    num_returns=1,
+                    timeout=max(0.0, next_deadline - time.monotonic()),
+                )
+                now = time.monotonic()
+                for ref, (task, deadline) in list(running.items()):
+                    if ref in ready:
+                        row = self._collect(task, ref)
+                    elif now >= deadline:
+                        ray.cancel(ref, force=True)
+                        row = failure_row(
+                            task.spec, "timeout", f"no result within {timeout_s:g} s of wall time"
+                        )
+                    else:
+                        continue
+                    del running[ref]
+                    yield task, row
+        finally:
+            for ref in running:
+                ray.cancel(ref, force=True)
+
+    def _collect(self, task: TrialTask, ref: Any) -> dict[str, Any]:
+        ray = self._ray
+        try:
+            return ray.get(ref)
+        except ray.exceptions.RayTaskError as exc:
+            cause = exc.cause if getattr(exc, "cause", None) is not None else exc
+            return failure_row(task.spec, "crashed", f"{type(cause).__name__}: {cause}")
+        except ray.exceptions.RayError as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            return failure_row(task.spec, "crashed", f"{type(exc).__name__}: {first}")
+
+    def close(self) -> None:
+        if self._owns:
+            self._ray.shutdown()
+
+
+EXECUTORS: dict[str, Callable[..., Executor]] = {"local": LocalExecutor, "ray": RayExecutor}
+
+
+def make_executor(name: str, workers: int = 1, address: str | None = None) -> Executor:
+    """Executor by registry name; unknown names list the valid ones."""
+    try:
+        factory = EXECUTORS[name]
+    except KeyError:
+        raise ConfigError(
+            f"unknown executor {name!r}; valid executors: {', '.join(EXECUTORS)}"
+        ) from None
+    return factory(workers=workers, address=address)
+
+
+__all__ = [
+    "EXECUTORS",
+    "HOOK_ENV",
+    "Executor",
+    "LocalExecutor",
+    "RayExecutor",
+    "TrialTask",
+    "execute",
+    "make_executor",
+    "parse_hook",
+]

@@ -1,0 +1,183 @@
+"""The trial grid: planner × terrain × difficulty × seed × command (× faults).
+
+Order is terrain, difficulty, seed, command, then planner innermost, so every planner meets
+exactly the same terrains and commands (paired by seed) and the pairs sit side by side. The
+grid order is the row order of the final trials.csv.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
+from sim.exceptions import ConfigError
+from sim.terrain_families import TERRAINS
+
+DEFAULT_DIFFICULTIES: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+DEFAULT_SEEDS = 10
+DEFAULT_DURATION = 20.0
+"""[s]."""
+
+
+def available_planners() -> tuple[str, ...]:
+    """Names in the planner registry now (import deferred: planners pull in the stack)."""
+    from planners import PLANNERS
+
+    return tuple(PLANNERS)
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """Everything that defines the set of trials (and nothing that only says how to run it)."""
+
+    planners: tuple[str, ...] = ()
+    """Planner registry names; empty = every planner in PLANNERS."""
+    terrains: tuple[str, ...] = ("rough",)
+    """Terrain families; ("file",) with `terrain_file`."""
+    difficulties: tuple[float, ...] = DEFAULT_DIFFICULTIES
+    """Difficulties in [0, 1]."""
+    seeds: int = DEFAULT_SEEDS
+    """How many seeds per (terrain, difficulty)."""
+    first_seed: int = 0
+    """Seeds are first_seed, first_seed + 1, ..."""
+    duration: float = DEFAULT_DURATION
+    """Simulated time per trial [s]."""
+    commands: tuple[tuple[float, float, float], ...] = ((0.5, 0.0, 0.0),)
+    """Velocity commands (vx [m/s], vy [m/s], yaw rate [rad/s]); ignored with `path`."""
+    path: str | None = None
+    """Reference path (bench.spec.PATH_NAMES) instead of velocity commands."""
+    path_speed: float = 0.25
+    """[m/s]."""
+    gait: str = "trot"
+    terrain_file: str | None = None
+    """A user heightfield (.npy) to run instead of the families."""
+    terrain_resolution: float | None = None
+    """Its vertex spacing [m]."""
+    checkpoint: str | None = None
+    """Residual-policy checkpoint, carried into every TrialSpec."""
+    faults: tuple[str, ...] = field(default_factory=tuple)
+    """Fault names, carried into every TrialSpec."""
+
+    def resolved(self) -> GridConfig:
+        """Validated copy with the planner list filled in and paths made absolute."""
+        known = available_planners()
+        planners = self.planners or known
+        for p in planners:
+            if p not in known:
+                raise ConfigError(f"unknown planner {p!r}; valid planners: {', '.join(known)}")
+        if len(set(planners)) != len(planners):
+            raise ConfigError(f"planners listed twice: {', '.join(planners)}")
+        terrains = self.terrains
+        terrain_file = self.terrain_file
+        if terrain_file is not None:
+            if not Path(terrain_file).is_file():
+                raise ConfigError(f"--terrain-file {terrain_file}: no such file")
+            if not (self.terrain_resolution or 0) > 0:
+                raise ConfigError("--terrain-file needs --terrain-resolution > 0 [m]")
+            terrain_file = str(Path(terrain_file).resolve())
+            terrains = ("file",)
+        else:
+            if not terrains:
+                raise ConfigError(f"no terrain given; valid terrains: {', '.join(TERRAINS)}")
+            for t in terrains:
+                if t not in TERRAINS:
+                    raise ConfigError(
+                        f"unknown terrain {t!r}; valid terrains: all, {', '.join(TERRAINS)}"
+                    )
+        if not self.difficulties:
+            raise ConfigError("no difficulty given; difficulties are numbers in [0, 1]")
+        for d in self.difficulties:
+            if not (math.isfinite(d) and 0.0 <= d <= 1.0):
+                raise ConfigError(f"difficulty must be in [0, 1], got {d}")
+        if self.seeds <= 0:
+            raise ConfigError(f"--seeds must be a positive count, got {self.seeds}")
+        if self.first_seed < 0:
+            raise ConfigError(f"--first-seed must be >= 0, got {self.first_seed}")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ConfigError(f"--duration must be > 0 [s], got {self.duration}")
+        if self.path is not None and self.path not in PATH_NAMES:
+            raise ConfigError(f"unknown path {self.path!r}; valid paths: {', '.join(PATH_NAMES)}")
+        if self.gait not in GAIT_NAMES:
+            raise ConfigError(f"unknown gait {self.gait!r}; valid gaits: {', '.join(GAIT_NAMES)}")
+        if not self.commands and self.path is None:
+            raise ConfigError("no velocity command given")
+        checkpoint = self.checkpoint
+        if checkpoint is not None:
+            if not Path(checkpoint).exists():
+                raise ConfigError(f"--checkpoint {checkpoint}: no such file")
+            checkpoint = str(Path(checkpoint).resolve())
+        cfg = GridConfig(
+            planners=tuple(planners),
+            terrains=tuple(terrains),
+            difficulties=tuple(float(d) for d in self.difficulties),
+            seeds=int(self.seeds),
+            first_seed=int(self.first_seed),
+            duration=float(self.duration),
+            commands=tuple(tuple(float(v) for v in c) for c in self.commands),  # type: ignore[misc]
+            path=self.path,
+            path_speed=float(self.path_speed),
+            gait=self.gait,
+            terrain_file=terrain_file,
+            terrain_resolution=(
+                float(self.terrain_resolution) if self.terrain_resolution is not None else None
+            ),
+            checkpoint=checkpoint,
+            faults=tuple(self.faults),
+        )
+        for spec in cfg._specs():
+            spec.validate(cfg.planners)
+        return cfg
+
+    @property
+    def seed_values(self) -> tuple[int, ...]:
+        return tuple(range(self.first_seed, self.first_seed + self.seeds))
+
+    def _specs(self) -> list[TrialSpec]:
+        commands = self.commands if self.path is None else ((0.0, 0.0, 0.0),)
+        out = []
+        for terrain in self.terrains:
+            for difficulty in self.difficulties:
+                for seed in self.seed_values:
+                    for vx, vy, wz in commands:
+                        for planner in self.planners:
+                            out.append(
+                                TrialSpec(
+                                    planner=planner,
+                                    terrain=terrain,
+                                    difficulty=difficulty,
+                                    seed=seed,
+                                    duration=self.duration,
+                                    vx=vx,
+                                    vy=vy,
+                                    yaw_rate=wz,
+                                    path=self.path,
+                                    path_speed=self.path_speed,
+                                    gait=self.gait,
+                                    terrain_file=self.terrain_file,
+                                    terrain_resolution=self.terrain_resolution,
+                                    checkpoint=self.checkpoint,
+                                    faults=self.faults,
+                                )
+                            )
+        return out
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["commands"] = [list(c) for c in self.commands]
+        for k in ("planners", "terrains", "difficulties", "faults"):
+            d[k] = list(d[k])
+        return d
+
+
+def build_grid(cfg: GridConfig) -> list[TrialSpec]:
+    """Every trial of `cfg` in grid order (validated; raises ConfigError on bad input)."""
+    specs = cfg.resolved()._specs()
+    ids = [s.trial_id for s in specs]
+    if len(set(ids)) != len(ids):
+        raise ConfigError("the grid holds the same trial twice (repeated difficulty or command?)")
+    return specs
+
+
+__all__ = ["DEFAULT_DIFFICULTIES", "GridConfig", "available_planners", "build_grid"]

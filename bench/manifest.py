@@ -1,0 +1,179 @@
+"""manifest.json beside trials.csv: what produced it, on what, with which configuration.
+
+Holds package versions, the git commit (and whether the tree was dirty), CPU and platform,
+the full configuration, the seeds, and sha256 hashes of the checkpoint and user terrain
+files. `config_key` hashes the part of the configuration that defines the trials; `--resume`
+refuses a directory whose key differs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import subprocess
+import sys
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from sim.exceptions import ConfigError
+
+MANIFEST = "manifest.json"
+PACKAGES = (
+    "stepbench",
+    "numpy",
+    "scipy",
+    "pandas",
+    "mujoco",
+    "pin",
+    "proxsuite",
+    "osqp",
+    "qpsolvers",
+    "daqp",
+    "quadprog",
+    "casadi",
+    "torch",
+    "stable-baselines3",
+    "matplotlib",
+    "tqdm",
+    "ray",
+)
+REPO = Path(__file__).resolve().parent.parent
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed version of each package that can change a result (None: not installed)."""
+    out: dict[str, str | None] = {}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def git_info(repo: Path = REPO) -> dict[str, Any]:
+    """Commit and dirty flag of the source tree (None where git is unavailable)."""
+
+    def git(*args: str) -> str | None:
+        try:
+            res = subprocess.run(
+                ["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=10
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return res.stdout.strip() if res.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    status = git("status", "--porcelain", "--untracked-files=no")
+    return {"commit": commit, "dirty": None if status is None else bool(status)}
+
+
+def cpu_info() -> dict[str, Any]:
+    model = platform.processor() or None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    return {
+        "model": model,
+        "count": os.cpu_count(),
+        "available": affinity,
+        "machine": platform.machine(),
+    }
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    p = Path(path)
+    files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+    for f in files:
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda fh=fh: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def config_key(config: dict[str, Any]) -> str:
+    """sha256 of the trial-defining configuration (canonical JSON)."""
+    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
+
+
+def build_manifest(
+    grid: dict[str, Any],
+    metrics: dict[str, Any],
+    run: dict[str, Any],
+    seeds: list[int],
+    n_trials: int,
+) -> dict[str, Any]:
+    """The manifest of a run (grid = GridConfig.to_dict() of the resolved grid)."""
+    hashes = {}
+    for key in ("checkpoint", "terrain_file"):
+        if grid.get(key):
+            hashes[key] = {"path": grid[key], "sha256": file_sha256(grid[key])}
+    trial_config = {"grid": grid, "metrics": metrics}
+    return {
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "config_key": config_key(trial_config),
+        "config": {**trial_config, "run": run},
+        "seeds": seeds,
+        "n_trials": n_trials,
+        "hashes": hashes,
+        "git": git_info(),
+        "packages": package_versions(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpu": cpu_info(),
+        "argv": sys.argv,
+    }
+
+
+def write_manifest(directory: Path, manifest: dict[str, Any]) -> Path:
+    path = Path(directory) / MANIFEST
+    tmp = path.with_name(MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def read_manifest(directory: Path) -> dict[str, Any] | None:
+    path = Path(directory) / MANIFEST
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: unreadable manifest ({exc})") from None
+
+
+def check_same_config(directory: Path, manifest: dict[str, Any]) -> None:
+    """Raise ConfigError (naming what differs) unless `directory` holds the same config."""
+    old = read_manifest(directory)
+    if old is None:
+        return
+    if old.get("config_key") == manifest["config_key"]:
+        return
+    before = {**old.get("config", {}).get("grid", {}), **old.get("config", {}).get("metrics", {})}
+    now = {**manifest["config"]["grid"], **manifest["config"]["metrics"]}
+    diff = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+    raise ConfigError(
+        f"--resume: {directory} was made with another configuration "
+        f"(differs in: {', '.join(diff) or 'metrics'}); use another --out"
+    )
+
+
+__all__ = [
+    "MANIFEST",
+    "build_manifest",
+    "check_same_config",
+    "config_key",
+    "read_manifest",
+    "write_manifest",
+]

@@ -1,0 +1,195 @@
+"""Plots of a trials frame: each a function (df, path) -> path, headless (matplotlib Agg).
+
+One panel per terrain in each figure; planners keep the same colour everywhere.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from bench.schema import OUTCOMES  # noqa: E402
+from bench.stats import planners_of, success_table  # noqa: E402
+
+OUTCOME_COLOURS = {
+    "success": "#4caf50",
+    "fall": "#e53935",
+    "diverged": "#8e24aa",
+    "solver_failure": "#fb8c00",
+    "no_progress": "#fdd835",
+    "crashed": "#424242",
+    "timeout": "#9e9e9e",
+}
+
+
+def _colours(planners: list[str]) -> dict[str, str]:
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    return {p: cycle[i % len(cycle)] for i, p in enumerate(planners)}
+
+
+def _panels(n: int, height: float = 3.2, rows: int = 1):
+    fig, axes = plt.subplots(rows, n, figsize=(max(4.0, 3.6 * n), height * rows), squeeze=False)
+    return fig, axes
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def success_vs_difficulty(df: pd.DataFrame, path: str | Path) -> Path:
+    """Success rate vs difficulty per planner, 95 % Wilson intervals, one panel per terrain."""
+    terrains = list(dict.fromkeys(df.terrain))
+    planners = planners_of(df)
+    colours = _colours(planners)
+    table = success_table(df)
+    fig, axes = _panels(len(terrains))
+    width = 0.02 * (len(planners) - 1)
+    for ax, terrain in zip(axes[0], terrains, strict=True):
+        t = table[table.terrain == terrain]
+        for i, p in enumerate(planners):
+            r = t[t.planner == p].sort_values("difficulty")
+            if r.empty:
+                continue
+            x = r.difficulty.to_numpy(float) + (i * 0.02 - width / 2)
+            y = r.rate.to_numpy(float)
+            err = np.vstack([y - r.lo.to_numpy(float), r.hi.to_numpy(float) - y])
+            ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=p, color=colours[p])
+        ax.set_title(terrain)
+        ax.set_xlabel("difficulty")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success rate (95% Wilson)")
+    axes[0][-1].legend(fontsize=8)
+    return _save(fig, path)
+
+
+def margin_distributions(
+    df: pd.DataFrame,
+    path: str | Path,
+    metrics: tuple[str, ...] = ("margin_min", "margin_mean", "zmp_margin_min"),
+) -> Path:
+    """Box plots of stability margins per planner: rows = metrics, columns = terrains."""
+    terrains = list(dict.fromkeys(df.terrain))
+    planners = planners_of(df)
+    colours = _colours(planners)
+    fig, axes = _panels(len(terrains), height=2.8, rows=len(metrics))
+    for row, metric in enumerate(metrics):
+        for ax, terrain in zip(axes[row], terrains, strict=True):
+            t = df[df.terrain == terrain]
+            data = [t[t.planner == p][metric].dropna().to_numpy(float) for p in planners]
+            keep = [i for i, d in enumerate(data) if len(d)]
+            if keep:
+                box = ax.boxplot(
+                    [data[i] for i in keep],
+                    tick_labels=[planners[i] for i in keep],
+                    patch_artist=True,
+                    showfliers=True,
+                )
+                for patch, i in zip(box["boxes"], keep, strict=True):
+                    patch.set_facecolor(colours[planners[i]])
+                    patch.set_alpha(0.6)
+            ax.axhline(0.0, color="k", lw=0.6)
+            ax.set_title(terrain if row == 0 else "")
+            ax.grid(alpha=0.3, axis="y")
+        axes[row][0].set_ylabel(f"{metric} [m]")
+    return _save(fig, path)
+
+
+def failure_modes(df: pd.DataFrame, path: str | Path) -> Path:
+    """Share of each outcome per planner (stacked bars), one panel per terrain."""
+    terrains = list(dict.fromkeys(df.terrain))
+    planners = planners_of(df)
+    fig, axes = _panels(len(terrains))
+    for ax, terrain in zip(axes[0], terrains, strict=True):
+        t = df[df.terrain == terrain]
+        bottom = np.zeros(len(planners))
+        for outcome in OUTCOMES:
+            share = np.array(
+                [
+                    (t[t.planner == p].outcome == outcome).mean() if (t.planner == p).any() else 0.0
+                    for p in planners
+                ]
+            )
+            if share.any():
+                ax.bar(
+                    planners, share, bottom=bottom, label=outcome, color=OUTCOME_COLOURS[outcome]
+                )
+            bottom += share
+        ax.set_title(terrain)
+        ax.set_ylim(0, 1)
+        ax.set_ylabel("share of trials")
+    handles, labels = [], []
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    axes[0][-1].legend(handles, labels, fontsize=8)
+    return _save(fig, path)
+
+
+def residual_magnitude(df: pd.DataFrame, path: str | Path) -> Path:
+    """Mean and max residual norm per trial vs difficulty, per planner, one panel per terrain."""
+    terrains = list(dict.fromkeys(df.terrain))
+    planners = planners_of(df)
+    colours = _colours(planners)
+    fig, axes = _panels(len(terrains))
+    for ax, terrain in zip(axes[0], terrains, strict=True):
+        t = df[df.terrain == terrain]
+        for p in planners:
+            r = t[t.planner == p]
+            if r.empty:
+                continue
+            ax.scatter(
+                r.difficulty,
+                r.residual_norm_mean,
+                s=12,
+                color=colours[p],
+                alpha=0.6,
+                label=f"{p} mean",
+            )
+            med = r.groupby("difficulty").residual_norm_max.median()
+            ax.plot(
+                med.index, med.to_numpy(float), color=colours[p], ls="--", label=f"{p} max (median)"
+            )
+        ax.set_title(terrain)
+        ax.set_xlabel("difficulty")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("|residual| [m]")
+    axes[0][-1].legend(fontsize=7)
+    return _save(fig, path)
+
+
+PLOTS: dict[str, Callable[[pd.DataFrame, str | Path], Path]] = {
+    "success_vs_difficulty": success_vs_difficulty,
+    "margins": margin_distributions,
+    "failure_modes": failure_modes,
+    "residual_magnitude": residual_magnitude,
+}
+
+
+def plot_all(df: pd.DataFrame, directory: str | Path) -> list[Path]:
+    """Every plot of PLOTS as DIRECTORY/NAME.png."""
+    return [fn(df, Path(directory) / f"{name}.png") for name, fn in PLOTS.items()]
+
+
+__all__ = [
+    "PLOTS",
+    "failure_modes",
+    "margin_distributions",
+    "plot_all",
+    "residual_magnitude",
+    "success_vs_difficulty",
+]

@@ -1,0 +1,516 @@
+"""Analytic safety guards on footholds (seed 000 §3.4), usable by every planner.
+
+- Workspace: each foothold is clamped to its leg's reachable region, derived once from the
+  kinematic model: the foot is placed by Pinocchio forward kinematics on a grid over the
+  leg's joint limits, giving (a) the range r_min..r_max of the foot's distance from the
+  hip-abduction joint and (b) per height below the hip, the xy box that the sampled feet
+  cover. A target out of reach is projected, at its own height (a foothold stays on the
+  terrain), onto the boundary: box clamp first, then radial scaling onto the disk that the
+  sphere r_max cuts at that height.
+- Side: left legs keep y_body >= margin, right legs y_body <= -margin.
+- Clearance: two footholds closer than ``min_clearance`` (xy) are pushed apart symmetrically.
+- Support: the signed distance of the COM projection to the support polygon of the stance
+  feet; below ``support_start`` a scale in [0, 1] for commanded motion and residual.
+
+Every activation is counted (``guard_clamps``, ``guard_scalings``). The body frame used for
+the workspace and side guards is the one predicted at each leg's touchdown from the command
+(the same prediction the planners use for the hips).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+import pinocchio as pin
+
+from planners.base import PlanContext
+from sim.exceptions import ConfigError
+from sim.robot import JOINT_KINDS, LEGS, load_pinocchio
+
+LEFT = np.array([leg.endswith("L") for leg in LEGS])
+"""Legs on the +y side of the body (FL, RL)."""
+
+
+# --------------------------------------------------------------------------- workspace
+@dataclass(frozen=True, eq=False)
+class LegWorkspace:
+    """Reachable foot region of each leg relative to its hip-abduction joint, body frame.
+
+    Arrays are per leg in canonical order; ``box`` is (4, n_bins, 4): x_lo, x_hi, y_lo, y_hi
+    of the sampled feet whose height relative to the hip lies in bin k (NaN: none there).
+    """
+
+    hip: np.ndarray
+    """(4, 3) hip-abduction joint origins in the base frame [m]."""
+    r_min: np.ndarray
+    """(4,) smallest foot distance from the hip [m]."""
+    r_max: np.ndarray
+    """(4,) largest foot distance from the hip [m]."""
+    z_edges: np.ndarray
+    """(n_bins + 1,) edges of the height bins, foot z minus hip z [m]."""
+    box: np.ndarray
+    """(4, n_bins, 4) xy box per height bin [m]."""
+    box_filled: np.ndarray
+    """``box`` with every empty bin replaced by the nearest sampled bin of the same leg."""
+    samples: int
+    """Number of joint configurations sampled per leg."""
+
+    def bounds(self, leg: np.ndarray, dz: np.ndarray) -> np.ndarray:
+        """xy boxes (n, 4) for legs ``leg`` (n,) at heights ``dz`` (n,) relative to the hip.
+
+        Heights outside the sampled range, or in an empty bin, take the nearest sampled bin.
+        """
+        nb = self.z_edges.size - 1
+        k = np.searchsorted(self.z_edges, dz, side="right") - 1
+        return self.box_filled[leg, np.minimum(np.maximum(k, 0), nb - 1)]
+
+    def clamp(
+        self, leg: np.ndarray, rel: np.ndarray, margin: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Project foot targets ``rel`` (n, 3), relative to the hips of ``leg`` (n,), at their
+        own height onto the region shrunk by ``margin`` [m]. Returns (clamped, changed)."""
+        out = rel.copy()
+        dz = rel[:, 2]
+        b = self.bounds(leg, dz)
+        x_lo, x_hi = b[:, 0] + margin, b[:, 1] - margin
+        y_lo, y_hi = b[:, 2] + margin, b[:, 3] - margin
+        mid_x, mid_y = 0.5 * (b[:, 0] + b[:, 1]), 0.5 * (b[:, 2] + b[:, 3])
+        x_lo, x_hi = np.minimum(x_lo, mid_x), np.maximum(x_hi, mid_x)
+        y_lo, y_hi = np.minimum(y_lo, mid_y), np.maximum(y_hi, mid_y)
+        out[:, 0] = np.minimum(np.maximum(out[:, 0], x_lo), x_hi)
+        out[:, 1] = np.minimum(np.maximum(out[:, 1], y_lo), y_hi)
+        r_hi = np.maximum(self.r_max[leg] - margin, 0.0)
+        r_lo = self.r_min[leg] + margin
+        rho_hi = np.sqrt(np.maximum(r_hi**2 - dz**2, 0.0))
+        rho_lo = np.sqrt(np.maximum(r_lo**2 - dz**2, 0.0))
+        rho = np.hypot(out[:, 0], out[:, 1])
+        safe = np.maximum(rho, 1e-12)
+        scale = np.where(rho > rho_hi, rho_hi / safe, np.where(rho < rho_lo, rho_lo / safe, 1.0))
+        tiny = rho < 1e-12
+        out[:, 0:2] *= scale[:, None]
+        if np.any(tiny & (rho_lo > 0.0)):  # straight under the hip and too close: step out
+            out[tiny, 0] = rho_lo[tiny]
+        changed = np.any(np.abs(out - rel) > 1e-12, axis=1)
+        return out, changed
+
+    def contains(
+        self, leg: np.ndarray, rel: np.ndarray, margin: float = 0.0, tol: float = 1e-9
+    ) -> np.ndarray:
+        """Whether targets ``rel`` (n, 3) relative to the hips of ``leg`` (n,) lie in the
+        region shrunk by ``margin`` [m] (as :meth:`clamp` shrinks it)."""
+        b = self.bounds(leg, rel[:, 2])
+        m = margin - tol
+        r = np.sqrt(np.sum(rel * rel, axis=1))
+        return (
+            (rel[:, 0] >= np.minimum(b[:, 0] + m, 0.5 * (b[:, 0] + b[:, 1])))
+            & (rel[:, 0] <= np.maximum(b[:, 1] - m, 0.5 * (b[:, 0] + b[:, 1])))
+            & (rel[:, 1] >= np.minimum(b[:, 2] + m, 0.5 * (b[:, 2] + b[:, 3])))
+            & (rel[:, 1] <= np.maximum(b[:, 3] - m, 0.5 * (b[:, 2] + b[:, 3])))
+            & (r <= self.r_max[leg] - m)
+            & (r >= self.r_min[leg] + m)
+        )
+
+
+@cache
+def leg_workspace(
+    robot_name: str = "go2", grid: tuple[int, int, int] = (13, 37, 37), z_bin: float = 0.01
+) -> LegWorkspace:
+    """Sample each leg's joint limits (``grid`` points per hip, thigh, calf joint) with
+    Pinocchio FK at a level base and build its :class:`LegWorkspace` (cached)."""
+    if min(grid) < 2 or z_bin <= 0.0:
+        raise ConfigError("leg_workspace needs >= 2 samples per joint and z_bin > 0")
+    robot = load_pinocchio(robot_name)
+    model = robot.model
+    data = model.createData()
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    q0 = robot.neutral_stand(height=0.0)
+    feet: list[np.ndarray] = []
+    hips = np.empty((4, 3))
+    for n, leg in enumerate(LEGS):
+        pin.forwardKinematics(model, data, q0)
+        hip_joint = model.getJointId(robot.desc.joint_pattern.format(leg=leg, kind="hip"))
+        hips[n] = data.oMi[hip_joint].translation
+        idx = robot.q_idx[3 * n : 3 * n + 3]
+        axes = [np.linspace(lo[i], hi[i], g) for i, g in zip(idx, grid, strict=True)]
+        pts = np.empty((math.prod(grid), 3))
+        q = q0.copy()
+        k = 0
+        for a in axes[0]:
+            q[idx[0]] = a
+            for b in axes[1]:
+                q[idx[1]] = b
+                for c in axes[2]:
+                    q[idx[2]] = c
+                    pin.forwardKinematics(model, data, q)
+                    pin.updateFramePlacement(model, data, robot.foot_frames[n])
+                    pts[k] = data.oMf[robot.foot_frames[n]].translation
+                    k += 1
+        feet.append(pts - hips[n])
+    assert len(JOINT_KINDS) == 3
+    zmin = min(float(p[:, 2].min()) for p in feet)
+    zmax = max(float(p[:, 2].max()) for p in feet)
+    edges = np.arange(math.floor(zmin / z_bin), math.ceil(zmax / z_bin) + 1) * z_bin
+    nb = edges.size - 1
+    box = np.full((4, nb, 4), np.nan)
+    r_min, r_max = np.empty(4), np.empty(4)
+    for n, p in enumerate(feet):
+        r = np.linalg.norm(p, axis=1)
+        r_min[n], r_max[n] = r.min(), r.max()
+        k = np.clip(np.searchsorted(edges, p[:, 2], side="right") - 1, 0, nb - 1)
+        for b in np.unique(k):
+            sel = p[k == b]
+            box[n, b] = sel[:, 0].min(), sel[:, 0].max(), sel[:, 1].min(), sel[:, 1].max()
+    filled = box.copy()
+    for n in range(4):
+        have = np.flatnonzero(~np.isnan(box[n, :, 0]))
+        nearest = have[np.argmin(np.abs(np.arange(nb)[:, None] - have[None, :]), axis=1)]
+        filled[n] = box[n, nearest]
+    for arr in (hips, r_min, r_max, edges, box, filled):
+        arr.setflags(write=False)
+    return LegWorkspace(
+        hip=hips,
+        r_min=r_min,
+        r_max=r_max,
+        z_edges=edges,
+        box=box,
+        box_filled=filled,
+        samples=math.prod(grid),
+    )
+
+
+# --------------------------------------------------------------------------- support
+@dataclass(frozen=True, slots=True)
+class SupportGeometry:
+    """Support polygon of the stance feet and the COM's place in it."""
+
+    vertices: np.ndarray
+    """(m, 2) convex hull, counter-clockwise (m = 1 or 2 for a point or a segment) [m]."""
+    margin: float
+    """Signed distance of the COM projection to the polygon: > 0 inside (distance to the
+    nearest edge), < 0 outside (minus the distance to the polygon) [m]. For one or two
+    feet, minus the distance to the point or segment."""
+    area: float
+    """Polygon area [m^2] (0 for fewer than 3 hull vertices)."""
+    min_edge: float
+    """Shortest hull edge [m] (0 for fewer than 2 vertices)."""
+
+
+def _cross(o, a, b) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def convex_hull(points_xy: np.ndarray, tol: float = 1e-12) -> np.ndarray:
+    """Convex hull (m, 2) of a few planar points, counter-clockwise (Andrew's monotone chain);
+    collinear points give their two extremes, coincident points one point."""
+    pts = sorted({(float(x), float(y)) for x, y in np.asarray(points_xy, dtype=float)})
+    if len(pts) <= 1:
+        return np.array(pts, dtype=float).reshape(-1, 2)
+    lower: list[tuple[float, float]] = []
+    for p in pts:
+        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= tol:
+            lower.pop()
+        lower.append(p)
+    upper: list[tuple[float, float]] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= tol:
+            upper.pop()
+        upper.append(p)
+    hull = lower[:-1] + upper[:-1]
+    return np.array(hull, dtype=float)
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    L2 = float(ab @ ab)
+    t = 0.0 if L2 < 1e-24 else min(1.0, max(0.0, float((p - a) @ ab) / L2))
+    d = p - (a + t * ab)
+    return math.hypot(d[0], d[1])
+
+
+def support_geometry(points_xy: np.ndarray, com_xy: np.ndarray) -> SupportGeometry:
+    """Support polygon of ``points_xy`` (n, 2) and the signed margin of ``com_xy`` (2,) [m]."""
+    c = np.asarray(com_xy, dtype=float)[0:2]
+    hull = convex_hull(np.asarray(points_xy, dtype=float).reshape(-1, 2))
+    m = hull.shape[0]
+    if m == 0:
+        return SupportGeometry(hull, -math.inf, 0.0, 0.0)
+    if m == 1:
+        d = c - hull[0]
+        return SupportGeometry(hull, -math.hypot(d[0], d[1]), 0.0, 0.0)
+    if m == 2:
+        edge = float(np.linalg.norm(hull[1] - hull[0]))
+        return SupportGeometry(hull, -_segment_distance(c, hull[0], hull[1]), 0.0, edge)
+    nxt = np.roll(hull, -1, axis=0)
+    e = nxt - hull
+    length = np.hypot(e[:, 0], e[:, 1])
+    inward = np.column_stack([-e[:, 1], e[:, 0]]) / length[:, None]  # left normal (CCW)
+    d = np.sum(inward * (c[None, :] - hull), axis=1)
+    area = 0.5 * float(np.sum(hull[:, 0] * nxt[:, 1] - nxt[:, 0] * hull[:, 1]))
+    if np.all(d >= 0.0):
+        margin = float(d.min())
+    else:
+        margin = -min(_segment_distance(c, hull[k], nxt[k]) for k in range(m))
+    return SupportGeometry(hull, margin, area, float(length.min()))
+
+
+def support_margin(points_xy: np.ndarray, com_xy: np.ndarray) -> float:
+    """Signed distance [m] of ``com_xy`` to the support polygon of ``points_xy`` (> 0 inside;
+    for two points minus the distance to the segment). See :class:`SupportGeometry`."""
+    return support_geometry(points_xy, com_xy).margin
+
+
+# --------------------------------------------------------------------------- guards
+@dataclass(frozen=True)
+class GuardConfig:
+    """Which guards run and their thresholds."""
+
+    workspace: bool = True
+    """Clamp footholds to the kinematic workspace."""
+    side: bool = True
+    """Keep each leg on its side of the sagittal plane."""
+    clearance: bool = True
+    """Keep footholds apart."""
+    support: bool = True
+    """Compute the support-margin scale."""
+    reach_margin: float = 0.02
+    """The workspace is shrunk by this much (r_max, r_min and the boxes) [m]."""
+    side_margin: float = 0.0
+    """Smallest |y_body| of a foothold on its own side [m]."""
+    min_clearance: float = 0.08
+    """Smallest xy distance between two footholds [m]."""
+    support_start: float = -0.05
+    """Support margin below which motion and residual are scaled down [m] (negative: a trot
+    stands on a segment, whose margin is <= 0)."""
+    support_zero: float = -0.20
+    """Support margin at which the scale reaches 0 [m]."""
+    grid: tuple[int, int, int] = (13, 37, 37)
+    """FK samples per joint (hip, thigh, calf) for the workspace."""
+    z_bin: float = 0.01
+    """Height bin of the workspace boxes [m]."""
+
+    def __post_init__(self) -> None:
+        if not self.support_zero < self.support_start:
+            raise ConfigError("GuardConfig needs support_zero < support_start")
+        if self.reach_margin < 0.0 or self.side_margin < 0.0 or self.min_clearance < 0.0:
+            raise ConfigError("GuardConfig margins must be >= 0")
+
+
+@dataclass(frozen=True, slots=True)
+class GuardResult:
+    """Guarded footholds and what the guards did."""
+
+    footholds: np.ndarray
+    """(4, 3) footholds after the guards, world [m]."""
+    residual_scale: float
+    """Scale in [0, 1] for the commanded motion and the residual (support guard)."""
+    clamps: int
+    """Footholds moved by any guard this call (a foothold moved twice counts twice)."""
+    scalings: int
+    """1 when the support guard scaled (scale < 1), else 0."""
+    residual: np.ndarray | None = None
+    """The residual times residual_scale (None when none was given)."""
+    margin: float = math.nan
+    """Support margin of the COM [m] (NaN when the support guard is off)."""
+    workspace_clamps: int = 0
+    side_clamps: int = 0
+    clearance_pushes: int = 0
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Counts for FootholdPlan.counters."""
+        return {
+            "guard_clamps": self.clamps,
+            "guard_scalings": self.scalings,
+            "guard_workspace": self.workspace_clamps,
+            "guard_side": self.side_clamps,
+            "guard_clearance": self.clearance_pushes,
+        }
+
+
+_LEG_IDX = np.arange(4)
+_SIDE_SIGN = np.where(LEFT, 1.0, -1.0)
+
+
+class SafetyGuards:
+    """Workspace, side, clearance and support guards for one robot."""
+
+    def __init__(self, robot_name: str = "go2", cfg: GuardConfig = GuardConfig()) -> None:
+        self.cfg = cfg
+        self.workspace = leg_workspace(robot_name, cfg.grid, cfg.z_bin)
+        self._shrunk_cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._frames_ctx: PlanContext | None = None
+        self._frames: tuple[np.ndarray, np.ndarray] = (np.zeros((4, 3)), np.zeros((4, 3, 3)))
+
+    def touchdown_frames(self, ctx: PlanContext) -> tuple[np.ndarray, np.ndarray]:
+        """Base position (4, 3) and rotation (4, 3, 3) predicted at each leg's touchdown
+        (cached for the last context)."""
+        if self._frames_ctx is ctx:
+            return self._frames
+        self._frames_ctx = ctx
+        self._frames = self._touchdown_frames(ctx)
+        return self._frames
+
+    def _touchdown_frames(self, ctx: PlanContext) -> tuple[np.ndarray, np.ndarray]:
+        st, cmd = ctx.state, ctx.command
+        t = ctx.time_to_touchdown
+        v = cmd.world_velocity(st.rpy[2])
+        pos = st.pos[None, :] + t[:, None] * v[None, :]
+        pos[:, 2] = st.pos[2]
+        a = cmd.yaw_rate * t
+        c, s = np.cos(a), np.sin(a)
+        Rz = np.zeros((4, 3, 3))
+        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+        return pos, Rz @ st.R
+
+    def feasible(self, ctx: PlanContext, points: np.ndarray, tol: float = 0.005) -> np.ndarray:
+        """Whether candidate footholds ``points`` (4, K, 3), world [m] (row n for leg n), pass
+        the side and workspace guards with ``tol`` [m] to spare: (4, K) bool. Lets a planner
+        search only among footholds the guards would leave alone."""
+        cfg = self.cfg
+        if not (cfg.side or cfg.workspace):
+            return np.ones(points.shape[:2], dtype=bool)
+        base, R = self.touchdown_frames(ctx)
+        body = (points - base[:, None, :]) @ R  # rows: R^T (p - base)
+        ok = np.ones(points.shape[:2], dtype=bool)
+        if cfg.side:
+            y = body[..., 1] * _SIDE_SIGN[:, None]
+            ok &= y >= cfg.side_margin + tol
+        if cfg.workspace:
+            box, r2_lo, r2_hi = self._shrunk(cfg.reach_margin + tol)
+            rel = body - self.workspace.hip[:, None, :]
+            ws = self.workspace
+            k = ((rel[..., 2] - ws.z_edges[0]) * (1.0 / cfg.z_bin)).astype(np.intp)
+            k = np.minimum(np.maximum(k, 0), ws.z_edges.size - 2)
+            b = box[_LEG_IDX[:, None], k]  # (4, K, 4)
+            x, y = rel[..., 0], rel[..., 1]
+            r2 = x * x + y * y + rel[..., 2] ** 2
+            ok &= (x >= b[..., 0]) & (x <= b[..., 1]) & (y >= b[..., 2]) & (y <= b[..., 3])
+            ok &= (r2 <= r2_hi[:, None]) & (r2 >= r2_lo[:, None])
+        return ok
+
+    def _shrunk(self, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Workspace boxes shrunk by ``margin`` (not past their middle) and squared radial
+        limits, cached per margin."""
+        hit = self._shrunk_cache.get(margin)
+        if hit is None:
+            b = self.workspace.box_filled
+            mx, my = 0.5 * (b[..., 0] + b[..., 1]), 0.5 * (b[..., 2] + b[..., 3])
+            box = np.stack(
+                [
+                    np.minimum(b[..., 0] + margin, mx),
+                    np.maximum(b[..., 1] - margin, mx),
+                    np.minimum(b[..., 2] + margin, my),
+                    np.maximum(b[..., 3] - margin, my),
+                ],
+                axis=-1,
+            )
+            r_hi = np.maximum(self.workspace.r_max - margin, 0.0)
+            r_lo = self.workspace.r_min + margin
+            hit = (box, r_lo**2, r_hi**2)
+            self._shrunk_cache[margin] = hit
+        return hit
+
+    def apply(
+        self, ctx: PlanContext, footholds: np.ndarray, residual: np.ndarray | None = None
+    ) -> GuardResult:
+        """Guard ``footholds`` (4, 3), world [m]; scale ``residual`` (any shape) if given."""
+        cfg = self.cfg
+        out = np.array(footholds, dtype=float, copy=True)
+        moved = np.zeros(4, dtype=bool)
+        n_side = n_clear = n_ws = 0
+        if cfg.side or cfg.workspace:
+            base, R = self.touchdown_frames(ctx)
+            body = ((out - base)[:, None, :] @ R)[:, 0, :]  # R^T (p - base)
+            if cfg.side:
+                m = cfg.side_margin
+                y = body[:, 1]
+                bad = np.where(LEFT, y < m, y > -m)
+                if bad.any():
+                    body[bad, 1] = np.where(LEFT[bad], m, -m)
+                    n_side = int(bad.sum())
+                    moved |= bad
+            if cfg.workspace:
+                ws = self.workspace
+                rel = body - ws.hip
+                out_of_reach = ~ws.contains(_LEG_IDX, rel, cfg.reach_margin)
+                if out_of_reach.any():
+                    legs = np.flatnonzero(out_of_reach)
+                    clamped, changed = ws.clamp(legs, rel[legs], cfg.reach_margin)
+                    body[legs] = clamped + ws.hip[legs]
+                    n_ws = int(changed.sum())
+                    moved[legs[changed]] = True
+            if moved.any():
+                world = base + (R @ body[:, :, None])[:, :, 0]
+                out[moved, 0:2] = world[moved, 0:2]
+        if cfg.clearance:
+            n_clear, pushed = self._clearance(ctx, out)
+            moved |= pushed
+        if moved.any():
+            h = np.asarray(ctx.terrain.height(out[moved, 0], out[moved, 1]), dtype=float)
+            out[moved, 2] = h + ctx.foot_radius
+        scale, margin, scalings = 1.0, math.nan, 0
+        if cfg.support:
+            st = ctx.state
+            stance = np.asarray(ctx.contact, dtype=bool)
+            margin = support_margin(st.foot_pos[stance, 0:2], st.com[0:2])
+            scale = self.support_scale(margin)
+            scalings = int(scale < 1.0)
+        res = None if residual is None else np.asarray(residual, dtype=float) * scale
+        return GuardResult(
+            footholds=out,
+            residual_scale=scale,
+            clamps=n_side + n_ws + n_clear,
+            scalings=scalings,
+            residual=res,
+            margin=margin,
+            workspace_clamps=n_ws,
+            side_clamps=n_side,
+            clearance_pushes=n_clear,
+        )
+
+    def support_scale(self, margin: float) -> float:
+        """1 above support_start, 0 below support_zero, linear between."""
+        lo, hi = self.cfg.support_zero, self.cfg.support_start
+        return float(min(1.0, max(0.0, (margin - lo) / (hi - lo))))
+
+    def _clearance(self, ctx: PlanContext, p: np.ndarray) -> tuple[int, np.ndarray]:
+        """Push footholds closer than min_clearance apart, in place; (pushes, moved legs)."""
+        d_min = self.cfg.min_clearance
+        xy = p[:, 0:2]
+        diff = xy[:, None, :] - xy[None, :, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        moved = np.zeros(4, dtype=bool)
+        close = np.argwhere(np.triu(dist < d_min, 1))
+        if close.size == 0:
+            return 0, moved
+        yaw = ctx.state.rpy[2]
+        lateral = np.array([-math.sin(yaw), math.cos(yaw)])  # body +y in the world
+        for i, j in close:
+            d = xy[i] - xy[j]
+            n = float(np.hypot(d[0], d[1]))
+            if n < 1e-9:  # coincident: split along the body y axis, left leg to +y
+                u = lateral if LEFT[i] or not LEFT[j] else -lateral
+            else:
+                u = d / n
+            push = 0.5 * (d_min - n)
+            xy[i] += push * u
+            xy[j] -= push * u
+            moved[i] = moved[j] = True
+        p[:, 0:2] = xy
+        return int(len(close)), moved
+
+
+__all__ = [
+    "GuardConfig",
+    "GuardResult",
+    "LegWorkspace",
+    "SafetyGuards",
+    "SupportGeometry",
+    "convex_hull",
+    "leg_workspace",
+    "support_geometry",
+    "support_margin",
+]
