@@ -2,6 +2,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PYTHON ?= python3
+WORKERS ?= 2
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  %-14s %s\n", $$1, $$2}'
@@ -22,5 +23,11 @@ lint: ## ruff lint + format check
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
-perf: ## Print control-stack timings
+perf: ## Print control-stack timings (MPC / WBC per backend, mj_step, real-time factor)
 	$(PY) -m bench.perf
+
+bench-smoke: ## Smoke benchmark: small grid, invariants checked (<= 5 min)
+	$(PY) -m bench.compare --smoke
+
+bench: ## Full reference benchmark: every planner x 6 families x 4 difficulties x 10 seeds
+	$(PY) -m bench.compare --terrain all --difficulties 0.2,0.4,0.6,0.8 --seeds 10 --duration 20 --out results/reference --resume

@@ -2,8 +2,9 @@
 
 Holds package versions, the git commit (and whether the tree was dirty), CPU and platform,
 the full configuration, the seeds, and sha256 hashes of the checkpoint and user terrain
-files. `config_key` hashes the part of the configuration that defines the trials; `--resume`
-refuses a directory whose key differs.
+files (and of the residual planner's default checkpoint when the grid uses it). `config_key`
+hashes what defines the trials (grid, metrics, those hashes); `--resume` refuses a directory
+whose key differs.
 """
 
 from __future__ import annotations
@@ -91,14 +92,29 @@ def cpu_info() -> dict[str, Any]:
 
 
 def file_sha256(path: str | Path) -> str:
+    """sha256 of a file, or of a directory's files (relative names and contents, sorted)."""
     h = hashlib.sha256()
     p = Path(path)
     files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
     for f in files:
+        if p.is_dir():
+            h.update(str(f.relative_to(p)).encode() + b"\0")
         with open(f, "rb") as fh:
             for chunk in iter(lambda fh=fh: fh.read(1 << 20), b""):
                 h.update(chunk)
     return h.hexdigest()
+
+
+def _default_checkpoint(grid: dict[str, Any]) -> dict[str, Any] | None:
+    """The residual planner's committed default checkpoint, when the grid uses it."""
+    if grid.get("checkpoint") or "residual" not in grid.get("planners", ()):
+        return None
+    try:
+        from policies.residual import DEFAULT_CHECKPOINT
+    except Exception:  # noqa: BLE001 - the policy package is optional here
+        return None
+    path = Path(DEFAULT_CHECKPOINT)
+    return {"path": str(path), "sha256": file_sha256(path) if path.exists() else None}
 
 
 def config_key(config: dict[str, Any]) -> str:
@@ -118,11 +134,18 @@ def build_manifest(
     for key in ("checkpoint", "terrain_file"):
         if grid.get(key):
             hashes[key] = {"path": grid[key], "sha256": file_sha256(grid[key])}
-    trial_config = {"grid": grid, "metrics": metrics}
+    default = _default_checkpoint(grid)
+    if default is not None:
+        hashes["checkpoint"] = default
+    trial_config = {
+        "grid": grid,
+        "metrics": metrics,
+        "hashes": {k: v["sha256"] for k, v in sorted(hashes.items())},
+    }
     return {
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "config_key": config_key(trial_config),
-        "config": {**trial_config, "run": run},
+        "config": {"grid": grid, "metrics": metrics, "run": run},
         "seeds": seeds,
         "n_trials": n_trials,
         "hashes": hashes,
@@ -160,12 +183,17 @@ def check_same_config(directory: Path, manifest: dict[str, Any]) -> None:
         return
     if old.get("config_key") == manifest["config_key"]:
         return
-    before = {**old.get("config", {}).get("grid", {}), **old.get("config", {}).get("metrics", {})}
-    now = {**manifest["config"]["grid"], **manifest["config"]["metrics"]}
+
+    def flat(m: dict[str, Any]) -> dict[str, Any]:
+        c = m.get("config", {})
+        hashes = {f"{k} sha256": v.get("sha256") for k, v in m.get("hashes", {}).items()}
+        return {**c.get("grid", {}), **c.get("metrics", {}), **hashes}
+
+    before, now = flat(old), flat(manifest)
     diff = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
     raise ConfigError(
         f"--resume: {directory} was made with another configuration "
-        f"(differs in: {', '.join(diff) or 'metrics'}); use another --out"
+        f"(differs in: {', '.join(diff) or 'code version'}); use another --out"
     )
 
 

@@ -73,8 +73,11 @@ class CoreMetrics:
             progress = ctx.follower.progress
         else:
             distance = float(np.hypot(*(state.pos[0:2] - self._start)))
-            course_end = ctx.world.terrain.extent[1] - 0.6
-            reached_end = state.pos[0] > course_end
+            xmin, xmax, ymin, ymax = ctx.world.terrain.extent
+            m = 0.6  # bench.trial.COURSE_EDGE
+            x, y = state.pos[0], state.pos[1]
+            inside = xmin + m < x < xmax - m and ymin + m < y < ymax - m
+            reached_end = not inside and distance > 1.0
             progress = 1.0 if self._expected < 1e-9 or reached_end else distance / self._expected
         if k > k0:
             vel_err = float(np.linalg.norm(self._err[k0:k].mean(axis=0)))

@@ -55,19 +55,20 @@ def success_vs_difficulty(df: pd.DataFrame, path: str | Path) -> Path:
     colours = _colours(planners)
     table = success_table(df)
     fig, axes = _panels(len(terrains))
-    width = 0.02 * (len(planners) - 1)
+    width = 0.015 * (len(planners) - 1)
     for ax, terrain in zip(axes[0], terrains, strict=True):
         t = table[table.terrain == terrain]
         for i, p in enumerate(planners):
             r = t[t.planner == p].sort_values("difficulty")
             if r.empty:
                 continue
-            x = r.difficulty.to_numpy(float) + (i * 0.02 - width / 2)
+            x = r.difficulty.to_numpy(float) + (i * 0.015 - width / 2)
             y = r.rate.to_numpy(float)
             err = np.vstack([y - r.lo.to_numpy(float), r.hi.to_numpy(float) - y])
             ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=p, color=colours[p])
         ax.set_title(terrain)
         ax.set_xlabel("difficulty")
+        ax.set_xlim(-0.06, 1.06)
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("success rate (95% Wilson)")

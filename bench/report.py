@@ -49,7 +49,10 @@ def md_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
 
 
 def _success_section(df: pd.DataFrame, planners: list[str]) -> str:
-    out = ["## Success rate (95% Wilson interval)\n"]
+    out = [
+        "## Success rate (95% Wilson interval)\n",
+        "Every trial counts: crashed and timed-out trials are failures (listed below).\n",
+    ]
     table = stats.success_table(df)
     for terrain in dict.fromkeys(df.terrain):
         t = table[table.terrain == terrain]

@@ -71,7 +71,7 @@ class RunResult:
     n_run: int
     """Trials run by this call (the rest were already in the CSV)."""
     outcomes: dict[str, int]
-    interrupted: bool = False
+    """Outcome counts of the trials run by this call."""
 
 
 def _timeout(run: RunConfig, grid: GridConfig) -> float:

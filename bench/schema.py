@@ -160,7 +160,10 @@ def validate_row(row: Mapping[str, Any]) -> dict[str, Any]:
     missing = [n for n in NAMES if n not in keys]
     extra = sorted(keys - set(NAMES))
     if missing or extra:
-        raise SchemaError(f"row {row.get('trial_id')!r}: missing columns {missing}, extra {extra}")
+        raise SchemaError(
+            f"row {row.get('trial_id')!r}: missing columns {missing}, extra {extra} "
+            "(a new column needs its line in bench.schema.COLUMNS)"
+        )
     out = {n: _coerce(SCHEMA[n], row[n]) for n in NAMES}
     _check_semantics(out["trial_id"], out["outcome"], out["success"])
     return out
@@ -234,11 +237,14 @@ class CsvAppender:
         self.close()
 
 
+def _complete_records(text: str) -> str:
+    """`text` without a last record cut short by a kill (every record ends with a newline)."""
+    return text if not text or text.endswith("\n") else text[: text.rfind("\n") + 1]
+
+
 def read_lines(path: Path) -> dict[str, str]:
     """trial_id -> raw CSV line of a trials.csv (validated; a partial last line is ignored)."""
-    text = Path(path).read_text(encoding="utf-8")
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
+    text = _complete_records(Path(path).read_text(encoding="utf-8"))
     lines = text.splitlines(keepends=True)
     if not lines:
         return {}
@@ -322,12 +328,16 @@ def validate_frame(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def read_csv(path: str | Path) -> pd.DataFrame:
-    """Read and validate trials.csv into a typed frame (schema column order)."""
+    """Read and validate trials.csv into a typed frame (schema column order).
+
+    A last record without its newline (a write cut short by a kill) is ignored.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SchemaError(f"cannot read {path}: {exc.strerror}") from None
+    text = _complete_records(text)
     if not text.strip():
         raise SchemaError(f"{path}: empty file")
     return validate_frame(_frame_from_text(text, str(path)))

@@ -3,7 +3,7 @@
     python -m bench.smoke [--out results/smoke] [--workers 2]
     python -m bench.compare --smoke [...]                      (the same)
 
-Grid: the first two registered planners × flat, rough × difficulty 0.5 × 2 seeds × 5 s
+Grid: raibert and quadsdk (no checkpoint needed) × flat, rough × difficulty 0.5 × 2 seeds × 5 s
 (8 trials, about a minute on 2 cores). Invariants: one row per trial in grid order, schema
 valid on read, a finite number wherever one is due, no crashed or timed-out trial, every
 planner met the same trials, report.md and every plot written. Exit code 1 on a violation
@@ -27,9 +27,19 @@ from sim.exceptions import StepbenchError
 SMOKE_OUT = Path("results/smoke")
 
 
+SMOKE_PLANNERS = ("raibert", "quadsdk")
+"""Planners that need no trained checkpoint (the first two registered if these are absent)."""
+
+
+def smoke_planners() -> tuple[str, ...]:
+    known = available_planners()
+    chosen = tuple(p for p in SMOKE_PLANNERS if p in known)
+    return chosen if len(chosen) == 2 else known[:2]
+
+
 def smoke_grid(duration: float = 5.0) -> GridConfig:
     return GridConfig(
-        planners=available_planners()[:2],
+        planners=smoke_planners(),
         terrains=("flat", "rough"),
         difficulties=(0.5,),
         seeds=2,

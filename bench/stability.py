@@ -3,7 +3,7 @@
 Definitions (seed 002, FT-Net; REFERENCE.md §5), all in the horizontal (xy) plane:
 
 - Support polygon: convex hull of the feet in MEASURED contact. Evaluated only in stance
-  phases, i.e. ticks with at least two feet in contact; with two feet it is a segment.
+  phases, i.e. samples with at least two feet in contact; with two feet it is a segment.
   Sampling starts once the robot has landed from its spawn pose (all four feet in contact,
   or the end of the stand phase), so the drop onto the ground is not scored.
 - Signed distance of a point to the polygon: distance to its boundary, > 0 inside, < 0
@@ -13,17 +13,19 @@ Definitions (seed 002, FT-Net; REFERENCE.md §5), all in the horizontal (xy) pla
   from the finite-differenced total momentum (see `zmp`).
 - support_edge_min: shortest edge of the polygon (the segment length with two feet);
   support_area_ratio_min: polygon area / nominal four-foot area, over 3–4-foot phases.
-- foot_slip_m: horizontal displacement of each foot summed over ticks where it is in
-  contact both before and after.
+- foot_slip_m: horizontal displacement of each foot between consecutive samples at which it
+  is in contact, summed.
 
-Stability is evaluated every `MetricsConfig.every` ticks; momentum is read one tick before
-each evaluation so the ZMP uses a one-tick (2 ms) finite difference, which makes it the COP
-of the contact impulse of that step (checked in tests).
+Everything is sampled every `MetricsConfig.every` ticks (pure-Python geometry on the 2-4
+stance feet keeps the cost to ~1-2 % of a trial); momentum is read one tick before each
+sample so the ZMP uses a one-tick (2 ms) finite difference, which makes it the COP of the
+contact impulse of that step (checked in tests).
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -50,36 +52,93 @@ class MetricsConfig:
 
 
 # -- planar geometry -------------------------------------------------------------------------
+# Pure Python on lists of (x, y): for the 2-4 points of a support polygon this is several
+# times faster than numpy, which matters at 100 Hz inside a 500 Hz loop.
+Point = tuple[float, float]
+
+
+def _cross(o: Point, a: Point, b: Point) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def _hull(points: list[Point]) -> list[Point]:
+    pts = sorted(set(points))
+    if len(pts) <= 2:
+        return pts
+    lower: list[Point] = []
+    for p in pts:
+        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= 1e-12:
+            lower.pop()
+        lower.append(p)
+    upper: list[Point] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= 1e-12:
+            upper.pop()
+        upper.append(p)
+    return lower[:-1] + upper[:-1]
+
+
+def _segment_distance(px: float, py: float, a: Point, b: Point) -> float:
+    abx, aby = b[0] - a[0], b[1] - a[1]
+    denom = abx * abx + aby * aby
+    t = (
+        0.0
+        if denom < 1e-18
+        else min(1.0, max(0.0, ((px - a[0]) * abx + (py - a[1]) * aby) / denom))
+    )
+    return math.hypot(px - a[0] - t * abx, py - a[1] - t * aby)
+
+
+def _signed_distance(px: float, py: float, hull: list[Point]) -> float:
+    m = len(hull)
+    if m == 0:
+        return float("nan")
+    if m == 1:
+        return -math.hypot(px - hull[0][0], py - hull[0][1])
+    if m == 2:
+        return -_segment_distance(px, py, hull[0], hull[1])
+    inside = math.inf
+    for i in range(m):
+        a, b = hull[i], hull[(i + 1) % m]
+        ex, ey = b[0] - a[0], b[1] - a[1]
+        d = (ex * (py - a[1]) - ey * (px - a[0])) / math.hypot(ex, ey)
+        if d < 0.0:
+            return -min(_segment_distance(px, py, hull[j], hull[(j + 1) % m]) for j in range(m))
+        inside = min(inside, d)
+    return inside
+
+
+def _area(hull: list[Point]) -> float:
+    m = len(hull)
+    if m < 3:
+        return 0.0
+    return 0.5 * sum(
+        hull[i][0] * hull[(i + 1) % m][1] - hull[(i + 1) % m][0] * hull[i][1] for i in range(m)
+    )
+
+
+def _shortest_edge(hull: list[Point]) -> float:
+    m = len(hull)
+    if m < 2:
+        return float("nan")
+    if m == 2:
+        return math.hypot(hull[1][0] - hull[0][0], hull[1][1] - hull[0][1])
+    return min(
+        math.hypot(hull[(i + 1) % m][0] - hull[i][0], hull[(i + 1) % m][1] - hull[i][1])
+        for i in range(m)
+    )
+
+
+def _points(a) -> list[Point]:
+    return [(float(p[0]), float(p[1])) for p in np.asarray(a, dtype=float).reshape(-1, 2)]
+
+
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Counter-clockwise convex hull (m, 2) of a few points (n, 2) (Andrew's monotone chain).
 
     Collinear and duplicate points are dropped, so a degenerate set gives 1 or 2 vertices.
     """
-    pts = sorted({(float(x), float(y)) for x, y in points})
-    if len(pts) <= 2:
-        return np.array(pts, dtype=float).reshape(-1, 2)
-
-    def cross(o, a, b) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list[tuple[float, float]] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-12:
-            lower.pop()
-        lower.append(p)
-    upper: list[tuple[float, float]] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-12:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1], dtype=float)
-
-
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    denom = float(ab @ ab)
-    t = 0.0 if denom < 1e-18 else min(1.0, max(0.0, float((p - a) @ ab) / denom))
-    return float(np.hypot(*(p - (a + t * ab))))
+    return np.array(_hull(_points(points)), dtype=float).reshape(-1, 2)
 
 
 def signed_distance(point: np.ndarray, hull: np.ndarray) -> float:
@@ -88,39 +147,17 @@ def signed_distance(point: np.ndarray, hull: np.ndarray) -> float:
     > 0 inside (distance to the nearest edge), < 0 outside; a segment or a point has no
     inside, so the result is minus the distance to it.
     """
-    m = len(hull)
-    if m == 0:
-        return float("nan")
-    if m == 1:
-        return -float(np.hypot(*(point - hull[0])))
-    if m == 2:
-        return -_segment_distance(point, hull[0], hull[1])
-    nxt = np.roll(hull, -1, axis=0)
-    edges = nxt - hull
-    rel = point[None, :] - hull
-    lengths = np.hypot(edges[:, 0], edges[:, 1])
-    d_line = (edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]) / lengths
-    if np.all(d_line >= 0.0):
-        return float(d_line.min())
-    return -min(_segment_distance(point, hull[i], nxt[i]) for i in range(m))
+    return _signed_distance(float(point[0]), float(point[1]), _points(hull))
 
 
 def polygon_area(hull: np.ndarray) -> float:
     """Area [m^2] of a CCW polygon (0 for fewer than three vertices)."""
-    if len(hull) < 3:
-        return 0.0
-    x, y = hull[:, 0], hull[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    return _area(_points(hull))
 
 
 def shortest_edge(hull: np.ndarray) -> float:
     """Shortest edge [m] of a polygon; a segment's length; NaN for a point."""
-    if len(hull) < 2:
-        return float("nan")
-    if len(hull) == 2:
-        return float(np.hypot(*(hull[1] - hull[0])))
-    e = np.roll(hull, -1, axis=0) - hull
-    return float(np.hypot(e[:, 0], e[:, 1]).min())
+    return _shortest_edge(_points(hull))
 
 
 def cop(foot_pos: np.ndarray, foot_force: np.ndarray, min_force: float = 1.0) -> np.ndarray:
@@ -133,6 +170,18 @@ def cop(foot_pos: np.ndarray, foot_force: np.ndarray, min_force: float = 1.0) ->
     return (w @ foot_pos[:, 0:2]) / total
 
 
+def _zmp(
+    cx: float, cy: float, cz: float, p_dot, l_dot, mass: float, ground_z: float, g: float
+) -> tuple[float, float] | None:
+    fz = mass * g + p_dot[2]
+    if not fz > 1e-9:
+        return None
+    h = cz - ground_z
+    x = cx - (l_dot[1] + h * p_dot[0]) / fz
+    y = cy + (l_dot[0] - h * p_dot[1]) / fz
+    return (x, y) if math.isfinite(x) and math.isfinite(y) else None
+
+
 def zmp(
     com: np.ndarray,
     p_dot: np.ndarray,
@@ -141,20 +190,25 @@ def zmp(
     ground_z: float,
     g: float = GRAVITY,
 ) -> np.ndarray:
-    """Zero-moment point (2,) on the plane z = ground_z.
+    """Zero-moment point (2,) on the plane z = ground_z (NaN when the robot is in free fall).
 
     `p_dot`: rate of total linear momentum [N]; `l_dot`: rate of angular momentum about the
     COM [N m], world frame. With L_O = L_c + c × P about a ground point this is REFERENCE
     §5's p_x = (M g x − L̇_y)/(M g + Ṗ_z), p_y = (M g y + L̇_x)/(M g + Ṗ_z); nothing moving
     gives the COM projection (the static check).
     """
-    h = float(com[2]) - ground_z
-    fz = mass * g + float(p_dot[2])
-    if fz <= 1e-9:
-        return np.full(2, np.nan)
-    x = com[0] - (l_dot[1] + h * p_dot[0]) / fz
-    y = com[1] + (l_dot[0] - h * p_dot[1]) / fz
-    return np.array([x, y])
+    c = [float(v) for v in com]
+    z = _zmp(
+        c[0],
+        c[1],
+        c[2],
+        [float(v) for v in p_dot],
+        [float(v) for v in l_dot],
+        float(mass),
+        float(ground_z),
+        float(g),
+    )
+    return np.full(2, np.nan) if z is None else np.array(z)
 
 
 def _stat(values: list[float], how: str) -> float:
@@ -182,24 +236,25 @@ class StabilityObserver:
         self._mass = float(world.model.body_subtreemass[self._body])
         self._radius = float(ctx.stack.foot_radius)
         self._dt = world.dt
-        self._nominal_area = polygon_area(convex_hull(ctx.stack.hips_body[:, 0:2]))
+        self._nominal_area = _area(_hull(_points(ctx.stack.hips_body[:, 0:2])))
+        self._stand_time = float(ctx.stack.cfg.stand_time)
+        self._settled = False
         self._k = 0
-        self._prev_momentum: tuple[np.ndarray, np.ndarray] | None = None
+        self._prev_momentum: tuple[list[float], list[float]] | None = None
+        self._prev_feet: list[list[float]] | None = None
+        self._prev_contact: list[bool] = [False] * 4
         self._margin: list[float] = []
         self._edge: list[float] = []
         self._area: list[float] = []
         self._cop: list[float] = []
         self._zmp: list[float] = []
         self._slip = 0.0
-        self._prev_feet = state.foot_pos[:, 0:2].copy()
-        self._prev_contact = state.foot_contact.copy()
-        self._settled = False
-        self._stand_time = float(ctx.stack.cfg.stand_time)
 
-    def _momentum(self) -> tuple[np.ndarray, np.ndarray]:
+    def _momentum(self) -> tuple[list[float], list[float]]:
         mujoco.mj_subtreeVel(self._model, self._data)
-        d, b = self._data, self._body
-        return self._mass * d.subtree_linvel[b].copy(), d.subtree_angmom[b].copy()
+        d, b, m = self._data, self._body, self._mass
+        v = d.subtree_linvel[b].tolist()
+        return [m * v[0], m * v[1], m * v[2]], d.subtree_angmom[b].tolist()
 
     def on_step(
         self,
@@ -209,46 +264,54 @@ class StabilityObserver:
         plan: FootholdPlan,
         tau: np.ndarray,
     ) -> None:
-        feet = state.foot_pos[:, 0:2]
-        contact = state.foot_contact
-        if not self._settled:
-            self._settled = bool(contact.all()) or state.t >= self._stand_time
-            if not self._settled:
-                self._prev_feet = feet.copy()
-                self._prev_contact = contact.copy()
-                return
         k, every = self._k, self.cfg.every
         self._k = k + 1
-        both = contact & self._prev_contact
-        if both.any():
-            d = feet[both] - self._prev_feet[both]
-            self._slip += float(np.sqrt((d * d).sum(axis=1)).sum())
-        self._prev_feet = feet.copy()
-        self._prev_contact = contact.copy()
-        if (k + 1) % every == 0:
+        phase = k % every
+        if phase == every - 1 and self._settled:
             self._prev_momentum = self._momentum()
             return
-        if k % every != 0:
+        if phase != 0:
             return
+        contact = state.foot_contact.tolist()
+        if not self._settled:
+            if not (all(contact) or state.t >= self._stand_time):
+                return
+            self._settled = True
+        feet = state.foot_pos.tolist()
+        prev_feet, prev_contact = self._prev_feet, self._prev_contact
+        if prev_feet is not None:
+            for i in range(4):
+                if contact[i] and prev_contact[i]:
+                    self._slip += math.hypot(
+                        feet[i][0] - prev_feet[i][0], feet[i][1] - prev_feet[i][1]
+                    )
+        self._prev_feet, self._prev_contact = feet, contact
         prev, self._prev_momentum = self._prev_momentum, None
-        n = int(contact.sum())
-        if n < 2:
+        stance = [i for i in range(4) if contact[i]]
+        if len(stance) < 2:
             return
-        hull = convex_hull(feet[contact])
-        com = state.com
-        self._margin.append(signed_distance(com[0:2], hull))
-        self._edge.append(shortest_edge(hull))
-        if n >= 3:
-            self._area.append(polygon_area(hull) / self._nominal_area)
-        c = cop(state.foot_pos[contact], state.foot_force[contact], self.cfg.min_force)
-        if np.all(np.isfinite(c)):
-            self._cop.append(signed_distance(c, hull))
+        hull = _hull([(feet[i][0], feet[i][1]) for i in stance])
+        cx, cy, cz = state.com.tolist()
+        self._margin.append(_signed_distance(cx, cy, hull))
+        self._edge.append(_shortest_edge(hull))
+        if len(stance) >= 3:
+            self._area.append(_area(hull) / self._nominal_area)
+        forces = state.foot_force.tolist()
+        w = [forces[i][2] if forces[i][2] > self.cfg.min_force else 0.0 for i in stance]
+        total = sum(w)
+        if total > 0.0:
+            px = sum(wi * feet[i][0] for wi, i in zip(w, stance, strict=True)) / total
+            py = sum(wi * feet[i][1] for wi, i in zip(w, stance, strict=True)) / total
+            self._cop.append(_signed_distance(px, py, hull))
         if prev is not None:
             p1, l1 = self._momentum()
-            ground = float(state.foot_pos[contact, 2].mean()) - self._radius
-            z = zmp(com, (p1 - prev[0]) / self._dt, (l1 - prev[1]) / self._dt, self._mass, ground)
-            if np.all(np.isfinite(z)):
-                self._zmp.append(signed_distance(z, hull))
+            inv = 1.0 / self._dt
+            p_dot = [(a - b) * inv for a, b in zip(p1, prev[0], strict=True)]
+            l_dot = [(a - b) * inv for a, b in zip(l1, prev[1], strict=True)]
+            ground = sum(feet[i][2] for i in stance) / len(stance) - self._radius
+            z = _zmp(cx, cy, cz, p_dot, l_dot, self._mass, ground, GRAVITY)
+            if z is not None:
+                self._zmp.append(_signed_distance(z[0], z[1], hull))
 
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
         return {

@@ -38,6 +38,8 @@ MAX_TILT = 1.0
 """|roll| or |pitch| beyond which the robot has fallen [rad]."""
 SOLVER_FAILURE_TICKS = 50
 """Consecutive WBC failures (fallback to damping) that end a trial as solver_failure."""
+COURSE_EDGE = 0.6
+"""A robot this close to the field's edge, 1 m or more from its start, completed the course."""
 PLAN_EVERY = 5
 """Simulation ticks between planner calls (100 Hz; Quad-SDK's local planner runs slower)."""
 NO_PROGRESS_FRACTION = 0.25
@@ -60,6 +62,9 @@ def terrain_for(spec: TrialSpec) -> Heightfield:
     if spec.terrain_file is not None:
         return load_npy(spec.terrain_file, float(spec.terrain_resolution or 0.0))
     cfg = TerrainConfig()
+    if spec.path is None and spec.vy != 0.0:
+        # Lateral walking: widen the field to the lateral distance the command covers.
+        cfg = TerrainConfig(width=2 * (abs(spec.vy) * spec.duration + 1.5))
     if spec.path is not None:
         pts = make_path(spec.path)
         ymax = float(np.abs(pts[:, 1]).max()) + 1.5
@@ -109,7 +114,11 @@ def run_trial(
     state = world.reset()
     cfg = stack_cfg or StackConfig(gait=spec.gait)
     stack = LocomotionStack(world.robot, world.dt, cfg)
-    planner = planner_factory(spec) if planner_factory else make_planner(spec.planner)
+    if planner_factory is not None:
+        planner = planner_factory(spec)
+    else:
+        opts = {"checkpoint": spec.checkpoint} if spec.checkpoint else {}
+        planner = make_planner(spec.planner, **opts)
     planner.reset(spec.seed)
     follower = PathFollower(make_path(spec.path)) if spec.path else None
     if follower is not None:
@@ -123,7 +132,9 @@ def run_trial(
         o.start(ctx, state)
     fixed_cmd = Command(spec.vx, spec.vy, spec.yaw_rate)
     n_ticks = int(round(spec.duration / world.dt))
-    x_end = terrain.extent[1] - 0.6
+    xmin, xmax, ymin, ymax = terrain.extent
+    edge = COURSE_EDGE
+    start_xy = state.pos[0:2].copy()
     outcome = "success"
     body_h = cfg.reference.com_height
     plan = None
@@ -157,7 +168,9 @@ def run_trial(
             break
         if follower is not None and follower.done:
             break
-        if follower is None and state.pos[0] > x_end:
+        px, py = state.pos[0], state.pos[1]
+        near_edge = not (xmin + edge < px < xmax - edge and ymin + edge < py < ymax - edge)
+        if near_edge and np.hypot(px - start_xy[0], py - start_xy[1]) > 1.0:
             break
     row: dict[str, Any] = {"trial_id": spec.trial_id, **spec.to_dict()}
     row.update(core.summary(ctx, state))

@@ -19,7 +19,9 @@ the powers A_d^m = expm(A m dt) follow in closed form, with no matrix exponentia
 
 Condensed QP over the stance forces U (swing-leg variables are removed):
 X = A_qp x0 + B_qp U,  H = 2 (B_qpᵀ S B_qp + R I),  g = 2 B_qpᵀ S (A_qp x0 − X_ref), with per
-stance foot and step |f_x| ≤ μ f_z, |f_y| ≤ μ f_z, f_z,min ≤ f_z ≤ f_z,max.
+stance foot and step |f_x| ≤ μ f_z, |f_y| ≤ μ f_z, f_z,min ≤ f_z ≤ f_z,max (six one-sided rows).
+With ``force_reference="gravity"`` (default) the force penalty is R‖U − U_g‖², U_g sharing m·g
+over the stance feet of each step, which adds −2 R U_g to g (see MPCConfig.force_reference).
 """
 
 from __future__ import annotations

@@ -210,14 +210,30 @@ class QPProblem:
 
     def max_violation(self, x: FloatArray) -> float:
         """Largest constraint violation at x (0 when feasible)."""
-        viol = [0.0]
+        viol = 0.0
         if self.A is not None and self.b is not None:
-            viol.append(float(np.max(np.abs(self.A @ x - self.b), initial=0.0)))
-        G, lo, hi = self.stacked
-        if G.shape[0]:
-            Gx = G @ x
-            viol.append(float(np.max(np.maximum(Gx - hi, lo - Gx), initial=0.0)))
-        return max(viol)
+            viol = float(np.max(np.abs(self.A @ x - self.b), initial=0.0))
+        if self.C is not None:
+            Cx = self.C @ x
+            if self.u is not None:
+                viol = max(viol, float(np.max(Cx - self.u, initial=0.0)))
+            if self.l is not None:
+                viol = max(viol, float(np.max(self.l - Cx, initial=0.0)))
+        if self.lb is not None:
+            viol = max(viol, float(np.max(self.lb - x, initial=0.0)))
+        if self.ub is not None:
+            viol = max(viol, float(np.max(x - self.ub, initial=0.0)))
+        return viol
+
+    def limit_scale(self) -> float:
+        """Largest finite |limit| among b, l, u, lb, ub (0 if none)."""
+        scale = 0.0
+        for v in (self.b, self.l, self.u, self.lb, self.ub):
+            if v is not None and v.size:
+                finite = np.abs(v[np.isfinite(v)])
+                if finite.size:
+                    scale = max(scale, float(finite.max()))
+        return scale
 
     def precheck(self) -> tuple[QPStatus, str] | None:
         """Cheap checks that need no solver: NaN/inf data, crossed limits."""
@@ -301,6 +317,9 @@ class QPBackend(ABC):
     """
 
     name: str = "?"
+    feasibility_tol: float = 1e-5
+    """A "solved" x may violate a constraint by this much times (1 + largest finite limit);
+    beyond that the result is reported as "error" (the solver's claim is checked)."""
 
     def solve(self, problem: QPProblem) -> QPResult:
         """Solve ``problem``; never raises on a numerical failure."""
@@ -320,6 +339,11 @@ class QPBackend(ABC):
                 status = "nan"
         elif status in ("solved", "max_iter") and not np.isfinite(x).all():
             status = "nan"
+        elif status == "solved":
+            viol = problem.max_violation(x)
+            if viol > self.feasibility_tol * (1.0 + problem.limit_scale()):
+                status = "error"
+                raw = raw._replace(message=f"reported solved with violation {viol:.3g}")
         if status != "solved":
             self.reset()
         return QPResult(

@@ -12,6 +12,7 @@ from sim.exceptions import ConfigError
 PLANNERS: dict[str, Callable[..., FootstepPlanner]] = {
     "raibert": RaibertPlanner,
     "quadsdk": __import__("planners.quadsdk", fromlist=["QuadSDKPlanner"]).QuadSDKPlanner,
+    "residual": lambda **cfg: __import__("policies.residual").residual.ResidualPlanner(**cfg),
 }
 
 

@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from planners.base import PlanContext
 from sim.exceptions import ConfigError
-from sim.robot import JOINT_KINDS, LEGS, load_pinocchio
+from sim.robot import LEGS, load_pinocchio
 
 LEFT = np.array([leg.endswith("L") for leg in LEGS])
 """Legs on the +y side of the body (FL, RL)."""
@@ -149,7 +149,6 @@ def leg_workspace(
                     pts[k] = data.oMf[robot.foot_frames[n]].translation
                     k += 1
         feet.append(pts - hips[n])
-    assert len(JOINT_KINDS) == 3
     zmin = min(float(p[:, 2].min()) for p in feet)
     zmax = max(float(p[:, 2].max()) for p in feet)
     edges = np.arange(math.floor(zmin / z_bin), math.ceil(zmax / z_bin) + 1) * z_bin
@@ -278,7 +277,10 @@ class GuardConfig:
     reach_margin: float = 0.02
     """The workspace is shrunk by this much (r_max, r_min and the boxes) [m]."""
     side_margin: float = 0.0
-    """Smallest |y_body| of a foothold on its own side [m]."""
+    """Smallest |y_body| of a foothold on its own side [m]. 0 (the plane itself): with 0.03 m
+    a body standing over the rim of a 0.35 m stone row had no legal foothold left for one
+    leg pair, and the guard pushed it off the stone (stones, difficulty 0.5, seeds 0-9:
+    7/10 successes with 0.03, 9/10 with 0)."""
     min_clearance: float = 0.08
     """Smallest xy distance between two footholds [m]."""
     support_start: float = -0.05

@@ -67,10 +67,11 @@ class QuadSDKConfig:
     replans every touchdown on every solve (1.0); the stack's swing reference moves with the
     foothold weighted by the swing progress, so a late jump across a gap drags the foot into
     it. 0.5 holds the foothold over the second half of the swing."""
-    replan_every: int = 5
-    """A full replan runs at most every this many calls (10 ms at 500 Hz); the calls between
-    return the last footholds (the base moves ~4 mm in 10 ms at 0.4 m/s) unless a leg's
-    touchdown target has changed (a touchdown happened), which replans at once."""
+    replan_period: float = 0.01
+    """A full replan runs at most this often [s]; calls in between (a 500 Hz caller) return
+    the last footholds (the base moves ~4 mm in 10 ms at 0.4 m/s) unless a leg's touchdown
+    target has changed (a touchdown happened), which replans at once. A caller at 100 Hz or
+    slower gets a full replan on every call."""
     guard_search: bool = True
     """Search only cells that pass the side and workspace guards (when guards are on), so the
     guards never push a chosen foothold off its stone; the search falls back to the guards'
@@ -79,8 +80,8 @@ class QuadSDKConfig:
     def __post_init__(self) -> None:
         if not self.search_radius > 0.0 or self.prev_weight < 0.0 or self.gravity <= 0.0:
             raise ConfigError("QuadSDKConfig needs search_radius > 0, prev_weight >= 0, g > 0")
-        if self.replan_every < 1:
-            raise ConfigError("QuadSDKConfig.replan_every must be >= 1")
+        if self.replan_period < 0.0:
+            raise ConfigError("QuadSDKConfig.replan_period must be >= 0 [s]")
         if not 0.0 <= self.freeze_after <= 1.0:
             raise ConfigError("QuadSDKConfig.freeze_after must lie in [0, 1]")
 
@@ -195,11 +196,12 @@ class QuadSDKPlanner(FootstepPlanner):
         self._prev_td = np.full(4, -np.inf)
         self._out = np.zeros((4, 3))
         self._last: FootholdPlan | None = None
-        self._calls = 0
+        self._t_plan = -math.inf
         self.totals = {"search_failures": 0, "guard_clamps": 0, "guard_scalings": 0}
 
     def traversability(self, terrain) -> TraversabilityMap:
-        """The map of ``terrain``, built on first use (identity-checked, then sha256-cached)."""
+        """The map of ``terrain`` (a Heightfield), built on first use (identity-checked, then
+        sha256-cached)."""
         if terrain is not self._terrain or self._map is None:
             self._map = traversability_map(terrain, self.cfg.traversability)
             self._terrain = terrain
@@ -304,21 +306,35 @@ class QuadSDKPlanner(FootstepPlanner):
         best = np.where(found[:, None], p_nom + self._off[k], p_nom)
         return best, found, masked
 
+    def swing_apex(self, z_lo, z_td, hip_z, toe_radius: float = 0.022) -> np.ndarray:
+        """:func:`swing_apex_quadsdk` with this planner's clearances [m] (for a swing generator
+        that wants Quad-SDK's apex; the stack's own swing generator does not use it)."""
+        cfg = self.cfg
+        return swing_apex_quadsdk(
+            z_lo,
+            z_td,
+            hip_z,
+            toe_radius=toe_radius if cfg.toe_radius is None else cfg.toe_radius,
+            ground_clearance=cfg.ground_clearance,
+            hip_clearance=cfg.hip_clearance,
+            max_extension=cfg.max_extension,
+        )
+
     def _toe(self, ctx: PlanContext) -> float:
         return ctx.foot_radius if self.cfg.toe_radius is None else self.cfg.toe_radius
 
     def plan(self, ctx: PlanContext) -> FootholdPlan:
         td = ctx.state.t + ctx.time_to_touchdown
         same = np.abs(td - self._prev_td) < self.cfg.same_touchdown_tol
-        self._calls += 1
+        t = float(ctx.state.t)
         if (
-            self._calls < self.cfg.replan_every
+            t - self._t_plan < self.cfg.replan_period - 1e-9
             and same.all()
             and ctx.terrain is self._terrain
             and self._last is not None
         ):
             return self._last
-        self._calls = 0
+        self._t_plan = t
         tmap = self.traversability(ctx.terrain)
         p_nom = self._nominal_xy(ctx, tmap)
         p_prev = np.where(same[:, None], self._prev, p_nom)
@@ -346,9 +362,7 @@ class QuadSDKPlanner(FootstepPlanner):
         self._out = footholds.copy()
         for key, n in counters.items():
             self.totals[key] = self.totals.get(key, 0) + n
-        self._last = FootholdPlan(
-            footholds=footholds.copy(), counters=dict.fromkeys(counters, 0)
-        )
+        self._last = FootholdPlan(footholds=footholds.copy(), counters=dict.fromkeys(counters, 0))
         return FootholdPlan(footholds=footholds, counters=counters)
 
 

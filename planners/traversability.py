@@ -12,9 +12,9 @@ Computed once per terrain on the heightfield's own vertex grid (0.04 m here; Qua
 - slope: ``acos(n_z)`` of the least-squares plane through ``z_inp`` within ``normal_radius``;
 - roughness: ``|z_inp - z_smooth|``;
 - ``trav = 0.5 (1 - roughness / 0.1) + 0.5 (1 - slope / 0.4)``, clipped at 0, times the hole
-  mask and an edge band (vertices within
-  ``edge_radius`` of a vertex whose 3 x 3 neighbourhood spans more than ``edge_height``:
-  step edges and the rims of holes), clipped at 1.
+  mask and an edge band (vertices within ``edge_radius`` of a vertex whose 3 x 3
+  neighbourhood spans more than ``edge_height``: step edges and the rims of holes), which
+  it multiplies by ``edge_factor`` (0), clipped at 1.
 
 Maps are cached by the heightfield's sha256 and the config, so a terrain shared by many
 trials in one process is processed once.

@@ -151,6 +151,14 @@ def test_non_finite_solution_is_never_solved() -> None:
     assert fake.resets == 1  # the warm start is dropped after a failure
 
 
+def test_claimed_solution_is_checked_against_the_constraints() -> None:
+    problem = QPProblem(H=np.eye(2), g=np.zeros(2), C=np.eye(2), u=np.ones(2))
+    r = _Fake(_Raw(np.array([1.5, 0.0]), "solved")).solve(problem)
+    assert r.status == "error"
+    assert "violation" in r.message
+    assert _Fake(_Raw(np.array([1.0, 0.0]), "solved")).solve(problem).status == "solved"
+
+
 def test_solver_exception_becomes_status_error() -> None:
     r = _Fake(RuntimeError("boom")).solve(analytic_problem_2d())
     assert r.status == "error"

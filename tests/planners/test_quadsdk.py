@@ -35,17 +35,13 @@ def _flat(nx: int = 101, ny: int = 51) -> np.ndarray:
     return np.zeros((ny, nx))
 
 
-def _xs(hf: Heightfield) -> np.ndarray:
-    return hf.xs()
-
-
 def _ctx(
     terrain: Heightfield,
     *,
     pos=(0.0, 0.0, 0.29),
     yaw: float = 0.0,
     vel=(0.0, 0.0, 0.0),
-    cmd: Command = Command(),
+    cmd: Command | None = None,
     t: float = 1.0,
     contact=(False, True, True, False),
     ttd=(0.1, 0.25, 0.25, 0.1),
@@ -65,9 +61,9 @@ def _ctx(
         com=p - np.array([0.0, 0.0, 0.0176]), nonfoot_contact=False, trunk_contact=False,
     )  # fmt: skip
     return PlanContext(
-        state=state, terrain=terrain, command=cmd, contact=np.asarray(contact, dtype=bool),
-        time_to_touchdown=np.asarray(ttd, dtype=float), stance_time=0.15, swing_time=0.15,
-        hips_body=hips, body_height=0.27, foot_radius=FOOT_R,
+        state=state, terrain=terrain, command=cmd or Command(),
+        contact=np.asarray(contact, dtype=bool), time_to_touchdown=np.asarray(ttd, dtype=float),
+        stance_time=0.15, swing_time=0.15, hips_body=hips, body_height=0.27, foot_radius=FOOT_R,
     )  # fmt: skip
 
 
@@ -199,7 +195,7 @@ def test_no_valid_cell_keeps_nominal_and_counts_failures():
 def test_previous_foothold_term_and_late_swing_hold():
     h = _flat()
     hf = _field(h)
-    planner = QuadSDKPlanner(QuadSDKConfig(replan_every=1))
+    planner = QuadSDKPlanner(QuadSDKConfig(replan_period=0.0))
     first = planner.plan(_ctx(hf, t=1.0, ttd=(0.1, 0.25, 0.25, 0.1))).footholds
     # FL, in swing past half its swing (0.04 s of 0.15 left), is held even though the base
     # jumped 0.1 m; the stance legs' targets move with it.
@@ -212,7 +208,7 @@ def test_previous_foothold_term_and_late_swing_hold():
 
 def test_replan_cache_returns_last_plan_until_a_touchdown():
     hf = _field(_flat())
-    planner = QuadSDKPlanner()  # replan_every = 5
+    planner = QuadSDKPlanner()  # replan_period = 0.01 s
     a = planner.plan(_ctx(hf, t=1.0, ttd=(0.14, 0.29, 0.29, 0.14)))
     b = planner.plan(_ctx(hf, t=1.002, pos=(0.05, 0, 0.29), ttd=(0.138, 0.288, 0.288, 0.138)))
     np.testing.assert_allclose(b.footholds, a.footholds)
@@ -224,7 +220,7 @@ def test_replan_cache_returns_last_plan_until_a_touchdown():
 
 def test_swing_apex_quadsdk():
     # clearance above the higher end point, minus the toe radius
-    assert swing_apex_quadsdk(0.0, 0.1, 0.5) == pytest.approx(0.07 - 0.022 + 0.1)
+    assert swing_apex_quadsdk(0.0, 0.1, 0.4) == pytest.approx(0.07 - 0.022 + 0.1)
     # hip clearance caps it
     assert swing_apex_quadsdk(0.0, 0.1, 0.2) == pytest.approx(0.1)
     # never more than max_extension below the hip
@@ -235,7 +231,8 @@ def test_swing_apex_quadsdk():
 
 def test_min_enclosing_circle_and_twist_arc():
     c, r = min_enclosing_circle(np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 2.0], [0.5, 0.5]]))
-    np.testing.assert_allclose(c, [1.0, 1.0]) and pytest.approx(r) == math.sqrt(2)
+    np.testing.assert_allclose(c, [1.0, 1.0])
+    assert r == pytest.approx(math.sqrt(2))
     c, r = min_enclosing_circle(np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.1]]))
     np.testing.assert_allclose(c, [0.5, 0.0])
     assert r == pytest.approx(0.5)

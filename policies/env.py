@@ -1,0 +1,493 @@
+"""Gymnasium environment of the residual footstep policy over the REAL stack.
+
+One episode: a terrain drawn from the curriculum, a World (MuJoCo), the fixed
+LocomotionStack (convex MPC + QP WBC) and a trot command, exactly the pieces
+``bench.trial.run_trial`` uses. One ``step(action)`` is one policy period (``policy_dt``,
+0.05 s = 25 sim ticks): the residual is held while the Raibert prior is recomputed and the
+guards are applied every ``PLAN_EVERY`` ticks (100 Hz, as in the benchmark).
+
+Action: a in [-1, 1]^12 (FL FR RL RR, (x, y, z) each), scaled to ±``scale_xy`` in heading x
+and y and ±``scale_z`` in z, added to the Raibert footholds (z: terrain height under the
+shifted foothold + foot radius + residual z), then through ``planners.guards.SafetyGuards``
+(the support guard scales the residual down when the COM margin is small).
+
+Reward (seed eq. 5), per policy step, every term in ``info["reward_terms"]`` (weighted):
+    r = w_prog Δx_com·ĝ + w_track (−‖Δx_com/Δt − v_d‖) + w_stab r_stab − w_res ‖a‖²
+        − w_coll 1{e_min < e_coll} + w_alive
+with r_stab = mean over the step's plan ticks of clip(margin / stab_scale, stab_clip), the
+signed COM margin to the support polygon of the feet in contact (samples with fewer than
+2 feet in contact are skipped), e_min the smallest planar distance between any two feet.
+
+Terminations: the benchmark's falls (trunk contact, base < 0.10 m above the terrain,
+|roll| or |pitch| > 1 rad), ``World.diverged``, 50 failing WBC ticks, and the seed's support
+checks where they make sense during a trot (two stance feet are a segment with no area and
+one edge, the diagonal): margin < −0.5 m with >= 2 feet in contact; support area below a
+fraction of the nominal 4-foot stance area only with >= 3 feet in contact; e_min < 0.03 m
+over ALL feet (which contains every support edge, and is the interference the seed means).
+Truncation: ``episode_time`` or the field edge (as the benchmark's "course completed").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from controllers.stack import LocomotionStack, StackConfig
+from planners.base import PlanContext
+from planners.guards import GuardConfig, GuardResult, SafetyGuards, support_geometry
+from planners.raibert import RaibertConfig, RaibertPlanner
+from policies.features import OBS_BOUND, ObsConfig, goal_direction, observe
+from sim.exceptions import ConfigError
+from sim.state import Command, RobotState
+from sim.terrain import Heightfield
+from sim.terrain_families import TERRAINS, TerrainConfig, make_terrain
+from sim.world import World, WorldConfig
+
+PLAN_EVERY = 5
+"""Sim ticks between prior / guard updates (= bench.trial.PLAN_EVERY, 100 Hz)."""
+EVAL_SEED_LIMIT = 100_000
+"""Training terrain seeds are >= this; the benchmark evaluates on smaller seeds."""
+
+
+# --------------------------------------------------------------------------- configuration
+@dataclass(frozen=True)
+class ActionConfig:
+    """Scaling of the 12-D action in [-1, 1] to a foothold residual."""
+
+    scale_xy: float = 0.05
+    """Largest residual along heading x and y [m]."""
+    scale_z: float = 0.02
+    """Largest residual along z [m]."""
+
+    def residual(self, action: np.ndarray, yaw: float) -> np.ndarray:
+        """World-frame residual (4, 3) [m] of ``action`` (12,) given in the heading frame."""
+        a = np.clip(np.asarray(action, dtype=float).reshape(4, 3), -1.0, 1.0)
+        c, s = math.cos(yaw), math.sin(yaw)
+        hx, hy = a[:, 0] * self.scale_xy, a[:, 1] * self.scale_xy
+        return np.column_stack([c * hx - s * hy, s * hx + c * hy, a[:, 2] * self.scale_z])
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights and shaping constants of seed eq. (5)."""
+
+    w_prog: float = 10.0
+    """Per metre of COM progress along the goal direction."""
+    w_track: float = 1.0
+    """Per m/s of planar velocity error (mean over the policy step)."""
+    w_stab: float = 0.5
+    """Per unit of r_stab."""
+    w_res: float = 0.02
+    """Per unit of ‖a‖², a the normalised action in [-1, 1]^12."""
+    w_coll: float = 1.0
+    """Per policy step with e_min < e_coll."""
+    w_alive: float = 1.0
+    """Per policy step survived."""
+    e_coll: float = 0.05
+    """Foot distance below which the collision penalty applies [m]."""
+    stab_scale: float = 0.05
+    """Margin [m] that gives r_stab = 1."""
+    stab_clip: tuple[float, float] = (-2.0, 1.0)
+    """Clip of margin / stab_scale."""
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    """Failure checks (the fall checks equal bench.trial's)."""
+
+    min_base_clearance: float = 0.10
+    """Base height above the terrain under it below which the robot has fallen [m]."""
+    max_tilt: float = 1.0
+    """|roll| or |pitch| beyond which the robot has fallen [rad]."""
+    solver_failure_ticks: int = 50
+    """Consecutive failing WBC ticks that end the episode."""
+    min_margin: float = -0.5
+    """Support margin below which the episode ends (>= 2 feet in contact) [m]."""
+    min_edge: float = 0.03
+    """Smallest distance between two feet below which the episode ends [m]."""
+    min_area_fraction: float = 0.1
+    """Support area below this fraction of the nominal stance ends it (>= 3 feet)."""
+    field_edge: float = 0.6
+    """Closer than this to the field's edge truncates the episode [m] (as bench.trial)."""
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One curriculum stage: terrain families with weights, and a difficulty range."""
+
+    until: float
+    """Training progress (fraction of the total steps) at which the stage ends."""
+    families: tuple[str, ...]
+    weights: tuple[float, ...]
+    difficulty: tuple[float, float]
+    """Uniform difficulty range."""
+
+
+@dataclass(frozen=True)
+class Curriculum:
+    """Terrain curriculum: rough first, then stones, gaps, then every family."""
+
+    stages: tuple[Stage, ...] = (
+        Stage(0.3, ("rough", "flat"), (0.8, 0.2), (0.0, 0.5)),
+        Stage(0.55, ("rough", "stones"), (0.5, 0.5), (0.1, 0.7)),
+        Stage(0.8, ("rough", "stones", "gaps"), (0.35, 0.35, 0.3), (0.2, 0.9)),
+        Stage(
+            1.0,
+            ("flat", "rough", "slopes", "stairs", "stones", "gaps"),
+            (0.05, 0.25, 0.15, 0.15, 0.2, 0.2),
+            (0.0, 1.0),
+        ),
+    )
+    seed_low: int = EVAL_SEED_LIMIT
+    """Smallest terrain seed drawn (disjoint from the benchmark's evaluation seeds)."""
+    seed_high: int = 2**31 - 1
+    """Largest terrain seed drawn (exclusive)."""
+
+    def __post_init__(self) -> None:
+        if not self.stages:
+            raise ConfigError("Curriculum needs at least one stage")
+        for s in self.stages:
+            bad = [f for f in s.families if f not in TERRAINS]
+            if bad or len(s.families) != len(s.weights) or min(s.weights) < 0:
+                raise ConfigError(
+                    f"curriculum stage {s}: families must be in {', '.join(TERRAINS)} "
+                    "with one weight >= 0 each"
+                )
+            if not 0.0 <= s.difficulty[0] <= s.difficulty[1] <= 1.0:
+                raise ConfigError(f"curriculum stage {s}: difficulty range must be in [0, 1]")
+        if self.seed_low < EVAL_SEED_LIMIT or self.seed_high <= self.seed_low:
+            raise ConfigError(f"Curriculum seeds must be >= {EVAL_SEED_LIMIT} (evaluation seeds)")
+
+    def stage(self, progress: float) -> Stage:
+        """Stage at training ``progress`` in [0, 1]."""
+        for s in self.stages:
+            if progress < s.until:
+                return s
+        return self.stages[-1]
+
+    def draw(self, progress: float, rng: np.random.Generator) -> tuple[str, float, int]:
+        """(family, difficulty, terrain seed) for a new episode."""
+        s = self.stage(progress)
+        w = np.asarray(s.weights, dtype=float)
+        family = s.families[int(rng.choice(len(w), p=w / w.sum()))]
+        difficulty = float(rng.uniform(*s.difficulty))
+        seed = int(rng.integers(self.seed_low, self.seed_high))
+        return family, difficulty, seed
+
+
+@dataclass(frozen=True)
+class CommandConfig:
+    """Uniform ranges of the episode's fixed velocity command (heading frame)."""
+
+    vx: tuple[float, float] = (0.2, 0.6)
+    """Forward velocity [m/s]."""
+    vy: tuple[float, float] = (-0.1, 0.1)
+    """Lateral velocity [m/s]."""
+    yaw_rate: tuple[float, float] = (-0.15, 0.15)
+    """Yaw rate [rad/s]."""
+
+    def draw(self, rng: np.random.Generator) -> Command:
+        return Command(
+            float(rng.uniform(*self.vx)),
+            float(rng.uniform(*self.vy)),
+            float(rng.uniform(*self.yaw_rate)),
+        )
+
+
+TRAIN_TERRAIN = TerrainConfig(pad_start=-1.0, pad_end=0.5, length=6.0)
+"""Training field: the benchmark's families on a shorter field with a short spawn pad."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the environment (stored in the checkpoint manifest)."""
+
+    obs: ObsConfig = field(default_factory=ObsConfig)
+    action: ActionConfig = field(default_factory=ActionConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    curriculum: Curriculum = field(default_factory=Curriculum)
+    command: CommandConfig = field(default_factory=CommandConfig)
+    prior: RaibertConfig = field(default_factory=RaibertConfig)
+    guards: GuardConfig = field(default_factory=GuardConfig)
+    terrain: TerrainConfig = TRAIN_TERRAIN
+    gait: str = "trot"
+    policy_dt: float = 0.05
+    """Policy period [s]: the residual is held this long (a multiple of 5 sim ticks)."""
+    episode_time: float = 10.0
+    """Simulated time limit of an episode [s]."""
+
+    def __post_init__(self) -> None:
+        if not (self.policy_dt > 0 and self.episode_time > 0):
+            raise ConfigError("EnvConfig.policy_dt and episode_time must be > 0")
+
+
+def observation_space(cfg: ObsConfig) -> gym.spaces.Box:
+    """The observation space of ``cfg``."""
+    return gym.spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(cfg.size,), dtype=np.float32)
+
+
+ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, shape=(12,), dtype=np.float32)
+
+
+# --------------------------------------------------------------------------- shared pieces
+def plan_context(
+    state: RobotState, terrain: Heightfield, cmd: Command, stack: LocomotionStack
+) -> PlanContext:
+    """The PlanContext bench.trial builds at one tick."""
+    timing = stack.timing(state.t)
+    return PlanContext(
+        state=state,
+        terrain=terrain,
+        command=cmd,
+        contact=timing.contact,
+        time_to_touchdown=timing.time_to_touchdown,
+        stance_time=timing.stance_time,
+        swing_time=timing.swing_time,
+        hips_body=stack.hips_body,
+        body_height=stack.cfg.reference.com_height,
+        foot_radius=stack.foot_radius,
+    )
+
+
+def compose(
+    ctx: PlanContext, nominal: np.ndarray, residual: np.ndarray, guards: SafetyGuards
+) -> tuple[np.ndarray, np.ndarray, GuardResult]:
+    """Footholds (4, 3) = guards(nominal + residual), the residual actually applied (after
+    the support guard's scaling) and the guard result. z = terrain under the shifted xy +
+    foot radius + residual z."""
+
+    def add(res: np.ndarray) -> np.ndarray:
+        p = np.array(nominal, dtype=float, copy=True)
+        p[:, 0:2] += res[:, 0:2]
+        ground = np.asarray(ctx.terrain.height(p[:, 0], p[:, 1]), dtype=float)
+        p[:, 2] = ground + ctx.foot_radius + res[:, 2]
+        return p
+
+    g = guards.apply(ctx, add(residual), residual)
+    applied = residual if g.residual is None else g.residual
+    if g.residual_scale < 1.0:
+        g2 = guards.apply(ctx, add(applied))
+        g = GuardResult(
+            footholds=g2.footholds,
+            residual_scale=g.residual_scale,
+            clamps=g2.clamps,
+            scalings=g.scalings,
+            residual=applied,
+            margin=g.margin,
+            workspace_clamps=g2.workspace_clamps,
+            side_clamps=g2.side_clamps,
+            clearance_pushes=g2.clearance_pushes,
+        )
+    return g.footholds, applied, g
+
+
+def min_foot_distance(feet_xy: np.ndarray) -> float:
+    """Smallest planar distance between two of the feet (n, 2) [m]."""
+    d = feet_xy[:, None, :] - feet_xy[None, :, :]
+    dist = np.hypot(d[..., 0], d[..., 1])
+    return float(dist[np.triu_indices(len(feet_xy), 1)].min())
+
+
+# --------------------------------------------------------------------------- environment
+class ResidualFootstepEnv(gym.Env):
+    """Residual footstep policy over World + LocomotionStack (see the module docstring)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, cfg: EnvConfig = EnvConfig()) -> None:
+        self.cfg = cfg
+        self.observation_space = observation_space(cfg.obs)
+        self.action_space = ACTION_SPACE
+        self.prior = RaibertPlanner(cfg.prior)
+        self.guards = SafetyGuards(cfg=cfg.guards)
+        self.progress = 0.0
+        self._world: World | None = None
+
+    # -- curriculum ---------------------------------------------------------------------------
+    def set_progress(self, progress: float) -> None:
+        """Training progress in [0, 1] (selects the curriculum stage of the next resets)."""
+        self.progress = float(min(1.0, max(0.0, progress)))
+
+    # -- gym API ------------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """New episode. ``options`` may fix "terrain", "difficulty", "terrain_seed" and
+        "command" ((vx, vy, yaw_rate) or a Command)."""
+        super().reset(seed=seed)
+        cfg, opts, rng = self.cfg, options or {}, self.np_random
+        family, difficulty, tseed = cfg.curriculum.draw(self.progress, rng)
+        family = str(opts.get("terrain", family))
+        difficulty = float(opts.get("difficulty", difficulty))
+        tseed = int(opts.get("terrain_seed", tseed))
+        cmd = cfg.command.draw(rng)
+        if "command" in opts:
+            c = opts["command"]
+            cmd = c if isinstance(c, Command) else Command(*map(float, c))
+        self.terrain = make_terrain(family, difficulty, tseed, cfg.terrain)
+        self._world = World(self.terrain, WorldConfig())
+        self.state = self._world.reset()
+        self.stack = LocomotionStack(self._world.robot, self._world.dt, StackConfig(gait=cfg.gait))
+        self.command = cmd
+        dt = self._world.dt
+        self._ticks_per_step = int(round(cfg.policy_dt / dt))
+        if self._ticks_per_step < 1 or self._ticks_per_step % PLAN_EVERY:
+            raise ConfigError(
+                f"policy_dt {cfg.policy_dt} s must be a multiple of {PLAN_EVERY} ticks of {dt} s"
+            )
+        self._tick = 0
+        self._nominal_area = support_geometry(self.stack.hips_body[:, 0:2], np.zeros(2)).area
+        self.episode = {
+            "terrain": family,
+            "difficulty": difficulty,
+            "terrain_seed": tseed,
+            "command": (cmd.vx, cmd.vy, cmd.yaw_rate),
+        }
+        return self._observe(), dict(self.episode)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._world is None:
+            raise ConfigError("ResidualFootstepEnv.step called before reset")
+        cfg, world, stack = self.cfg, self._world, self.stack
+        a = np.clip(np.asarray(action, dtype=float).reshape(12), -1.0, 1.0)
+        st = self.state
+        residual = cfg.action.residual(a, float(st.rpy[2]))
+        goal = goal_direction(st, self.command, cfg.obs.min_goal_speed)
+        v_d = self.command.world_velocity(float(st.rpy[2]))[0:2]
+        com0 = st.com[0:2].copy()
+        t0 = st.t
+        stab: list[float] = []
+        collided = False
+        reason = ""
+        counters: dict[str, int] = {}
+        footholds = applied = None
+        for _ in range(self._ticks_per_step):
+            if self._tick % PLAN_EVERY == 0 or footholds is None:
+                ctx, nominal = self._context_nominal()
+                footholds, applied, g = compose(ctx, nominal, residual, self.guards)
+                for k, v in g.counters.items():
+                    counters[k] = counters.get(k, 0) + v
+                reason, margin, e_min = self._support_checks(st)
+                if margin is not None:
+                    stab.append(margin)
+                collided |= e_min < cfg.reward.e_coll
+                if reason:
+                    break
+            tau = stack.step(st, footholds, self.command)
+            world.step(tau)
+            st = self.state = world.state()
+            self._tick += 1
+            reason = self._fall_check(st)
+            if reason:
+                break
+        terminated = bool(reason)
+        truncated = False
+        if not terminated:
+            reason = self._truncation(st)
+            truncated = bool(reason)
+        rc = cfg.reward
+        dt = max(st.t - t0, 1e-9)
+        dx = st.com[0:2] - com0
+        lo, hi = rc.stab_clip
+        r_stab = float(np.mean(np.clip(np.array(stab) / rc.stab_scale, lo, hi))) if stab else 0.0
+        terms = {
+            "prog": rc.w_prog * float(dx @ goal),
+            "track": -rc.w_track * float(np.linalg.norm(dx / dt - v_d)),
+            "stab": rc.w_stab * r_stab,
+            "res": -rc.w_res * float(a @ a),
+            "coll": -rc.w_coll * float(collided),
+            "alive": rc.w_alive * float(not terminated),
+        }
+        terms = {k: (v if math.isfinite(v) else 0.0) for k, v in terms.items()}
+        reward = float(sum(terms.values()))
+        info: dict[str, Any] = {
+            "reward_terms": terms,
+            "termination": reason,
+            "residual": applied if applied is not None else np.zeros((4, 3)),
+            "counters": counters,
+            **self.episode,
+        }
+        return self._observe(), reward, terminated, truncated, info
+
+    # -- internals ----------------------------------------------------------------------------
+    def _context_nominal(self) -> tuple[PlanContext, np.ndarray]:
+        cache = getattr(self, "_cache", None)
+        if cache is not None and cache[0] is self.state:
+            return cache[1], cache[2]
+        ctx = plan_context(self.state, self.terrain, self.command, self.stack)
+        nominal = self.prior.nominal(ctx)
+        self._cache = (self.state, ctx, nominal)
+        return ctx, nominal
+
+    def _observe(self) -> np.ndarray:
+        ctx, nominal = self._context_nominal()
+        return observe(ctx, nominal, self.cfg.obs)
+
+    def _fall_check(self, st: RobotState) -> str:
+        tc = self.cfg.termination
+        assert self._world is not None
+        if self._world.diverged:
+            return "diverged"
+        ground = float(self.terrain.height(st.pos[0], st.pos[1]))
+        if (
+            st.trunk_contact
+            or st.pos[2] - ground < tc.min_base_clearance
+            or abs(st.rpy[0]) > tc.max_tilt
+            or abs(st.rpy[1]) > tc.max_tilt
+        ):
+            return "fall"
+        if self.stack.failing_ticks >= tc.solver_failure_ticks:
+            return "solver_failure"
+        return ""
+
+    def _support_checks(self, st: RobotState) -> tuple[str, float | None, float]:
+        """(termination reason or "", margin or None (< 2 feet in contact), e_min)."""
+        tc = self.cfg.termination
+        e_min = min_foot_distance(st.foot_pos[:, 0:2])
+        contact = np.asarray(st.foot_contact, dtype=bool)
+        margin = None
+        reason = ""
+        if contact.sum() >= 2:
+            geo = support_geometry(st.foot_pos[contact, 0:2], st.com[0:2])
+            margin = float(geo.margin)
+            if margin < tc.min_margin:
+                reason = "support_margin"
+            elif contact.sum() >= 3 and geo.area < tc.min_area_fraction * self._nominal_area:
+                reason = "support_area"
+        if not reason and e_min < tc.min_edge:
+            reason = "support_edge"
+        return reason, margin, e_min
+
+    def _truncation(self, st: RobotState) -> str:
+        if st.t >= self.cfg.episode_time - 1e-9:
+            return "time_limit"
+        xmin, xmax, ymin, ymax = self.terrain.extent
+        m = self.cfg.termination.field_edge
+        x, y = st.pos[0], st.pos[1]
+        if x > xmax - m or x < xmin + m or abs(y - 0.5 * (ymin + ymax)) > 0.5 * (ymax - ymin) - m:
+            return "field_edge"
+        return ""
+
+
+__all__ = [
+    "ACTION_SPACE",
+    "PLAN_EVERY",
+    "TRAIN_TERRAIN",
+    "ActionConfig",
+    "CommandConfig",
+    "Curriculum",
+    "EnvConfig",
+    "ResidualFootstepEnv",
+    "RewardConfig",
+    "Stage",
+    "TerminationConfig",
+    "compose",
+    "min_foot_distance",
+    "observation_space",
+    "plan_context",
+]

@@ -1,0 +1,118 @@
+"""Observation of the residual footstep policy (seed 000 §3.3.2).
+
+One flat float32 vector, every planar quantity in the HEADING frame (world frame rotated by
+-yaw about z, so +x is where the base faces):
+
+=========  ====  ==========================================================================
+name       size  content
+=========  ====  ==========================================================================
+vel        2     planar base velocity (v_x, v_y) [m/s] (the base origin's velocity stands in
+                 for the COM's: RobotState carries no COM velocity)
+yaw        2     (sin psi, cos psi) of the base yaw psi
+goal       2     unit goal direction: the commanded planar velocity's direction, or the
+                 course direction (world +x) when the command is (almost) zero
+feet       8     planar foot positions relative to the COM, (x, y) per leg FL FR RL RR [m]
+patches    4 n²  (terrain variant only) n x n heightmap per leg, ``patch_res`` apart,
+                 centred on the leg's nominal (Raibert) foothold and aligned with the
+                 heading, minus the height of the ground under that foot now [m],
+                 clipped to ±``patch_clip``; rows along heading y, columns along heading x
+=========  ====  ==========================================================================
+
+The blind variant (``ObsConfig(terrain=False)``) drops the patches.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.base import PlanContext
+from sim.exceptions import ConfigError
+from sim.state import Command, RobotState
+
+OBS_BOUND = 10.0
+"""Every observation entry is clipped to ±OBS_BOUND (the observation space's box)."""
+
+
+@dataclass(frozen=True)
+class ObsConfig:
+    """What the policy observes."""
+
+    terrain: bool = True
+    """Include the heightmap patches (False: the blind variant)."""
+    patch_n: int = 5
+    """Heightmap samples per side of each leg's patch (odd: the centre is the foothold)."""
+    patch_res: float = 0.05
+    """Spacing of the heightmap samples [m]."""
+    patch_clip: float = 0.4
+    """Relative heights are clipped to ±patch_clip [m] (gaps are 0.3 m deep)."""
+    min_goal_speed: float = 1e-3
+    """Below this commanded planar speed [m/s] the goal is the course direction (world +x)."""
+
+    def __post_init__(self) -> None:
+        if self.patch_n < 1 or self.patch_n % 2 == 0:
+            raise ConfigError(f"ObsConfig.patch_n must be odd and >= 1, got {self.patch_n}")
+        if not (self.patch_res > 0.0 and self.patch_clip > 0.0):
+            raise ConfigError("ObsConfig.patch_res and patch_clip must be > 0")
+
+    @property
+    def layout(self) -> dict[str, slice]:
+        """Slice of each named block in the observation vector."""
+        sizes = {"vel": 2, "yaw": 2, "goal": 2, "feet": 8}
+        if self.terrain:
+            sizes["patches"] = 4 * self.patch_n**2
+        out: dict[str, slice] = {}
+        k = 0
+        for name, n in sizes.items():
+            out[name] = slice(k, k + n)
+            k += n
+        return out
+
+    @property
+    def size(self) -> int:
+        """Length of the observation vector."""
+        return 14 + (4 * self.patch_n**2 if self.terrain else 0)
+
+
+def to_heading(xy: np.ndarray, yaw: float) -> np.ndarray:
+    """World planar vectors (..., 2) expressed in the heading frame of ``yaw`` [rad]."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    x, y = xy[..., 0], xy[..., 1]
+    return np.stack([c * x + s * y, -s * x + c * y], axis=-1)
+
+
+def goal_direction(state: RobotState, command: Command, min_speed: float = 1e-3) -> np.ndarray:
+    """Unit goal direction (2,), world frame: the commanded velocity's direction, or +x."""
+    v = command.world_velocity(float(state.rpy[2]))[0:2]
+    n = float(np.hypot(v[0], v[1]))
+    if n < min_speed:
+        return np.array([1.0, 0.0])
+    return v / n
+
+
+def observe(ctx: PlanContext, nominal: np.ndarray, cfg: ObsConfig = ObsConfig()) -> np.ndarray:
+    """Observation (cfg.size,) float32 at ``ctx`` with nominal footholds ``nominal`` (4, 3)."""
+    st = ctx.state
+    yaw = float(st.rpy[2])
+    parts = [
+        to_heading(st.vel[0:2], yaw),
+        np.array([math.sin(yaw), math.cos(yaw)]),
+        to_heading(goal_direction(st, ctx.command, cfg.min_goal_speed), yaw),
+        to_heading(st.foot_pos[:, 0:2] - st.com[None, 0:2], yaw).ravel(),
+    ]
+    if cfg.terrain:
+        half = 0.5 * (cfg.patch_n - 1) * cfg.patch_res
+        ground = st.foot_pos[:, 2] - ctx.foot_radius
+        for leg in range(4):
+            x, y = float(nominal[leg, 0]), float(nominal[leg, 1])
+            patch = np.asarray(ctx.terrain.patch(x, y, half, cfg.patch_n, yaw), dtype=float)
+            rel = np.clip(patch - ground[leg], -cfg.patch_clip, cfg.patch_clip)
+            parts.append(rel.ravel())
+    obs = np.concatenate(parts)
+    obs = np.nan_to_num(obs, nan=0.0, posinf=OBS_BOUND, neginf=-OBS_BOUND)
+    return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+
+
+__all__ = ["OBS_BOUND", "ObsConfig", "goal_direction", "observe", "to_heading"]

@@ -1,0 +1,287 @@
+"""The residual footstep planner (Raibert prior + PPO residual + analytic guards) and its
+checkpoints.
+
+A checkpoint is a directory::
+
+    model.zip           SB3 PPO policy
+    vecnormalize.pkl    SB3 VecNormalize statistics (observation normalisation)
+    learning_curve.csv  one row per PPO rollout
+    manifest.json       format, sha256 of every file above, the EnvConfig the policy was
+                        trained with, the training command, steps, wall time, seed, git commit
+
+``load_policy`` checks the manifest, every hash and the observation / action spaces before
+anything runs and raises ``sim.exceptions.ConfigError`` (one line) on any mismatch; it never
+falls back to an untrained policy. Inference is deterministic (``deterministic=True``,
+VecNormalize with ``training=False`` and ``norm_reward=False``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import types
+import typing
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from planners.base import FootholdPlan, FootstepPlanner, PlanContext
+from planners.guards import SafetyGuards
+from planners.raibert import RaibertPlanner
+from policies.env import ACTION_SPACE, EnvConfig, compose, observation_space
+from policies.features import observe
+from sim.exceptions import ConfigError
+
+FORMAT = "stepbench-residual-v1"
+"""Manifest format tag."""
+MODEL_FILE = "model.zip"
+VECNORM_FILE = "vecnormalize.pkl"
+CURVE_FILE = "learning_curve.csv"
+MANIFEST_FILE = "manifest.json"
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v1"
+"""The committed policy."""
+_TIME_TOL = 1e-6
+
+
+# --------------------------------------------------------------------------- config <-> JSON
+def config_to_dict(cfg: Any) -> dict[str, Any]:
+    """A (nested) frozen dataclass as JSON-ready dicts and lists."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
+    """Rebuild dataclass ``cls`` from ``config_to_dict`` output (missing keys: defaults)."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{cls.__name__}: expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f"{cls.__name__}: unknown fields {', '.join(unknown)}")
+    return cls(**{k: _convert(hints[k], v) for k, v in data.items()})
+
+
+def _convert(hint: Any, value: Any) -> Any:
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+        return config_from_dict(hint, value)
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None:
+            return None
+        return _convert(next(a for a in args if a is not type(None)), value)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v) for v in value)
+        return tuple(_convert(a, v) for a, v in zip(args, value, strict=True))
+    if hint is float and isinstance(value, int):
+        return float(value)
+    return value
+
+
+# --------------------------------------------------------------------------- files
+def file_sha256(path: Path) -> str:
+    """sha256 hex digest of one file."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def checkpoint_dir(checkpoint: str | Path | None) -> Path:
+    """The checkpoint directory of ``checkpoint`` (None: the committed default; a file inside
+    a checkpoint directory, e.g. its manifest.json or model.zip, names that directory)."""
+    p = DEFAULT_CHECKPOINT if checkpoint is None else Path(checkpoint)
+    if p.is_file():
+        p = p.parent
+    if not p.is_dir():
+        raise ConfigError(
+            f"residual checkpoint {p}: no such directory (train one with python -m policies.train)"
+        )
+    return p
+
+
+def read_manifest(directory: Path) -> dict[str, Any]:
+    """The validated manifest of checkpoint ``directory`` (format, files and hashes)."""
+    path = directory / MANIFEST_FILE
+    if not path.is_file():
+        raise ConfigError(f"residual checkpoint {directory}: no {MANIFEST_FILE}")
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"residual checkpoint {path}: unreadable manifest ({exc})") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise ConfigError(f"residual checkpoint {path}: not a {FORMAT} manifest")
+    files = manifest.get("files")
+    if not isinstance(files, dict) or not {MODEL_FILE, VECNORM_FILE} <= set(files):
+        raise ConfigError(f"residual checkpoint {path}: manifest lacks {MODEL_FILE} hashes")
+    for name, digest in files.items():
+        f = directory / name
+        if not f.is_file():
+            raise ConfigError(f"residual checkpoint {directory}: missing {name}")
+        actual = file_sha256(f)
+        if actual != digest:
+            raise ConfigError(
+                f"residual checkpoint {f}: sha256 {actual[:12]}… does not match the "
+                f"manifest's {str(digest)[:12]}…"
+            )
+    return manifest
+
+
+def write_manifest(directory: Path, manifest: dict[str, Any], files: list[str]) -> Path:
+    """Write ``manifest`` with format tag and the sha256 of ``files`` (names in directory)."""
+    body = {"format": FORMAT, **manifest}
+    body["files"] = {name: file_sha256(directory / name) for name in files}
+    path = directory / MANIFEST_FILE
+    path.write_text(json.dumps(body, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+class _SpacesOnly(gym.Env):
+    """A stand-in env carrying only the spaces, for VecNormalize.load at inference."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, obs_space: gym.spaces.Box) -> None:
+        self.observation_space = obs_space
+        self.action_space = ACTION_SPACE
+
+    def reset(self, *, seed=None, options=None):  # pragma: no cover - never stepped
+        super().reset(seed=seed)
+        return np.zeros(self.observation_space.shape, dtype=np.float32), {}
+
+    def step(self, action):  # pragma: no cover - never stepped
+        raise NotImplementedError
+
+
+def _same_box(a: gym.Space, b: gym.spaces.Box) -> bool:
+    return (
+        isinstance(a, gym.spaces.Box)
+        and a.shape == b.shape
+        and np.allclose(a.low, b.low)
+        and np.allclose(a.high, b.high)
+    )
+
+
+# --------------------------------------------------------------------------- policy
+class ResidualPolicy:
+    """A validated checkpoint: observation -> action in [-1, 1]^12, deterministically."""
+
+    def __init__(self, directory: Path, manifest: dict[str, Any], model: Any, vecnorm: Any):
+        self.directory = directory
+        self.manifest = manifest
+        self.env_cfg: EnvConfig = config_from_dict(EnvConfig, manifest["env_config"])
+        self.model = model
+        self.vecnorm = vecnorm
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic action (12,) for one observation."""
+        x = self.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float32)[None, :])
+        action, _ = self.model.predict(x, deterministic=True)
+        return np.clip(np.asarray(action, dtype=float).reshape(12), -1.0, 1.0)
+
+
+_LOADED: dict[tuple[str, str], ResidualPolicy] = {}
+"""Policies loaded in this process, by (directory, manifest): a benchmark worker builds one
+planner per trial; the hashes are checked on every load, the model is read once."""
+
+
+def load_policy(checkpoint: str | Path | None = None) -> ResidualPolicy:
+    """Load and validate a checkpoint (None: the committed default). Raises ConfigError."""
+    directory = checkpoint_dir(checkpoint).resolve()
+    manifest = read_manifest(directory)
+    key = (str(directory), json.dumps(manifest, sort_keys=True))
+    if key not in _LOADED:
+        _LOADED[key] = _load(directory, manifest)
+    return _LOADED[key]
+
+
+def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    try:
+        env_cfg = config_from_dict(EnvConfig, manifest["env_config"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"residual checkpoint {directory}: bad env_config ({exc})") from None
+    obs_space = observation_space(env_cfg.obs)
+    try:
+        model = PPO.load(
+            directory / MODEL_FILE,
+            device="cpu",
+            custom_objects={"learning_rate": 0.0, "lr_schedule": lambda _: 0.0},
+        )
+    except Exception as exc:  # noqa: BLE001 - any unreadable zip is a config error
+        raise ConfigError(f"residual checkpoint {directory}: cannot load model ({exc})") from None
+    if not _same_box(model.observation_space, obs_space):
+        raise ConfigError(
+            f"residual checkpoint {directory}: model observation space "
+            f"{model.observation_space} does not match its env_config's {obs_space}"
+        )
+    if not _same_box(model.action_space, ACTION_SPACE):
+        raise ConfigError(
+            f"residual checkpoint {directory}: model action space {model.action_space} "
+            f"is not {ACTION_SPACE}"
+        )
+    try:
+        venv = DummyVecEnv([lambda: _SpacesOnly(obs_space)])
+        vecnorm = VecNormalize.load(str(directory / VECNORM_FILE), venv)
+    except Exception as exc:  # noqa: BLE001 - a bad pickle or a space mismatch
+        raise ConfigError(
+            f"residual checkpoint {directory}: cannot load {VECNORM_FILE} ({exc})"
+        ) from None
+    vecnorm.training = False
+    vecnorm.norm_reward = False
+    return ResidualPolicy(directory, manifest, model, vecnorm)
+
+
+# --------------------------------------------------------------------------- planner
+class ResidualPlanner(FootstepPlanner):
+    """Raibert footholds + the policy's residual, held for ``policy_dt`` of sim time, through
+    the guards. Prior, guards, action scaling and policy period come from the checkpoint's
+    EnvConfig, so the planner runs exactly what the policy was trained on."""
+
+    name = "residual"
+
+    def __init__(self, checkpoint: str | Path | None = None) -> None:
+        self.policy = load_policy(checkpoint)
+        cfg = self.policy.env_cfg
+        self.cfg = cfg
+        self.prior = RaibertPlanner(cfg.prior)
+        self.guards = SafetyGuards(cfg=cfg.guards)
+        self.reset()
+
+    def reset(self, seed: int = 0) -> None:
+        self._next_query = -math.inf
+        self._residual = np.zeros((4, 3))
+
+    def plan(self, ctx: PlanContext) -> FootholdPlan:
+        nominal = self.prior.nominal(ctx)
+        t = float(ctx.state.t)
+        queried = t >= self._next_query - _TIME_TOL
+        if queried:
+            action = self.policy.act(observe(ctx, nominal, self.cfg.obs))
+            self._residual = self.cfg.action.residual(action, float(ctx.state.rpy[2]))
+            self._next_query = t + self.cfg.policy_dt
+        footholds, applied, g = compose(ctx, nominal, self._residual, self.guards)
+        counters = {**g.counters, "policy_queries": int(queried)}
+        return FootholdPlan(footholds=footholds, residual=applied, counters=counters)
+
+
+__all__ = [
+    "DEFAULT_CHECKPOINT",
+    "FORMAT",
+    "ResidualPlanner",
+    "ResidualPolicy",
+    "checkpoint_dir",
+    "config_from_dict",
+    "config_to_dict",
+    "file_sha256",
+    "load_policy",
+    "read_manifest",
+    "write_manifest",
+]

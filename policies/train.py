@@ -1,0 +1,484 @@
+"""Train the residual footstep policy with SB3 PPO.
+
+    python -m policies.train [--total-steps 1250000] [--seed 0] \
+        [--out policies/checkpoints/residual_v1] [--n-envs N] [--resume] [--blind]
+
+Parallel environments (SubprocVecEnv, n_envs = os.cpu_count() by default) under VecMonitor
+and VecNormalize; the PPO hyperparameters default to seed 000's (rollout 2048 steps in all,
+i.e. 2048 // n_envs per env, minibatch 256, 8 epochs, gamma 0.985, lambda 0.95, clip 0.2,
+entropy 0.01). TensorBoard logs, periodic checkpoints and the learning curve go to
+``--run-dir`` (default runs/<out name>, git-ignored); ``--resume`` continues from its latest
+checkpoint. The final policy, its VecNormalize statistics, the learning curve and a manifest
+(command, steps, wall time, seed, git commit, sha256 of every file) are written to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import functools
+import json
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from policies.env import EnvConfig, ResidualFootstepEnv
+from policies.features import ObsConfig
+from policies.residual import (
+    CURVE_FILE,
+    MODEL_FILE,
+    VECNORM_FILE,
+    config_from_dict,
+    config_to_dict,
+    write_manifest,
+)
+from sim.exceptions import ConfigError, StepbenchError
+
+REPO = Path(__file__).resolve().parents[1]
+STATE_FILE = "train_state.json"
+CURVE_FIELDS = (
+    "timesteps",
+    "wall_s",
+    "episodes",
+    "ep_rew_mean",
+    "ep_len_mean",
+    "progress",
+    "residual_norm_mean",
+    "rew_prog",
+    "rew_track",
+    "rew_stab",
+    "rew_res",
+    "rew_coll",
+    "rew_alive",
+    "end_fall",
+    "end_diverged",
+    "end_solver_failure",
+    "end_support_margin",
+    "end_support_edge",
+    "end_support_area",
+    "end_time_limit",
+    "end_field_edge",
+)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """PPO and run settings (hyperparameter defaults: seed 000 §3.6)."""
+
+    total_steps: int = 1_250_000
+    """Environment steps (policy steps of 0.05 s) in all."""
+    seed: int = 0
+    n_envs: int = max(1, os.cpu_count() or 1)
+    """Parallel environments (SubprocVecEnv when > 1)."""
+    n_steps: int = 2048
+    """Rollout length summed over the environments (each runs n_steps // n_envs)."""
+    batch_size: int = 256
+    n_epochs: int = 8
+    gamma: float = 0.985
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.01
+    learning_rate: float = 3e-4
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    log_std_init: float = -1.0
+    """Initial log std of the Gaussian policy: std 0.37 explores about ±2 cm of the ±5 cm
+    residual instead of saturating it (SB3's default 0.0)."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layers of the policy and value MLPs."""
+    checkpoint_every: int = 20_000
+    """Environment steps between periodic checkpoints."""
+    torch_threads: int = 1
+    """torch threads in the learner (the environments use the other cores)."""
+
+    def __post_init__(self) -> None:
+        if self.total_steps < 1 or self.n_envs < 1 or self.batch_size < 2:
+            raise ConfigError("TrainConfig: total_steps, n_envs >= 1 and batch_size >= 2")
+        if self.n_steps < self.n_envs or self.n_steps // self.n_envs < 2:
+            raise ConfigError(
+                f"TrainConfig: n_steps {self.n_steps} must give >= 2 steps per env "
+                f"for {self.n_envs} envs"
+            )
+
+    @property
+    def steps_per_env(self) -> int:
+        return self.n_steps // self.n_envs
+
+
+# --------------------------------------------------------------------------- environments
+def _make_env(env_cfg: EnvConfig) -> ResidualFootstepEnv:
+    return ResidualFootstepEnv(env_cfg)
+
+
+def make_vec_env(env_cfg: EnvConfig, n_envs: int):
+    """VecMonitor(SubprocVecEnv or DummyVecEnv) of ``n_envs`` environments."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    fns = [functools.partial(_make_env, env_cfg) for _ in range(n_envs)]
+    venv = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
+    return VecMonitor(venv)
+
+
+# --------------------------------------------------------------------------- callbacks
+def _callbacks(total: int, run_dir: Path, every: int, wall0: float, progress_bar: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Curriculum(BaseCallback):
+        """Tell every environment the training progress before each rollout."""
+
+        def _on_rollout_start(self) -> None:
+            self.training_env.env_method("set_progress", self.num_timesteps / total)
+
+        def _on_step(self) -> bool:
+            return True
+
+    class Terms(BaseCallback):
+        """Log reward terms, terminations and residual size; append the learning curve."""
+
+        def _on_training_start(self) -> None:
+            self._reset()
+            self.episodes = 0
+
+        def _reset(self) -> None:
+            self.sums: dict[str, float] = defaultdict(float)
+            self.n = 0
+            self.ends: dict[str, int] = defaultdict(int)
+            self.n_end = 0
+
+        def _on_step(self) -> bool:
+            for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+                for k, v in info.get("reward_terms", {}).items():
+                    self.sums[k] += v
+                res = info.get("residual")
+                if res is not None:
+                    self.sums["residual_norm"] += float(np.linalg.norm(res, axis=1).mean())
+                self.n += 1
+                if done:
+                    self.ends[info.get("termination") or "time_limit"] += 1
+                    self.n_end += 1
+                    self.episodes += 1
+            return True
+
+        def _on_rollout_end(self) -> None:
+            n = max(self.n, 1)
+            row: dict[str, Any] = {
+                "timesteps": self.num_timesteps,
+                "wall_s": round(time.perf_counter() - wall0, 2),
+                "episodes": self.episodes,
+                "progress": round(self.num_timesteps / total, 4),
+                "residual_norm_mean": self.sums["residual_norm"] / n,
+            }
+            buf = self.model.ep_info_buffer
+            row["ep_rew_mean"] = float(np.mean([e["r"] for e in buf])) if buf else float("nan")
+            row["ep_len_mean"] = float(np.mean([e["l"] for e in buf])) if buf else float("nan")
+            for k in ("prog", "track", "stab", "res", "coll", "alive"):
+                row[f"rew_{k}"] = self.sums[k] / n
+                self.logger.record(f"reward/{k}", row[f"rew_{k}"])
+            for k in CURVE_FIELDS:
+                if k.startswith("end_"):
+                    row[k] = self.ends[k[4:]] / self.n_end if self.n_end else 0.0
+                    self.logger.record(f"termination/{k[4:]}", row[k])
+            self.logger.record("residual/norm_mean_m", row["residual_norm_mean"])
+            path = run_dir / CURVE_FILE
+            new = not path.exists()
+            with open(path, "a", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
+                if new:
+                    w.writeheader()
+                w.writerow({k: row[k] for k in CURVE_FIELDS})
+            self._reset()
+
+    class Checkpoints(BaseCallback):
+        """Save model + VecNormalize every ``every`` steps (after the PPO update)."""
+
+        def _on_training_start(self) -> None:
+            self.last = self.num_timesteps
+
+        def _on_rollout_start(self) -> None:
+            if self.num_timesteps - self.last >= every:
+                save_checkpoint(self.model, run_dir, wall0)
+                self.last = self.num_timesteps
+
+        def _on_step(self) -> bool:
+            return True
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=self.num_timesteps, unit="step", smoothing=0.1)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    cbs = [Curriculum(), Terms(), Checkpoints()]
+    return cbs + [Progress()] if progress_bar else cbs
+
+
+# --------------------------------------------------------------------------- checkpoints
+def save_checkpoint(model, run_dir: Path, wall0: float) -> Path:
+    """run_dir/checkpoints/step_<n>/ with the model, VecNormalize and the run's state."""
+    d = run_dir / "checkpoints" / f"step_{model.num_timesteps:010d}"
+    d.mkdir(parents=True, exist_ok=True)
+    model.save(d / MODEL_FILE)
+    model.get_vec_normalize_env().save(str(d / VECNORM_FILE))
+    state = json.loads((run_dir / STATE_FILE).read_text())
+    state["checkpoint_wall_s"] = state["wall_s_before"] + time.perf_counter() - wall0
+    (d / STATE_FILE).write_text(json.dumps(state, indent=2) + "\n")
+    return d
+
+
+def latest_checkpoint(run_dir: Path) -> Path:
+    """The newest periodic checkpoint of ``run_dir``."""
+    found = sorted((run_dir / "checkpoints").glob("step_*"))
+    found = [d for d in found if (d / MODEL_FILE).is_file() and (d / STATE_FILE).is_file()]
+    if not found:
+        raise ConfigError(f"--resume: no checkpoint under {run_dir / 'checkpoints'}")
+    return found[-1]
+
+
+def git_info() -> dict[str, Any]:
+    def run(*args: str) -> str:
+        try:
+            out = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True)
+            return out.stdout.strip() if out.returncode == 0 else ""
+        except OSError:
+            return ""
+
+    return {"commit": run("rev-parse", "HEAD") or None, "dirty": bool(run("status", "--porcelain"))}
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import version
+
+    return {p: version(p) for p in ("stable-baselines3", "torch", "gymnasium", "mujoco", "numpy")}
+
+
+# --------------------------------------------------------------------------- training
+def train(
+    cfg: TrainConfig,
+    env_cfg: EnvConfig,
+    out: Path,
+    run_dir: Path | None = None,
+    resume: bool = False,
+    command: str = "",
+    progress_bar: bool = True,
+    overwrite: bool = False,
+) -> Path:
+    """Train (or resume) and write the checkpoint directory ``out``; returns it.
+
+    A fresh run refuses a ``run_dir`` that holds checkpoints unless ``overwrite``."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    run_dir = run_dir or REPO / "runs" / out.name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.torch_threads)
+    wall0 = time.perf_counter()
+    if resume:
+        ckpt = latest_checkpoint(run_dir)
+        state = json.loads((ckpt / STATE_FILE).read_text())
+        cfg = dataclasses.replace(
+            config_from_dict(TrainConfig, state["train_config"]), total_steps=cfg.total_steps
+        )
+        env_cfg = config_from_dict(EnvConfig, state["env_config"])
+        venv = make_vec_env(env_cfg, cfg.n_envs)
+        vecnorm = VecNormalize.load(str(ckpt / VECNORM_FILE), venv)
+        model = PPO.load(ckpt / MODEL_FILE, env=vecnorm, device="cpu")
+        model.set_random_seed(cfg.seed + model.num_timesteps)
+        _truncate_curve(run_dir / CURVE_FILE, model.num_timesteps)
+        state["wall_s_before"] = state["checkpoint_wall_s"]
+        state["commands"].append(command)
+    else:
+        if any((run_dir / "checkpoints").glob("step_*")) and not overwrite:
+            raise ConfigError(
+                f"{run_dir} holds checkpoints: pass --resume to continue or --overwrite to restart"
+            )
+        if (run_dir / STATE_FILE).exists():
+            shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
+            (run_dir / CURVE_FILE).unlink(missing_ok=True)
+        venv = make_vec_env(env_cfg, cfg.n_envs)
+        vecnorm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma)
+        model = PPO(
+            "MlpPolicy",
+            vecnorm,
+            learning_rate=cfg.learning_rate,
+            n_steps=cfg.steps_per_env,
+            batch_size=cfg.batch_size,
+            n_epochs=cfg.n_epochs,
+            gamma=cfg.gamma,
+            gae_lambda=cfg.gae_lambda,
+            clip_range=cfg.clip_range,
+            ent_coef=cfg.ent_coef,
+            vf_coef=cfg.vf_coef,
+            max_grad_norm=cfg.max_grad_norm,
+            policy_kwargs={"log_std_init": cfg.log_std_init, "net_arch": list(cfg.net_arch)},
+            tensorboard_log=str(run_dir / "tb"),
+            seed=cfg.seed,
+            device="cpu",
+            verbose=0,
+        )
+        state = {"wall_s_before": 0.0, "commands": [command]}
+    state["train_config"] = config_to_dict(cfg)
+    state["env_config"] = config_to_dict(env_cfg)
+    (run_dir / STATE_FILE).write_text(json.dumps(state, indent=2) + "\n")
+    remaining = max(cfg.total_steps - model.num_timesteps, 0)
+    try:
+        model.learn(
+            total_timesteps=remaining,
+            callback=_callbacks(
+                cfg.total_steps, run_dir, cfg.checkpoint_every, wall0, progress_bar
+            ),
+            tb_log_name="ppo",
+            reset_num_timesteps=not resume,
+        )
+        wall = state["wall_s_before"] + time.perf_counter() - wall0
+        save_checkpoint(model, run_dir, wall0)
+    finally:
+        vecnorm.close()
+    manifest = {
+        "command": state["commands"][0],
+        "resumed_with": state["commands"][1:],
+        "steps": int(model.num_timesteps),
+        "wall_time_s": round(wall, 1),
+        "env_steps_per_s": round(model.num_timesteps / wall, 2) if wall > 0 else None,
+        "seed": cfg.seed,
+        "n_envs": cfg.n_envs,
+        "cpu_count": os.cpu_count(),
+        "train_config": config_to_dict(cfg),
+    }
+    save_policy(model, vecnorm, out, env_cfg, manifest, curve=run_dir / CURVE_FILE)
+    return out
+
+
+def save_policy(
+    model,
+    vecnorm,
+    out: Path,
+    env_cfg: EnvConfig,
+    manifest: dict[str, Any],
+    curve: Path | None = None,
+) -> Path:
+    """Write a checkpoint directory: model, VecNormalize, learning curve, manifest."""
+    out.mkdir(parents=True, exist_ok=True)
+    model.save(out / MODEL_FILE)
+    vecnorm.save(str(out / VECNORM_FILE))
+    files = [MODEL_FILE, VECNORM_FILE]
+    if curve is not None:
+        shutil.copyfile(curve, out / CURVE_FILE)
+        files.append(CURVE_FILE)
+    body = {
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "git": git_info(),
+        "versions": _versions(),
+        **manifest,
+        "env_config": config_to_dict(env_cfg),
+        "observation": {
+            "size": env_cfg.obs.size,
+            "layout": {k: [s.start, s.stop] for k, s in env_cfg.obs.layout.items()},
+        },
+        "action": {
+            "size": 12,
+            "order": "FL FR RL RR, (x, y) heading frame and z each, in [-1, 1]",
+            "bounds_m": [env_cfg.action.scale_xy, env_cfg.action.scale_xy, env_cfg.action.scale_z],
+        },
+    }
+    write_manifest(out, body, files)
+    return out
+
+
+def _truncate_curve(path: Path, steps: int) -> None:
+    """Drop learning-curve rows past ``steps`` (written after the checkpoint we resume)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if int(r["timesteps"]) <= steps]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    d = TrainConfig()
+    p = argparse.ArgumentParser(prog="python -m policies.train", description=__doc__.split("\n")[0])
+    p.add_argument("--total-steps", type=int, default=d.total_steps)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v1"))
+    p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<out name>")
+    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
+    p.add_argument("--overwrite", action="store_true", help="restart from scratch")
+    p.add_argument("--n-envs", type=int, default=d.n_envs)
+    p.add_argument("--n-steps", type=int, default=d.n_steps, help="rollout, all envs together")
+    p.add_argument("--batch-size", type=int, default=d.batch_size)
+    p.add_argument("--epochs", type=int, default=d.n_epochs)
+    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    p.add_argument("--episode-time", type=float, default=EnvConfig().episode_time)
+    p.add_argument("--blind", action="store_true", help="no heightmap patches")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        a = parse_args(argv)
+        cfg = TrainConfig(
+            total_steps=a.total_steps,
+            seed=a.seed,
+            n_envs=a.n_envs,
+            n_steps=a.n_steps,
+            batch_size=a.batch_size,
+            n_epochs=a.epochs,
+            checkpoint_every=a.checkpoint_every,
+        )
+        env_cfg = EnvConfig(obs=ObsConfig(terrain=not a.blind), episode_time=a.episode_time)
+        command = shlex.join(["python", "-m", "policies.train", *argv])
+        out = train(
+            cfg,
+            env_cfg,
+            a.out,
+            a.run_dir,
+            resume=a.resume,
+            command=command,
+            progress_bar=not a.no_progress,
+            overwrite=a.overwrite,
+        )
+    except StepbenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    m = json.loads((out / "manifest.json").read_text())
+    print(f"{out}: {m['steps']} steps in {m['wall_time_s']} s ({m['env_steps_per_s']} steps/s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+
+__all__ = [
+    "TrainConfig",
+    "latest_checkpoint",
+    "main",
+    "make_vec_env",
+    "save_checkpoint",
+    "save_policy",
+    "train",
+]

@@ -1,0 +1,63 @@
+"""Tests of bench.grid: pairing by seed, order, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.grid import GridConfig, available_planners, build_grid
+from sim.exceptions import ConfigError
+
+
+def test_every_planner_meets_the_same_trials_in_grid_order():
+    cfg = GridConfig(terrains=("flat", "rough"), difficulties=(0.0, 0.5), seeds=3, first_seed=7)
+    specs = build_grid(cfg)
+    planners = available_planners()
+    assert len(specs) == 2 * 2 * 3 * len(planners)
+    by_planner = {
+        p: [(s.terrain, s.difficulty, s.seed, s.vx) for s in specs if s.planner == p]
+        for p in planners
+    }
+    first = by_planner[planners[0]]
+    assert all(v == first for v in by_planner.values())
+    assert {s.seed for s in specs} == {7, 8, 9}
+    assert [s.planner for s in specs[: len(planners)]] == list(planners)  # planner innermost
+    assert len({s.trial_id for s in specs}) == len(specs)
+    assert build_grid(cfg) == specs
+
+
+def test_user_terrain_file_and_carried_fields(tmp_path):
+    path = tmp_path / "hf.npy"
+    np.save(path, np.zeros((50, 60)))
+    cfg = GridConfig(
+        planners=("raibert",),
+        terrain_file=str(path),
+        terrain_resolution=0.04,
+        seeds=2,
+        difficulties=(0.0,),
+        faults=("calf:FL",),
+    )
+    specs = build_grid(cfg)
+    assert [s.terrain for s in specs] == ["file", "file"]
+    assert specs[0].terrain_file == str(path.resolve()) and specs[0].faults == ("calf:FL",)
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"terrains": ("moon",)}, "valid terrains: all, flat"),
+        ({"planners": ("nope",)}, "valid planners: raibert"),
+        ({"difficulties": (1.5,)}, r"\[0, 1\]"),
+        ({"difficulties": (-0.1,)}, r"\[0, 1\]"),
+        ({"seeds": 0}, "--seeds"),
+        ({"first_seed": -1}, "--first-seed"),
+        ({"duration": 0.0}, "--duration"),
+        ({"duration": float("nan")}, "--duration"),
+        ({"terrain_file": "/no/such.npy", "terrain_resolution": 0.04}, "no such file"),
+        ({"path": "zigzag"}, "valid paths"),
+        ({"difficulties": (0.5, 0.5)}, "twice"),
+    ],
+)
+def test_bad_input_names_the_valid_choices(kw, message):
+    with pytest.raises(ConfigError, match=message):
+        build_grid(GridConfig(**kw))

@@ -1,0 +1,296 @@
+"""Tests of bench.runner / executors / compare CLI on tiny real trials (0.5 s simulated).
+
+Isolation (a worker that exits, segfaults, raises or hangs), reproducibility with 1 and 2
+workers, Ctrl-C then --resume, a kill mid-write then --resume, and bad input (exit 2,
+nothing written).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench import compare
+from bench.grid import GridConfig, build_grid
+from bench.manifest import build_manifest, write_manifest
+from bench.runner import RunConfig, run_grid
+from bench.schema import TIMING_COLUMNS, read_csv
+
+REPO = Path(__file__).resolve().parents[2]
+PLANNERS = "raibert,quadsdk"  # no trained checkpoint needed
+TINY = [
+    "--planners",
+    PLANNERS,
+    "--terrain",
+    "flat",
+    "--difficulties",
+    "0.5",
+    "--duration",
+    "0.5",
+    "--no-progress",
+    "--no-report",
+]
+
+
+def rows_without_timing(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def baseline(tmp_path_factory) -> Path:
+    """Every planner × flat × 2 seeds, one worker, through the CLI."""
+    out = tmp_path_factory.mktemp("runs") / "one"
+    assert compare.main([*TINY, "--seeds", "2", "--workers", "1", "--out", str(out)]) == 0
+    return out
+
+
+def test_results_and_manifest(baseline):
+    df = read_csv(baseline / "trials.csv")
+    specs = build_grid(
+        GridConfig(
+            planners=tuple(PLANNERS.split(",")),
+            terrains=("flat",),
+            difficulties=(0.5,),
+            seeds=2,
+            duration=0.5,
+        )
+    )
+    assert df.trial_id.tolist() == [s.trial_id for s in specs]
+    assert not df.outcome.isin(("crashed", "timeout")).any()
+    m = json.loads((baseline / "manifest.json").read_text())
+    assert m["complete"] and m["n_trials"] == len(specs) and m["seeds"] == [0, 1]
+    assert m["packages"]["mujoco"] and m["git"]["commit"] and m["cpu"]["count"]
+    assert m["config"]["grid"]["duration"] == 0.5 and m["config"]["metrics"]["every"] == 5
+
+
+def test_two_workers_give_the_same_csv_apart_from_timing(baseline, tmp_path):
+    out = tmp_path / "two"
+    assert compare.main([*TINY, "--seeds", "2", "--workers", "2", "--out", str(out)]) == 0
+    a, b = baseline / "trials.csv", out / "trials.csv"
+    assert a.read_text().splitlines()[0] == b.read_text().splitlines()[0]
+    assert rows_without_timing(a) == rows_without_timing(b)
+
+
+def test_crashing_and_hanging_workers_are_rows(tmp_path):
+    hook = "exit@seed=1;segv@seed=2;raise@seed=3;hang@seed=4"
+    grid = GridConfig(
+        planners=("raibert",), terrains=("flat",), difficulties=(0.5,), seeds=5, duration=0.5
+    )
+    t0 = time.monotonic()
+    res = run_grid(
+        grid,
+        RunConfig(out=tmp_path / "r", workers=2, trial_timeout=8.0, progress=False, test_hook=hook),
+    )
+    assert time.monotonic() - t0 < 60
+    df = read_csv(res.csv).set_index("seed")
+    assert df.loc[0, "outcome"] not in ("crashed", "timeout")
+    assert df.loc[1, "outcome"] == "crashed" and "code 3" in df.loc[1, "error"]
+    assert df.loc[2, "outcome"] == "crashed" and "SIGSEGV" in df.loc[2, "error"]
+    assert df.loc[3, "outcome"] == "crashed" and "test hook raised" in df.loc[3, "error"]
+    assert df.loc[4, "outcome"] == "timeout"
+    assert res.n_run == 5 and sum(res.outcomes.values()) == 5
+
+
+def test_ctrl_c_then_resume_equals_an_uninterrupted_run(baseline, tmp_path):
+    out = tmp_path / "interrupted"
+    args = [*TINY, "--seeds", "2", "--workers", "1", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bench.compare", *args],
+        cwd=REPO,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    csv_path = out / "trials.csv"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before it could be interrupted")
+    assert proc.returncode == 130, err
+    assert "--resume" in err
+    kept = read_csv(csv_path)
+    assert 1 <= len(kept) < 4
+    assert compare.main([*args, "--resume"]) == 0
+    assert rows_without_timing(csv_path) == rows_without_timing(baseline / "trials.csv")
+    runs = json.loads((out / "manifest.json").read_text())["runs"]
+    assert runs[0]["interrupted"] and not runs[1]["interrupted"]
+
+
+def test_kill_mid_write_then_resume(baseline, tmp_path):
+    out = tmp_path / "killed"
+    shutil.copytree(baseline, out)
+    lines = (out / "trials.csv").read_text().splitlines(keepends=True)
+    (out / "trials.csv").write_text("".join(lines[:2]) + lines[2][:30])  # one row + a torn one
+    assert len(read_csv(out / "trials.csv")) == 1  # the torn row is ignored
+    assert compare.main([*TINY, "--seeds", "2", "--out", str(out), "--resume"]) == 0
+    assert rows_without_timing(out / "trials.csv") == rows_without_timing(baseline / "trials.csv")
+    assert (out / "trials.csv").read_text().splitlines()[1] == lines[1].rstrip("\n")
+
+
+def _run_cli(argv, capsys) -> tuple[int, str]:
+    rc = compare.main(argv)
+    err = capsys.readouterr().err.strip()
+    return rc, err
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--terrain", "moon"], "valid terrains: all, flat, rough"),
+        (["--planners", "raibert,nope"], "valid planners: raibert"),
+        (["--difficulties", "0.5,1.5"], r"[0, 1]"),
+        (["--seeds", "0"], "--seeds"),
+        (["--workers", "0"], "--workers"),
+        (["--duration", "-1"], "--duration"),
+        (["--executor", "spark"], "valid executors: local, ray"),
+        (["--trial-timeout", "0"], "--trial-timeout"),
+        (["--seeds", "many"], "--seeds"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_nothing_written(extra, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) if extra[1] == "many" else _nothing():
+        rc, err = _run_cli([*TINY, "--out", str(out), *extra], capsys)
+        assert rc == 2 and message in err and "\n" not in err, err
+    if extra[1] == "many":
+        assert "--seeds" in capsys.readouterr().err
+    assert not out.exists()
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_unwritable_out(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc, err = _run_cli([*TINY, "--out", str(blocker / "out")], capsys)
+    assert rc == 2 and "not a directory" in err
+    assert blocker.read_text() == "x"
+
+
+def test_existing_results_need_resume_or_overwrite(baseline, capsys):
+    before = (baseline / "trials.csv").read_bytes()
+    rc, err = _run_cli([*TINY, "--seeds", "2", "--out", str(baseline)], capsys)
+    assert rc == 2 and "--resume" in err and "--overwrite" in err
+    assert (baseline / "trials.csv").read_bytes() == before
+
+
+def test_resume_with_another_configuration_is_refused(tmp_path, capsys):
+    out = tmp_path / "other"
+    out.mkdir()
+    grid = GridConfig(
+        planners=tuple(PLANNERS.split(",")),
+        terrains=("flat",),
+        difficulties=(0.5,),
+        seeds=2,
+        duration=9.0,
+    ).resolved()
+    write_manifest(
+        out, build_manifest(grid.to_dict(), {"every": 5, "min_force": 1.0}, {}, [0, 1], 4)
+    )
+    before = (out / "manifest.json").read_bytes()
+    rc, err = _run_cli([*TINY, "--seeds", "2", "--out", str(out), "--resume"], capsys)
+    assert rc == 2 and "another configuration" in err and "duration" in err
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json"]
+    assert (out / "manifest.json").read_bytes() == before
+
+
+def test_resume_of_a_complete_run_runs_nothing(baseline, tmp_path, capsys):
+    out = tmp_path / "again"
+    shutil.copytree(baseline, out)
+    before = (out / "trials.csv").read_bytes()
+    rc = compare.main([*TINY, "--seeds", "2", "--out", str(out), "--resume"])
+    assert rc == 0 and "0 of 4 trials run" in capsys.readouterr().out
+    assert (out / "trials.csv").read_bytes() == before
+
+
+def test_user_terrain_file_faults_and_checkpoint_are_carried(tmp_path):
+    hf = tmp_path / "hf.npy"
+    np.save(hf, np.zeros((80, 200)))
+    ckpt = tmp_path / "policy.zip"
+    ckpt.write_bytes(b"weights")
+    a = compare.parser().parse_args(
+        [
+            "--terrain-file",
+            str(hf),
+            "--terrain-resolution",
+            "0.05",
+            "--faults",
+            "calf:FL,hip:RR",
+            "--checkpoint",
+            str(ckpt),
+            "--planners",
+            "raibert",
+            "--seeds",
+            "1",
+            "--difficulties",
+            "0",
+        ]
+    )
+    grid = compare.grid_from_args(a).resolved()
+    (spec,) = build_grid(grid)
+    assert spec.terrain == "file" and spec.terrain_file == str(hf.resolve())
+    assert spec.faults == ("calf:FL", "hip:RR") and spec.checkpoint == str(ckpt.resolve())
+    assert compare.default_out(a) == Path("results/hf")
+    m = build_manifest(grid.to_dict(), {}, {}, [0], 1)
+    assert m["hashes"]["checkpoint"]["sha256"] == hashlib.sha256(b"weights").hexdigest()
+    assert len(m["hashes"]["terrain_file"]["sha256"]) == 64
+
+
+def test_user_terrain_file_runs(tmp_path):
+    hf = tmp_path / "hf.npy"
+    np.save(hf, np.zeros((80, 200)))
+    out = tmp_path / "file"
+    argv = [
+        "--terrain-file",
+        str(hf),
+        "--terrain-resolution",
+        "0.05",
+        "--planners",
+        "raibert",
+        "--seeds",
+        "1",
+        "--difficulties",
+        "0",
+        "--duration",
+        "0.5",
+        "--out",
+        str(out),
+        "--no-progress",
+        "--no-report",
+    ]
+    assert compare.main(argv) == 0
+    df = read_csv(out / "trials.csv")
+    assert df.terrain.tolist() == ["file"] and df.terrain_file[0] == str(hf.resolve())
+    assert df.outcome[0] not in ("crashed", "timeout")
+
+
+def test_ray_missing_is_a_clear_config_error(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    rc, err = _run_cli([*TINY, "--executor", "ray", "--out", str(tmp_path / "o")], capsys)
+    assert rc == 2 and "needs the ray package" in err
+    assert not (tmp_path / "o").exists()

@@ -1,0 +1,191 @@
+"""Residual planner and checkpoints: PPO smoke training, save -> load determinism, the
+benchmark runs exactly the trained environment, and bad checkpoints fail loudly."""
+
+import csv
+import json
+import shutil
+
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+from bench.spec import TrialSpec
+from bench.trial import run_trial
+from planners import make_planner
+from policies.env import EnvConfig, ResidualFootstepEnv
+from policies.features import ObsConfig
+from policies.residual import (
+    DEFAULT_CHECKPOINT,
+    ResidualPlanner,
+    config_from_dict,
+    config_to_dict,
+    load_policy,
+)
+from policies.train import TrainConfig, save_policy, train
+from sim.exceptions import ConfigError
+from sim.terrain_families import TerrainConfig
+
+SMOKE = TrainConfig(total_steps=256, n_steps=128, batch_size=64, n_envs=1, checkpoint_every=128)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A 256-step PPO run (1 env, n_steps 128, batch 64) into a checkpoint directory."""
+    root = tmp_path_factory.mktemp("train")
+    out = train(
+        SMOKE,
+        EnvConfig(episode_time=1.0),
+        root / "ckpt",
+        run_dir=root / "run",
+        command="pytest",
+        progress_bar=False,
+    )
+    return out, root / "run"
+
+
+def test_ppo_smoke_training_writes_a_complete_checkpoint(trained):
+    out, run = trained
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["steps"] == 256 and m["command"] == "pytest" and m["seed"] == 0
+    assert set(m["files"]) == {"model.zip", "vecnormalize.pkl", "learning_curve.csv"}
+    assert m["observation"]["size"] == 114 and m["action"]["bounds_m"] == [0.05, 0.05, 0.02]
+    with open(out / "learning_curve.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["timesteps"]) for r in rows] == [128, 256]
+    assert all(np.isfinite(float(r["rew_prog"])) for r in rows)
+    assert (run / "tb").is_dir() and any((run / "checkpoints").glob("step_*"))
+    assert sum(f.stat().st_size for f in out.iterdir()) < 3e6
+
+
+def test_resume_continues_from_the_last_checkpoint(trained, tmp_path):
+    out, run = trained
+    run2 = tmp_path / "run"
+    shutil.copytree(run, run2)
+    with pytest.raises(ConfigError, match="--resume"):
+        train(SMOKE, EnvConfig(), tmp_path / "x", run_dir=run2, progress_bar=False)
+    cfg = TrainConfig(total_steps=384, n_steps=128, batch_size=64, n_envs=1)
+    out2 = train(cfg, EnvConfig(), tmp_path / "ckpt2", run2, resume=True, command="again")
+    m = json.loads((out2 / "manifest.json").read_text())
+    assert m["steps"] == 384 and m["command"] == "pytest" and m["resumed_with"] == ["again"]
+    assert m["env_config"]["episode_time"] == 1.0  # the resumed run keeps its env config
+
+
+def test_save_then_load_gives_identical_deterministic_actions(tmp_path):
+    cfg = EnvConfig(episode_time=0.5)
+    env = ResidualFootstepEnv(cfg)
+    venv = VecNormalize(DummyVecEnv([lambda: env]), gamma=0.985)
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu")
+    venv.reset()
+    raw = []
+    for _ in range(6):  # move the normalisation statistics away from (0, 1)
+        venv.step(np.array([venv.action_space.sample()]))
+        raw.append(venv.get_original_obs()[0].copy())
+    venv.training = False
+    expected = [model.predict(venv.normalize_obs(o[None]), deterministic=True)[0][0] for o in raw]
+    save_policy(model, venv, tmp_path / "ck", cfg, {"command": "test"})
+    policy = load_policy(tmp_path / "ck")
+    for o, e in zip(raw, expected, strict=True):
+        np.testing.assert_array_equal(policy.act(o), np.clip(e, -1, 1))
+    np.testing.assert_array_equal(policy.act(raw[0]), policy.act(raw[0]))
+    assert policy.vecnorm.training is False and policy.vecnorm.norm_reward is False
+
+
+def test_benchmark_trial_runs_exactly_the_training_environment(trained):
+    """Same terrain, command and policy: env.step and bench.trial end in the same state."""
+    out, _ = trained
+    policy = load_policy(out)
+    cfg = config_from_dict(
+        EnvConfig, {**config_to_dict(policy.env_cfg), "terrain": config_to_dict(TerrainConfig())}
+    )
+    env = ResidualFootstepEnv(cfg)
+    opts = {"terrain": "rough", "difficulty": 0.4, "terrain_seed": 5, "command": (0.4, 0, 0)}
+    obs, _ = env.reset(seed=0, options=opts)
+    n = 16
+    for _ in range(n):
+        obs, *_ = env.step(policy.act(obs))
+    spec = TrialSpec(planner="residual", terrain="rough", difficulty=0.4, seed=5, vx=0.4)
+    spec = TrialSpec(**{**spec.to_dict(), "duration": n * 0.05, "faults": ()})
+    seen = {}
+    residuals = []
+
+    class Last:
+        def start(self, ctx, state):
+            pass
+
+        def on_step(self, ctx, state, cmd, plan, tau):
+            residuals.append(plan.residual)
+            seen["queries"] = seen.get("queries", 0) + plan.counters["policy_queries"]
+
+        def summary(self, ctx, state):
+            seen["pos"] = state.pos.copy()
+            return {}
+
+    row = run_trial(spec, observers=[Last()], planner_factory=lambda s: ResidualPlanner(out))
+    assert row["outcome"] == "success"
+    np.testing.assert_allclose(seen["pos"], env.state.pos, atol=1e-9)
+    assert seen["queries"] == n * 5  # one query per 25 ticks, seen on its 5 ticks
+    res = np.array(residuals)
+    assert np.all(np.abs(res[..., 2]) <= 0.02 + 1e-12)
+    assert np.all(np.hypot(res[..., 0], res[..., 1]) <= 0.05 * np.sqrt(2) + 1e-12)
+
+
+def test_registry_builds_the_residual_planner_with_a_checkpoint(trained):
+    out, _ = trained
+    p = make_planner("residual", checkpoint=str(out / "manifest.json"))
+    assert isinstance(p, ResidualPlanner) and p.policy.directory == out
+
+
+def test_committed_default_checkpoint_loads():
+    p = ResidualPlanner()
+    assert p.policy.directory == DEFAULT_CHECKPOINT
+    assert p.policy.manifest["steps"] >= 10_000
+
+
+def _one_line_config_error(fn, match):
+    with pytest.raises(ConfigError, match=match) as exc:
+        fn()
+    assert "\n" not in str(exc.value)
+
+
+def test_missing_checkpoint_is_a_clear_error(trained, tmp_path):
+    _one_line_config_error(lambda: ResidualPlanner(tmp_path / "nope"), "no such directory")
+    _one_line_config_error(
+        lambda: make_planner("residual", checkpoint=str(tmp_path / "nope")), "no such"
+    )
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _one_line_config_error(lambda: ResidualPlanner(empty), "no manifest.json")
+    out, _ = trained
+    ck = tmp_path / "nomodel"
+    shutil.copytree(out, ck)
+    (ck / "model.zip").unlink()
+    _one_line_config_error(lambda: ResidualPlanner(ck), "missing model.zip")
+
+
+def test_hash_mismatch_is_a_clear_error(trained, tmp_path):
+    out, _ = trained
+    for name in ("model.zip", "vecnormalize.pkl"):
+        ck = tmp_path / name
+        shutil.copytree(out, ck)
+        with open(ck / name, "ab") as fh:
+            fh.write(b"\0")
+        _one_line_config_error(lambda ck=ck: load_policy(ck), "sha256")
+
+
+def test_space_mismatch_is_a_clear_error(trained, tmp_path):
+    out, _ = trained
+    ck = tmp_path / "blind"
+    shutil.copytree(out, ck)
+    m = json.loads((ck / "manifest.json").read_text())
+    m["env_config"]["obs"] = config_to_dict(ObsConfig(terrain=False))
+    (ck / "manifest.json").write_text(json.dumps(m))
+    _one_line_config_error(lambda: load_policy(ck), "observation space")
+
+
+def test_env_config_round_trips_through_json():
+    cfg = EnvConfig(obs=ObsConfig(terrain=False), episode_time=3.0)
+    back = config_from_dict(EnvConfig, json.loads(json.dumps(config_to_dict(cfg))))
+    assert back == cfg
+    with pytest.raises(ConfigError, match="unknown fields"):
+        config_from_dict(EnvConfig, {"bogus": 1})
