@@ -114,11 +114,12 @@ class BodyReference:
         # Ground slope along the heading: least-squares line of foothold z over the foothold
         # positions projected on the heading.
         z = footholds[:, 2]
-        ground = z.mean() - foot_radius
+        z_mean = z.sum() * 0.25
+        ground = z_mean - foot_radius
         sx = footholds[:, 0] * c + footholds[:, 1] * s
-        sx = sx - sx.mean()
+        sx -= sx.sum() * 0.25
         var = sx @ sx
-        slope_fwd = (sx @ (z - z.mean())) / var if var > 1e-6 else 0.0
+        slope_fwd = (sx @ (z - z_mean)) / var if var > 1e-6 else 0.0
         pitch = min(cfg.max_pitch, max(-cfg.max_pitch, -np.arctan(slope_fwd)))
         alpha = min(1.0, dt / cfg.terrain_filter)
         self._ground += alpha * (ground - self._ground)

@@ -103,6 +103,7 @@ class LocomotionStack:
         self._wbc_bad = 0
         self.last_target: BodyTarget | None = None
         self._zero3 = np.zeros(3)
+        self._zero43 = np.zeros((4, 3))
 
     @property
     def failing_ticks(self) -> int:
@@ -228,22 +229,18 @@ class LocomotionStack:
         gait: Gait,
         tau_g: float,
     ) -> WBCReference:
-        pos = np.zeros((4, 3))
-        vel = np.zeros((4, 3))
-        acc = np.zeros((4, 3))
-        swing = ~contact
-        if swing.any():
-            s = gait.swing_progress(tau_g)[swing]
-            p0 = self._liftoff[swing]
-            pf = footholds[swing]
-            hip_z = state.pos[2] + np.zeros(len(s))
-            apex = swing_apex(p0[:, 2], pf[:, 2], self.cfg.swing, hip_z)
-            p, v, a = swing_reference(p0, pf, apex, s, gait.swing_time)
-            pos[swing], vel[swing], acc[swing] = p, v, a
+        # Swing references for all four legs (stance legs' rows are ignored by the WBC).
+        if contact.all():
+            pos = vel = acc = self._zero43
+        else:
+            s = gait.swing_progress(tau_g)
+            p0 = self._liftoff
+            apex = swing_apex(p0[:, 2], footholds[:, 2], self.cfg.swing, state.pos[2])
+            pos, vel, acc = swing_reference(p0, footholds, apex, s, gait.swing_time)
         return WBCReference(
             com_pos=target.pos,
             com_vel=target.vel,
-            com_acc=np.zeros(3),
+            com_acc=self._zero3,
             R=rpy_to_rot(target.rpy),
             omega=target.omega,
             ang_acc=self._zero3,

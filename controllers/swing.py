@@ -46,13 +46,21 @@ def swing_reference(
     """
     s = np.clip(s, 0.0, 1.0)
     up = s < 0.5
-    s2 = np.where(up, 2.0 * s, 2.0 * s - 1.0)
-    # Columns: xy use (s, 1/T); z uses (s2, 2/T) between the half's end points.
-    S = np.column_stack([s, s, s2])
-    start = np.column_stack([p0[:, 0:2], np.where(up, p0[:, 2], apex)])
-    delta = np.column_stack([pf[:, 0:2] - p0[:, 0:2], np.where(up, apex, pf[:, 2]) - start[:, 2]])
-    rate = np.array([1.0, 1.0, 2.0]) / duration
+    # Columns: xy use (s, 1/T); z uses (2s or 2s - 1, 2/T) between the half's end points.
+    S = np.empty_like(p0)
+    S[:, 0] = s
+    S[:, 1] = s
+    S[:, 2] = 2.0 * s - (~up)
+    start = p0.copy()
+    start[:, 2] = np.where(up, p0[:, 2], apex)
+    delta = pf - p0
+    delta[:, 2] = np.where(up, apex, pf[:, 2]) - start[:, 2]
+    rate = _RATE / duration
     pos = start + (3.0 - 2.0 * S) * S * S * delta
-    vel = (6.0 * S * (1.0 - S)) * delta * rate
-    acc = (6.0 - 12.0 * S) * delta * rate * rate
+    dr = delta * rate
+    vel = (6.0 * S * (1.0 - S)) * dr
+    acc = (6.0 - 12.0 * S) * dr * rate
     return pos, vel, acc
+
+
+_RATE = np.array([1.0, 1.0, 2.0])
