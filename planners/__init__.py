@@ -6,12 +6,13 @@ from collections.abc import Callable
 from typing import Any
 
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext
+from planners.quadsdk import QuadSDKPlanner
 from planners.raibert import RaibertPlanner
 from sim.exceptions import ConfigError
 
 PLANNERS: dict[str, Callable[..., FootstepPlanner]] = {
     "raibert": RaibertPlanner,
-    "quadsdk": __import__("planners.quadsdk", fromlist=["QuadSDKPlanner"]).QuadSDKPlanner,
+    "quadsdk": QuadSDKPlanner,
     "residual": lambda **cfg: __import__("policies.residual").residual.ResidualPlanner(**cfg),
 }
 

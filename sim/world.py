@@ -39,8 +39,9 @@ class WorldConfig:
     contact: ContactParams = field(default_factory=ContactParams)
     spawn_clearance: float = 0.005
     """Gap between the lowest foot and the ground at spawn [m]."""
-    max_speed: float = 50.0
-    """|qvel| above which the state counts as diverged [rad/s or m/s]."""
+    max_speed: float = 500.0
+    """|qvel| above which the state counts as diverged [rad/s or m/s]. Far above anything
+    physical: a leg whipping into a hole reaches ~50 rad/s and is a fall, not a divergence."""
 
 
 class World:
