@@ -20,6 +20,11 @@ Everything is sampled every `MetricsConfig.every` ticks (pure-Python geometry on
 stance feet keeps the cost to ~1-2 % of a trial); momentum is read one tick before each
 sample so the ZMP uses a one-tick (2 ms) finite difference, which makes it the COP of the
 contact impulse of that step (checked in tests).
+
+Traces: every `MetricsConfig.trace_every` ticks the observer also keeps the time, the three
+margins and the COM / COP / ZMP ground points (NaN where undefined); with `trace_dir` set,
+`TraceSaver` writes them, with the feasible-region checks (bench.feasible) and the fault
+onsets, to TRACE_DIR/<trial_id>.npz (float32, ~10 kB for 12 s) for the report's fault traces.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -49,6 +55,12 @@ class MetricsConfig:
     """Ticks between stability evaluations (5 × 2 ms = 100 Hz)."""
     min_force: float = 1.0
     """Vertical contact force below which a foot carries no load for the COP [N]."""
+    feasible_every: int = 50
+    """Ticks between feasible-region checks (bench.feasible; 50 × 2 ms = 0.1 s); 0: none."""
+    trace_every: int = 25
+    """Ticks between the points of a margin trace (25 × 2 ms = 50 ms)."""
+    trace_dir: str | None = None
+    """Directory to write each trial's traces to (<trial_id>.npz); None: keep none."""
 
 
 # -- planar geometry -------------------------------------------------------------------------
@@ -249,6 +261,10 @@ class StabilityObserver:
         self._cop: list[float] = []
         self._zmp: list[float] = []
         self._slip = 0.0
+        self._stride = max(1, self.cfg.trace_every // max(1, self.cfg.every))
+        self._samples = 0
+        self.trace: list[tuple[float, ...]] = []
+        """(t, margin, cop margin, zmp margin, com x, y, cop x, y, zmp x, y) per trace point."""
 
     def _momentum(self) -> tuple[list[float], list[float]]:
         mujoco.mj_subtreeVel(self._model, self._data)
@@ -287,12 +303,19 @@ class StabilityObserver:
                     )
         self._prev_feet, self._prev_contact = feet, contact
         prev, self._prev_momentum = self._prev_momentum, None
+        record = self._samples % self._stride == 0
+        self._samples += 1
         stance = [i for i in range(4) if contact[i]]
-        if len(stance) < 2:
-            return
-        hull = _hull([(feet[i][0], feet[i][1]) for i in stance])
         cx, cy, cz = state.com.tolist()
-        self._margin.append(_signed_distance(cx, cy, hull))
+        if len(stance) < 2:
+            if record:
+                self.trace.append((state.t, *([math.nan] * 3), cx, cy, *([math.nan] * 4)))
+            return
+        nan = math.nan
+        margin = cop_margin = zmp_margin = px = py = zx = zy = nan
+        hull = _hull([(feet[i][0], feet[i][1]) for i in stance])
+        margin = _signed_distance(cx, cy, hull)
+        self._margin.append(margin)
         self._edge.append(_shortest_edge(hull))
         if len(stance) >= 3:
             self._area.append(_area(hull) / self._nominal_area)
@@ -302,7 +325,8 @@ class StabilityObserver:
         if total > 0.0:
             px = sum(wi * feet[i][0] for wi, i in zip(w, stance, strict=True)) / total
             py = sum(wi * feet[i][1] for wi, i in zip(w, stance, strict=True)) / total
-            self._cop.append(_signed_distance(px, py, hull))
+            cop_margin = _signed_distance(px, py, hull)
+            self._cop.append(cop_margin)
         if prev is not None:
             p1, l1 = self._momentum()
             inv = 1.0 / self._dt
@@ -311,9 +335,23 @@ class StabilityObserver:
             ground = sum(feet[i][2] for i in stance) / len(stance) - self._radius
             z = _zmp(cx, cy, cz, p_dot, l_dot, self._mass, ground, GRAVITY)
             if z is not None:
-                self._zmp.append(_signed_distance(z[0], z[1], hull))
+                zx, zy = z
+                zmp_margin = _signed_distance(zx, zy, hull)
+                self._zmp.append(zmp_margin)
+        if record:
+            self.trace.append((state.t, margin, cop_margin, zmp_margin, cx, cy, px, py, zx, zy))
 
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
+        tr = np.asarray(self.trace, dtype=np.float32).reshape(-1, 10)
+        ctx.extras.setdefault("trace", {}).update(
+            t=tr[:, 0],
+            margin=tr[:, 1],
+            cop_margin=tr[:, 2],
+            zmp_margin=tr[:, 3],
+            com_xy=tr[:, 4:6],
+            cop_xy=tr[:, 6:8],
+            zmp_xy=tr[:, 8:10],
+        )
         return {
             "margin_min": _stat(self._margin, "min"),
             "margin_mean": _stat(self._margin, "mean"),
@@ -355,15 +393,55 @@ class PlanMetrics:
         }
 
 
+class TraceSaver:
+    """Writes the traces the other observers left in ctx.extras["trace"] to
+    DIR/<trial_id>.npz, with the fault onsets; run it last. Adds no columns."""
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+
+    def start(self, ctx: TrialContext, state: RobotState) -> None:
+        pass
+
+    def on_step(self, ctx, state, cmd, plan, tau) -> None:
+        pass
+
+    def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
+        if not self.directory.parent.is_dir():  # the results directory is gone (moved)
+            return {}
+        arrays = dict(ctx.extras.get("trace", {}))
+        faults = ctx.extras.get("faults")
+        onsets = dict(faults.onsets) if faults is not None else {}
+        arrays["fault_names"] = np.asarray(list(onsets), dtype=str)
+        arrays["fault_onsets"] = np.asarray(list(onsets.values()), dtype=np.float32)
+        arrays["t_end"] = np.float32(state.t)
+        self.directory.mkdir(exist_ok=True)
+        path = self.directory / f"{ctx.spec.trial_id}.npz"
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(path)
+        return {}
+
+
 def suite_observers(cfg: MetricsConfig = MetricsConfig()) -> list[Any]:
     """The observers every benchmark trial runs with, beside bench.trial's CoreMetrics."""
-    return [StabilityObserver(cfg), PlanMetrics()]
+    from bench.feasible import FeasibleConfig, FeasibleRegionObserver
+
+    obs: list[Any] = [
+        StabilityObserver(cfg),
+        FeasibleRegionObserver(FeasibleConfig(every=cfg.feasible_every)),
+        PlanMetrics(),
+    ]
+    if cfg.trace_dir is not None:
+        obs.append(TraceSaver(cfg.trace_dir))
+    return obs
 
 
 __all__ = [
     "MetricsConfig",
     "PlanMetrics",
     "StabilityObserver",
+    "TraceSaver",
     "convex_hull",
     "cop",
     "polygon_area",

@@ -1,7 +1,8 @@
 """Run one trial and print its row as JSON.
 
     python -m bench.trial --planner raibert --terrain flat --difficulty 0 --seed 0 \
-        --duration 20 --vx 0.5 [--vy 0.3] [--yaw-rate 0.5] [--path square|circle|figure8]
+        --duration 20 --vx 0.5 [--vy 0.3] [--yaw-rate 0.5] [--path square|circle|figure8] \
+        [--faults calf_loss,push]
 
 The benchmark suite calls `run_trial` for every trial of its grid: the row printed here is
 the row it records.
@@ -23,9 +24,10 @@ from bench.observers import CoreMetrics, Observer
 from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
 from controllers.path import PathFollower, make_path
 from controllers.stack import LocomotionStack, StackConfig
-from planners import PLANNERS, make_planner
+from planners import LEARNED_PLANNERS, PLANNERS, make_planner
 from planners.base import PlanContext
 from sim.exceptions import ConfigError, StepbenchError
+from sim.faults import FAULTS, Course, FaultInjector
 from sim.state import Command
 from sim.terrain import Heightfield, load_npy
 from sim.terrain_families import TerrainConfig, make_terrain
@@ -112,18 +114,23 @@ def run_trial(
     terrain = terrain_for(spec)
     world = World(terrain, WorldConfig())
     state = world.reset()
+    faults = FaultInjector.for_trial(
+        spec.faults, spec.rng, Course(tuple(state.pos[0:2]), terrain.extent), world.dt
+    )
+    faults.start(world)
     cfg = stack_cfg or StackConfig(gait=spec.gait)
     stack = LocomotionStack(world.robot, world.dt, cfg)
     if planner_factory is not None:
         planner = planner_factory(spec)
     else:
-        opts = {"checkpoint": spec.checkpoint} if spec.checkpoint else {}
+        learned = spec.checkpoint and spec.planner in LEARNED_PLANNERS
+        opts = {"checkpoint": spec.checkpoint} if learned else {}
         planner = make_planner(spec.planner, **opts)
     planner.reset(spec.seed)
     follower = PathFollower(make_path(spec.path)) if spec.path else None
     if follower is not None:
         follower.cfg = follower.cfg.__class__(speed=spec.path_speed)
-    ctx = TrialContext(spec, world, stack, follower)
+    ctx = TrialContext(spec, world, stack, follower, extras={"faults": faults})
     if setup is not None:
         setup(ctx)
     core = CoreMetrics()
@@ -147,6 +154,7 @@ def run_trial(
             plan = planner.plan(_plan_context(state, terrain, cmd, stack, body_h))
         assert plan is not None
         tau = stack.step(state, plan.footholds, cmd)
+        tau = faults.apply(world, state, tau)
         for o in obs:
             o.on_step(ctx, state, cmd, plan, tau)
         world.step(tau)
@@ -185,6 +193,7 @@ def run_trial(
         wall_s=wall,
         rtf=row["duration_s"] / wall if wall > 0 else float("nan"),
     )
+    row.update(faults.summary(row["duration_s"], row["success"]))
     return row
 
 
@@ -204,6 +213,7 @@ def parse_args(argv: Sequence[str] | None) -> TrialSpec:
     p.add_argument("--terrain-file", default=None)
     p.add_argument("--terrain-resolution", type=float, default=None)
     p.add_argument("--checkpoint", default=None)
+    p.add_argument("--faults", default="", help=f"comma list of {', '.join(FAULTS)}")
     a = p.parse_args(argv)
     return TrialSpec(
         planner=a.planner,
@@ -220,6 +230,7 @@ def parse_args(argv: Sequence[str] | None) -> TrialSpec:
         terrain_file=a.terrain_file,
         terrain_resolution=a.terrain_resolution,
         checkpoint=a.checkpoint,
+        faults=tuple(f.strip() for f in a.faults.split(",") if f.strip()),
     ).validate(tuple(PLANNERS))
 
 

@@ -10,11 +10,20 @@ from planners.quadsdk import QuadSDKPlanner
 from planners.raibert import RaibertPlanner
 from sim.exceptions import ConfigError
 
+def _residual(**cfg: Any) -> FootstepPlanner:
+    """The residual PPO planner; imported lazily (planners do not depend on policies)."""
+    from policies.residual import ResidualPlanner
+
+    return ResidualPlanner(**cfg)
+
+
 PLANNERS: dict[str, Callable[..., FootstepPlanner]] = {
     "raibert": RaibertPlanner,
     "quadsdk": QuadSDKPlanner,
-    "residual": lambda **cfg: __import__("policies.residual").residual.ResidualPlanner(**cfg),
+    "residual": _residual,
 }
+LEARNED_PLANNERS = ("residual",)
+"""Planners that take a `checkpoint=` argument."""
 
 
 def make_planner(name: str, **cfg: Any) -> FootstepPlanner:
@@ -28,4 +37,4 @@ def make_planner(name: str, **cfg: Any) -> FootstepPlanner:
     return factory(**cfg)
 
 
-__all__ = ["PLANNERS", "FootholdPlan", "FootstepPlanner", "PlanContext", "make_planner"]
+__all__ = ["LEARNED_PLANNERS", "PLANNERS", "FootholdPlan", "FootstepPlanner", "PlanContext", "make_planner"]

@@ -132,7 +132,9 @@ def make_vec_env(env_cfg: EnvConfig, n_envs: int):
 
 
 # --------------------------------------------------------------------------- callbacks
-def _callbacks(total: int, run_dir: Path, every: int, wall0: float, progress_bar: bool):
+def _callbacks(
+    total: int, run_dir: Path, every: int, wall0: float, progress_bar: bool, rollout: int
+):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Curriculum(BaseCallback):
@@ -218,7 +220,8 @@ def _callbacks(total: int, run_dir: Path, every: int, wall0: float, progress_bar
         def _on_training_start(self) -> None:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, initial=self.num_timesteps, unit="step", smoothing=0.1)
+            end = -(-total // rollout) * rollout  # PPO stops after the rollout that passes total
+            self.bar = tqdm(total=end, initial=self.num_timesteps, unit="step", smoothing=0.1)
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
@@ -292,6 +295,7 @@ def train(
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)
     wall0 = time.perf_counter()
+    git = git_info()  # the code that trains (HEAD may move while it runs)
     if resume:
         ckpt = latest_checkpoint(run_dir)
         state = json.loads((ckpt / STATE_FILE).read_text())
@@ -340,11 +344,12 @@ def train(
     state["env_config"] = config_to_dict(env_cfg)
     (run_dir / STATE_FILE).write_text(json.dumps(state, indent=2) + "\n")
     remaining = max(cfg.total_steps - model.num_timesteps, 0)
+    rollout = cfg.steps_per_env * cfg.n_envs
     try:
         model.learn(
             total_timesteps=remaining,
             callback=_callbacks(
-                cfg.total_steps, run_dir, cfg.checkpoint_every, wall0, progress_bar
+                cfg.total_steps, run_dir, cfg.checkpoint_every, wall0, progress_bar, rollout
             ),
             tb_log_name="ppo",
             reset_num_timesteps=not resume,
@@ -362,6 +367,7 @@ def train(
         "seed": cfg.seed,
         "n_envs": cfg.n_envs,
         "cpu_count": os.cpu_count(),
+        "git": git,
         "train_config": config_to_dict(cfg),
     }
     save_policy(model, vecnorm, out, env_cfg, manifest, curve=run_dir / CURVE_FILE)

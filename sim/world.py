@@ -6,6 +6,14 @@ no second forward pass is paid. Contact forces are those of the step just taken.
 
 MuJoCo's autoreset is disabled and the warning counters are checked after every step: a
 divergence is reported (`World.diverged`), never hidden by a silent reset.
+
+A low-friction patch (`set_friction_patch`, the "ice" scenario of `sim.faults`) edits the
+friction of the contacts inside it right after collision detection. MuJoCo mixes two geoms'
+friction by taking the maximum, so a low-friction terrain geom could not lower it; and
+`mj_step1` already builds the constraint rows (the pyramid edges n ± mu t) from the contact
+list, so after editing it the rows are rebuilt (`mj_makeConstraint`, `mj_island`,
+`mj_projectConstraint`, `mj_fwdVelocity`: the tail of `mj_step1` that depends on contacts).
+Without a patch nothing of this runs.
 """
 
 from __future__ import annotations
@@ -28,6 +36,26 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADCTRL,
 )
 _TRUNK_KEYWORDS = ("base", "hip", "thigh", "trunk")
+
+
+@dataclass(frozen=True)
+class FrictionPatch:
+    """A region of the ground with a different sliding friction (axis-aligned box in xy)."""
+
+    xmin: float
+    """[m]."""
+    xmax: float
+    """[m]."""
+    ymin: float
+    """[m]."""
+    ymax: float
+    """[m]."""
+    mu: float
+    """Sliding friction coefficient of contacts whose point lies inside."""
+
+    def contains(self, x, y):
+        """Whether (x, y) [m] lies inside (numpy arrays broadcast)."""
+        return (self.xmin <= x) & (x <= self.xmax) & (self.ymin <= y) & (y <= self.ymax)
 
 
 @dataclass(frozen=True)
@@ -68,6 +96,7 @@ class World:
         self._pin_data = self.robot.model.createData()
         self._classify_geoms()
         self.diverged = False
+        self._patch: FrictionPatch | None = None
         self._foot_force = np.zeros((4, 3))
         self._warn_idx = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
         self._pin_maps = (
@@ -117,6 +146,8 @@ class World:
         if qvel is not None:
             self.data.qvel[:] = qvel
         mujoco.mj_forward(self.model, self.data)
+        if self._patch is not None:
+            self._apply_friction_patch()
         self.diverged = False
         self._read_forces()
         return self.state()
@@ -131,10 +162,48 @@ class World:
         mujoco.mj_step2(self.model, d)
         self._read_forces()
         mujoco.mj_step1(self.model, d)
+        if self._patch is not None:
+            self._apply_friction_patch()
         if not self.diverged:
             bad = d.warning.number[self._warn_idx].any()
             if bad or not np.isfinite(d.qpos).all() or np.abs(d.qvel).max() > self.cfg.max_speed:
                 self.diverged = True
+
+    @property
+    def friction_patch(self) -> FrictionPatch | None:
+        """The low-friction patch in force (None: the model's friction everywhere)."""
+        return self._patch
+
+    def set_friction_patch(self, patch: FrictionPatch | None) -> None:
+        """Give contacts inside `patch` its friction from now on (None: remove the patch).
+
+        Applies to the current contact list at once, so the next `step` already uses it.
+        """
+        self._patch = patch
+        if patch is not None:
+            self._apply_friction_patch()
+
+    def _apply_friction_patch(self) -> None:
+        d, patch = self.data, self._patch
+        n = d.ncon
+        if n == 0 or patch is None:
+            return
+        pos = d.contact.pos[:n]
+        inside = patch.contains(pos[:, 0], pos[:, 1])
+        if not inside.any():
+            return
+        idx = np.flatnonzero(inside)
+        friction = d.contact.friction
+        old = friction[idx, 0].copy()
+        friction[idx, 0:2] = patch.mu
+        # torsional / rolling friction (unused at condim 3) scale with the sliding one
+        friction[idx, 2:5] *= (patch.mu / np.maximum(old, 1e-12))[:, None]
+        d.contact.mu[idx] = patch.mu
+        m = self.model
+        mujoco.mj_makeConstraint(m, d)
+        mujoco.mj_island(m, d)
+        mujoco.mj_projectConstraint(m, d)
+        mujoco.mj_fwdVelocity(m, d)
 
     def apply_base_force(self, force: np.ndarray) -> None:
         """Set an external force on the base COM, world frame [N] (until changed)."""
