@@ -5,8 +5,11 @@
     python -m bench.compare --terrain-file my.npy --terrain-resolution 0.04
     python -m bench.compare --smoke                         # small grid + invariant checks
 
+    python -m bench.compare --terrain rough --faults calf_loss,push   # fault scenarios
+
 Writes OUT/trials.csv, OUT/manifest.json, OUT/report.md and OUT/plots/*.png (OUT defaults
-to results/<terrain>). Bad input: a one-line error naming the valid choices, exit code 2,
+to results/<terrain>); with --faults also OUT/traces/<trial_id>.npz (margin traces for the
+report's faults section). Bad input: a one-line error naming the valid choices, exit code 2,
 nothing written. Ctrl-C keeps every finished row; rerun with --resume to finish.
 """
 
@@ -22,7 +25,9 @@ from typing import Any, NoReturn
 
 from bench.grid import DEFAULT_DIFFICULTIES, DEFAULT_DURATION, DEFAULT_SEEDS, GridConfig
 from bench.runner import RunConfig, RunResult, run_grid
+from bench.stability import MetricsConfig
 from sim.exceptions import StepbenchError
+from sim.faults import FAULTS, check_fault_names
 from sim.terrain_families import TERRAINS
 
 
@@ -108,7 +113,7 @@ def parser() -> OneLineParser:
         "--faults",
         type=comma_list(str, "fault names"),
         default=(),
-        help="comma list carried into every trial",
+        help=f"comma list carried into every trial: {', '.join(FAULTS)}",
     )
     p.add_argument("--checkpoint", default=None, help="residual-policy checkpoint")
     p.add_argument("--out", default=None, help="results directory (default results/<terrain>)")
@@ -169,6 +174,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return smoke.main([x for x in argv if x != "--smoke"])
     a = parser().parse_args(argv)
     out = Path(a.out) if a.out else default_out(a)
+    try:
+        check_fault_names(a.faults)
+    except StepbenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    # fault grids keep each trial's margin traces beside the CSV (the report plots them)
+    traces = str(out.resolve() / "traces") if a.faults else None
     run = RunConfig(
         out=out,
         workers=a.workers,
@@ -177,6 +189,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         resume=a.resume,
         overwrite=a.overwrite,
         trial_timeout=a.trial_timeout,
+        metrics=MetricsConfig(trace_dir=traces),
         progress=not a.no_progress,
     )
     try:

@@ -1,6 +1,8 @@
 """Plots of a trials frame: each a function (df, path) -> path, headless (matplotlib Agg).
 
-One panel per terrain in each figure; planners keep the same colour everywhere.
+One panel per terrain in each figure; planners keep the same colour everywhere. The fault
+plots (`FAULT_PLOTS`, `fault_traces`) are drawn only for results with faults: one panel per
+fault set; `fault_traces` also reads the trial's traces/<trial_id>.npz.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from bench.schema import OUTCOMES  # noqa: E402
-from bench.stats import planners_of, success_table  # noqa: E402
+from bench.stats import planners_of, success_table, wilson  # noqa: E402
 
 OUTCOME_COLOURS = {
     "success": "#4caf50",
@@ -173,6 +175,108 @@ def residual_magnitude(df: pd.DataFrame, path: str | Path) -> Path:
     return _save(fig, path)
 
 
+def fault_sets(df: pd.DataFrame) -> list[str]:
+    """The distinct non-empty `faults` values of a frame, in order of appearance."""
+    return [f for f in dict.fromkeys(df.faults) if f]
+
+
+def fault_outcomes(df: pd.DataFrame, path: str | Path) -> Path:
+    """Per fault set: success rate per planner (95 % Wilson) and the time to failure after
+    the fault of each failed trial."""
+    sets = fault_sets(df) or [""]
+    planners = planners_of(df)
+    colours = _colours(planners)
+    fig, axes = _panels(len(sets), height=2.8, rows=2)
+    x = np.arange(len(planners))
+    for col, fs in enumerate(sets):
+        t = df[df.faults == fs]
+        ax = axes[0][col]
+        for i, p in enumerate(planners):
+            r = t[t.planner == p]
+            n, k = len(r), int(r.success.sum())
+            if not n:
+                continue
+            lo, hi = wilson(k, n)
+            rate = k / n
+            ax.bar(i, rate, color=colours[p], alpha=0.7)
+            ax.errorbar(i, rate, yerr=[[rate - lo], [hi - rate]], color="k", capsize=3)
+        ax.set_xticks(x, planners)
+        ax.set_ylim(0, 1.05)
+        ax.set_title(fs or "no faults", fontsize=9)
+        ax = axes[1][col]
+        for i, p in enumerate(planners):
+            v = t[t.planner == p].time_to_failure_after_fault_s.dropna().to_numpy(float)
+            if len(v):
+                jitter = np.linspace(-0.15, 0.15, len(v)) if len(v) > 1 else np.zeros(1)
+                ax.scatter(i + jitter, v, color=colours[p], s=16)
+        ax.set_xticks(x, planners)
+        ax.set_xlim(-0.6, len(planners) - 0.4)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0][0].set_ylabel("success rate (95% Wilson)")
+    axes[1][0].set_ylabel("time to failure\nafter fault [s]")
+    return _save(fig, path)
+
+
+TRACE_LINES = (
+    ("margin", "COM margin", "-"),
+    ("cop_margin", "COP margin", ":"),
+    ("zmp_margin", "ZMP margin", "--"),
+)
+
+
+def fault_traces(rows: pd.DataFrame, traces_dir: str | Path, path: str | Path) -> Path | None:
+    """Margin traces (COM, COP, ZMP to the support polygon; COM to the feasible region) of
+    the trials in `rows` (one per planner: a representative trial), one panel each, with the
+    fault onsets; None when none of them has a trace file."""
+    files = [(r, Path(traces_dir) / f"{r.trial_id}.npz") for _, r in rows.iterrows()]
+    files = [(r, f) for r, f in files if f.is_file()]
+    if not files:
+        return None
+    colours = _colours(planners_of(rows))
+    fig, axes = plt.subplots(len(files), 1, figsize=(8.0, 2.4 * len(files)), squeeze=False)
+    for ax, (r, f) in zip(axes[:, 0], files, strict=True):
+        with np.load(f) as z:
+            tr = {k: z[k] for k in z.files}
+        t = tr["t"]
+        for key, label, ls in TRACE_LINES:
+            ax.plot(t, tr[key], ls=ls, lw=1.0, color=colours[r.planner], label=label)
+        if len(tr.get("feasible_t", ())):
+            ax.plot(
+                tr["feasible_t"],
+                tr["feasible_margin"],
+                "o",
+                ms=2.5,
+                color="k",
+                label="feasible-region margin",
+            )
+        for name, onset in zip(tr["fault_names"], tr["fault_onsets"], strict=True):
+            ax.axvline(float(onset), color="#e53935", lw=1.0)
+            ax.annotate(
+                str(name),
+                (float(onset), 1.0),
+                xycoords=("data", "axes fraction"),
+                fontsize=7,
+                color="#e53935",
+                va="top",
+                ha="left",
+            )
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylim(-0.25, 0.25)
+        ax.set_title(
+            f"{r.planner}: {r.outcome} at {float(r.duration_s):.2f} s ({r.trial_id})", fontsize=8
+        )
+        ax.set_ylabel("margin [m]")
+        ax.grid(alpha=0.3)
+    axes[-1][0].set_xlabel("time [s]")
+    axes[0][0].legend(fontsize=7, ncol=4, loc="lower left")
+    return _save(fig, path)
+
+
+FAULT_PLOTS: dict[str, Callable[[pd.DataFrame, str | Path], Path]] = {
+    "fault_outcomes": fault_outcomes,
+}
+"""Plots of a frame with faults (bench.report draws them only then)."""
+
 PLOTS: dict[str, Callable[[pd.DataFrame, str | Path], Path]] = {
     "success_vs_difficulty": success_vs_difficulty,
     "margins": margin_distributions,
@@ -187,8 +291,12 @@ def plot_all(df: pd.DataFrame, directory: str | Path) -> list[Path]:
 
 
 __all__ = [
+    "FAULT_PLOTS",
     "PLOTS",
     "failure_modes",
+    "fault_outcomes",
+    "fault_sets",
+    "fault_traces",
     "margin_distributions",
     "plot_all",
     "residual_magnitude",

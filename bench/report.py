@@ -5,7 +5,10 @@
 Sections: outcomes, success rate per terrain and difficulty (95 % Wilson intervals), paired
 comparisons of planners on the same trials (exact McNemar, paired bootstrap), interquartile
 means of the stability margins (stratified bootstrap intervals), probability of improvement,
-failure modes and solver-failure totals. manifest.json, when present, only adds provenance.
+failure modes and solver-failure totals; with faults, a faults section (success and time to
+failure after the fault per planner and fault set, the drawn faults of each seed, and the
+margin traces of a representative trial per planner from traces/<trial_id>.npz).
+manifest.json, when present, only adds provenance.
 """
 
 from __future__ import annotations
@@ -17,17 +20,22 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from bench import stats
 from bench.manifest import read_manifest
-from bench.plots import PLOTS, plot_all
-from bench.schema import OUTCOMES, SchemaError, read_csv
+from bench.plots import FAULT_PLOTS, PLOTS, fault_sets, fault_traces, plot_all
+from bench.schema import OUTCOMES, PAIR_COLUMNS, SchemaError, read_csv
 from sim.exceptions import StepbenchError
 
 CSV_NAME = "trials.csv"
 REPORT = "report.md"
 PLOTS_DIR = "plots"
+TRACES_DIR = "traces"
+FAULT_TRACES = "fault_traces"
+MAX_FAULT_ROWS = 24
+"""Pairings listed in the drawn-faults table."""
 MARGINS = ("margin_min", "margin_mean", "margin_p05", "zmp_margin_min", "cop_margin_min")
 
 
@@ -197,8 +205,130 @@ def _failure_section(df: pd.DataFrame) -> str:
     return "\n".join(out)
 
 
-def render(df: pd.DataFrame, manifest: dict | None = None, title: str = "results") -> str:
-    """The markdown report of a trials frame."""
+def _ttf(v: pd.Series) -> str:
+    v = v.dropna().to_numpy(float)
+    if not len(v):
+        return "–"
+    return f"{float(np.median(v)):.2f} [{v.min():.2f}, {v.max():.2f}]"
+
+
+def representative(df: pd.DataFrame, traces: Path | None = None) -> pd.DataFrame:
+    """One trial per planner of the same pairing (terrain, difficulty, seed, command, faults):
+    the first in grid order where every planner's trial has a trace (when `traces` is given),
+    preferring pairings whose planners' outcomes differ, then those where the fault took
+    effect for every planner. Empty when there is none."""
+    planners = stats.planners_of(df)
+    best, best_key = None, None
+    for i, (_, g) in enumerate(df.groupby(list(PAIR_COLUMNS), sort=False, dropna=False)):
+        if sorted(g.planner) != sorted(planners):
+            continue
+        if traces is not None and not all((traces / f"{t}.npz").is_file() for t in g.trial_id):
+            continue
+        occurred = g.faults_occurred.fillna(0).astype(int)
+        key = (g.outcome.nunique() > 1, bool((occurred > 0).all()), -i)
+        if best_key is None or key > best_key:
+            best, best_key = g, key
+    if best is None:
+        return df.iloc[0:0]
+    return best.set_index("planner").loc[planners].reset_index()[df.columns]
+
+
+def _faults_section(df: pd.DataFrame, planners: list[str], traces_png: bool) -> str:
+    out = [
+        "## Faults\n",
+        "Fault scenarios (sim.faults.FAULTS) drawn from the trial seed: every planner meets the "
+        "same fault at the same time. *took effect*: trials that reached a fault's onset "
+        "(ice: a foot in contact on the patch). *failed after*: failed after the onset of a "
+        "fault; time to failure is counted from the onset of the last fault before the end. "
+        "Feasible: static feasible region (bench.feasible) checked every 0.1 s, swing feet "
+        "projected to the ground; margin in m (> 0 inside).\n",
+    ]
+    rows = []
+    for fs in fault_sets(df):
+        t = df[df.faults == fs]
+        for p in planners:
+            r = t[t.planner == p]
+            if r.empty:
+                continue
+            n, k = len(r), int(r.success.sum())
+            lo, hi = stats.wilson(k, n)
+            occurred = r.faults_occurred.fillna(0).astype(int) > 0
+            failed = ~r.success
+            rows.append(
+                [
+                    fs,
+                    p,
+                    n,
+                    int(occurred.sum()),
+                    f"{k}/{n} = {_f(k / n, 2)} [{_f(lo, 2)}, {_f(hi, 2)}]",
+                    int((failed & ~occurred).sum()),
+                    int((failed & occurred).sum()),
+                    _ttf(r.time_to_failure_after_fault_s),
+                    _f(float(r.feasible_fraction.mean()), 2),
+                    _f(float(r.feasible_margin_min.median())),
+                ]
+            )
+    header = [
+        "faults",
+        "planner",
+        "trials",
+        "took effect",
+        "success (95% Wilson)",
+        "failed before fault",
+        "failed after",
+        "time to failure after fault [s]: median [min, max]",
+        "feasible fraction (mean)",
+        "feasible margin min (median)",
+    ]
+    out.append(md_table(header, rows))
+    multi = [fs for fs in fault_sets(df) if "," in fs]
+    if multi:
+        out.append("\n### Failures by the last fault before the end\n")
+        rows = []
+        for fs in multi:
+            t = df[(df.faults == fs) & ~df.success & df.fault_last.ne("")]
+            for (p, last), g in t.groupby(["planner", "fault_last"], sort=False):
+                rows.append([fs, p, last, len(g), _ttf(g.time_to_failure_after_fault_s)])
+        out.append(
+            md_table(["faults", "planner", "last fault", "failures", "time to failure [s]"], rows)
+        )
+    out.append("\n### Drawn faults per trial\n")
+    rows = []
+    groups = df[df.faults != ""].groupby(list(PAIR_COLUMNS), sort=False, dropna=False)
+    for i, (_, g) in enumerate(groups):
+        if i == MAX_FAULT_ROWS:
+            rows.append(["…", "", "", "", f"{groups.ngroups - MAX_FAULT_ROWS} more pairings"])
+            break
+        first = g.iloc[0]
+        cells = [first.terrain, f"{first.difficulty:g}", first.seed, first.fault_desc or "–"]
+        res = []
+        for p in planners:
+            r = g[g.planner == p]
+            if len(r):
+                r = r.iloc[0]
+                res.append(f"{p}: {r.outcome} at {_f(float(r.duration_s), 2)} s")
+        rows.append([*cells, "; ".join(res)])
+    out.append(md_table(["terrain", "difficulty", "seed", "faults drawn", "outcomes"], rows))
+    out.append("\n### Margin traces of a representative trial per planner\n")
+    if traces_png:
+        out.append(
+            "Signed distance to the support polygon of the COM, COP and ZMP projections and of "
+            "the COM to the feasible region (dots); red lines: fault onsets.\n"
+        )
+        out.append(f"![{FAULT_TRACES}]({PLOTS_DIR}/{FAULT_TRACES}.png)\n")
+    else:
+        out.append(f"No trace files ({TRACES_DIR}/<trial_id>.npz) for these trials.\n")
+    out.append("\n".join(f"![{n}]({PLOTS_DIR}/{n}.png)" for n in FAULT_PLOTS) + "\n")
+    return "\n".join(out)
+
+
+def render(
+    df: pd.DataFrame,
+    manifest: dict | None = None,
+    title: str = "results",
+    traces_png: bool = False,
+) -> str:
+    """The markdown report of a trials frame (`traces_png`: plots/fault_traces.png exists)."""
     planners = stats.planners_of(df)
     counts = df.outcome.value_counts()
     head = [f"# stepbench: {title}\n"]
@@ -224,6 +354,7 @@ def render(df: pd.DataFrame, manifest: dict | None = None, title: str = "results
             _paired_section(df, planners),
             _margin_section(df, planners),
             _failure_section(df),
+            *([_faults_section(df, planners, traces_png)] if fault_sets(df) else []),
             "## Plots\n",
             plots + "\n",
         ]
@@ -237,8 +368,18 @@ def generate(directory: str | Path) -> Path:
     if df.empty:
         raise SchemaError(f"{directory / CSV_NAME}: no trials")
     plot_all(df, directory / PLOTS_DIR)
+    traces_png = False
+    if fault_sets(df):
+        for name, fn in FAULT_PLOTS.items():
+            fn(df, directory / PLOTS_DIR / f"{name}.png")
+        traces = directory / TRACES_DIR
+        rows = representative(df[df.faults != ""], traces)
+        if len(rows):
+            png = directory / PLOTS_DIR / f"{FAULT_TRACES}.png"
+            traces_png = fault_traces(rows, traces, png) is not None
     path = directory / REPORT
-    path.write_text(render(df, read_manifest(directory), directory.name), encoding="utf-8")
+    text = render(df, read_manifest(directory), directory.name, traces_png)
+    path.write_text(text, encoding="utf-8")
     return path
 
 
@@ -259,4 +400,4 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["generate", "main", "md_table", "render"]
+__all__ = ["generate", "main", "md_table", "render", "representative"]

@@ -79,9 +79,18 @@ COLUMNS: tuple[Column, ...] = (
     _c("terrain_resolution", "float", "user heightfield resolution [m]"),
     _c("checkpoint", "str", "residual-policy checkpoint"),
     _c("faults", "str", "comma-joined TrialSpec.faults; empty for none"),
+    _c("fault_desc", "str", "the drawn fault events (sim.faults), '; '-joined; empty for none"),
+    _c("fault_time_s", "float", "onset of the first fault that took effect [s]; empty if none"),
+    _c("faults_occurred", "int", "fault events that took effect before the trial ended"),
+    _c("fault_last", "str", "name of the last fault that took effect; empty if none"),
     _c("outcome", "str", f"one of {', '.join(OUTCOMES)}", **_R),
     _c("success", "bool", "outcome == success", **_R),
     _c("time_to_failure_s", "float", "duration_s when not success; empty when success"),
+    _c(
+        "time_to_failure_after_fault_s",
+        "float",
+        "duration_s - onset of fault_last when not success; empty when success or no fault",
+    ),
     _c("duration_s", "float", "simulated time reached [s]", **_D),
     _c("distance_m", "float", "distance covered [m]", **_D),
     _c("progress", "float", "fraction of the commanded distance covered", **_D),
@@ -97,6 +106,11 @@ COLUMNS: tuple[Column, ...] = (
     _c("zmp_margin_min", "float", "min signed ZMP distance to the support polygon [m]", **_D),
     _c("stability_samples", "int", "stance samples behind the margins", **_D),
     _c("foot_slip_m", "float", "horizontal foot displacement while in contact [m]", **_D),
+    _c("feasible_checks", "int", "feasible-region checks (bench.feasible, every 0.1 s)"),
+    _c("feasible_fraction", "float", "fraction of the checks with the COM feasible"),
+    _c("feasible_margin_min", "float", "min signed COM distance to the feasible region [m]"),
+    _c("feasible_margin_mean", "float", "mean signed COM distance to the feasible region [m]"),
+    _c("feasible_lp_fail", "int", "feasible-region checks whose LP failed numerically"),
     _c("residual_norm_mean", "float", "mean |plan.residual| per plan [m]", **_D),
     _c("residual_norm_max", "float", "max |plan.residual| per plan [m]", **_D),
     _c("guard_clamps", "int", "summed plan.counters['guard_clamps']", **_D),
@@ -409,6 +423,8 @@ def nan_violations(df: pd.DataFrame) -> list[str]:
             bad.append(f"{tid}: time_to_failure_s {a} != duration_s {b}")
     for tid in df.trial_id[df.success & df.time_to_failure_s.notna()]:
         bad.append(f"{tid}: time_to_failure_s set on a success")
+    for tid in df.trial_id[df.success & df.time_to_failure_after_fault_s.notna()]:
+        bad.append(f"{tid}: time_to_failure_after_fault_s set on a success")
     return bad
 
 

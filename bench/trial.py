@@ -25,19 +25,15 @@ from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
 from controllers.path import PathFollower, make_path
 from controllers.stack import LocomotionStack, StackConfig
 from planners import LEARNED_PLANNERS, PLANNERS, make_planner
-from planners.base import PlanContext
+from planners.base import PlanContext, make_context
 from sim.exceptions import ConfigError, StepbenchError
 from sim.faults import FAULTS, Course, FaultInjector
 from sim.state import Command
 from sim.terrain import Heightfield, load_npy
 from sim.terrain_families import TerrainConfig, make_terrain
-from sim.world import World, WorldConfig
+from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig, has_fallen
 
 OUTCOMES = ("success", "fall", "diverged", "solver_failure", "no_progress", "crashed", "timeout")
-MIN_BASE_CLEARANCE = 0.10
-"""Base height above the terrain under it below which the robot has fallen [m]."""
-MAX_TILT = 1.0
-"""|roll| or |pitch| beyond which the robot has fallen [rad]."""
 SOLVER_FAILURE_TICKS = 50
 """Consecutive WBC failures (fallback to damping) that end a trial as solver_failure."""
 COURSE_EDGE = 0.6
@@ -81,18 +77,8 @@ def terrain_for(spec: TrialSpec) -> Heightfield:
 def _plan_context(
     state, terrain: Heightfield, cmd: Command, stack: LocomotionStack, body_h: float
 ) -> PlanContext:
-    timing = stack.timing(state.t)
-    return PlanContext(
-        state=state,
-        terrain=terrain,
-        command=cmd,
-        contact=timing.contact,
-        time_to_touchdown=timing.time_to_touchdown,
-        stance_time=timing.stance_time,
-        swing_time=timing.swing_time,
-        hips_body=stack.hips_body,
-        body_height=body_h,
-        foot_radius=stack.foot_radius,
+    return make_context(
+        state, terrain, cmd, stack.timing(state.t), stack.hips_body, body_h, stack.foot_radius
     )
 
 
@@ -162,13 +148,7 @@ def run_trial(
         if world.diverged:
             outcome = "diverged"
             break
-        ground = float(terrain.height(state.pos[0], state.pos[1]))
-        if (
-            state.trunk_contact
-            or state.pos[2] - ground < MIN_BASE_CLEARANCE
-            or abs(state.rpy[0]) > MAX_TILT
-            or abs(state.rpy[1]) > MAX_TILT
-        ):
+        if has_fallen(state, terrain):
             outcome = "fall"
             break
         if stack.failing_ticks >= SOLVER_FAILURE_TICKS:
@@ -262,4 +242,13 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["OUTCOMES", "ConfigError", "TrialContext", "main", "run_trial", "terrain_for"]
+__all__ = [
+    "MAX_TILT",
+    "MIN_BASE_CLEARANCE",
+    "OUTCOMES",
+    "ConfigError",
+    "TrialContext",
+    "main",
+    "run_trial",
+    "terrain_for",
+]

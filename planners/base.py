@@ -50,6 +50,39 @@ class PlanContext:
     """Foot sphere radius [m]: a foothold is the sphere centre, radius above the surface."""
 
 
+class GaitTimingLike(Protocol):
+    """Gait timing as the low level reports it (controllers.stack.GaitTiming)."""
+
+    contact: np.ndarray
+    time_to_touchdown: np.ndarray
+    stance_time: float
+    swing_time: float
+
+
+def make_context(
+    state: RobotState,
+    terrain: TerrainQuery,
+    command: Command,
+    timing: GaitTimingLike,
+    hips_body: np.ndarray,
+    body_height: float,
+    foot_radius: float,
+) -> PlanContext:
+    """The PlanContext of one tick (the same for the benchmark and the policy's env)."""
+    return PlanContext(
+        state=state,
+        terrain=terrain,
+        command=command,
+        contact=timing.contact,
+        time_to_touchdown=timing.time_to_touchdown,
+        stance_time=timing.stance_time,
+        swing_time=timing.swing_time,
+        hips_body=hips_body,
+        body_height=body_height,
+        foot_radius=foot_radius,
+    )
+
+
 @dataclass(frozen=True, slots=True)
 class FootholdPlan:
     """Next touchdown point of each leg (4, 3), world [m], and planner counters."""

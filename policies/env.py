@@ -37,7 +37,7 @@ import gymnasium as gym
 import numpy as np
 
 from controllers.stack import LocomotionStack, StackConfig
-from planners.base import PlanContext
+from planners.base import PlanContext, make_context
 from planners.guards import GuardConfig, GuardResult, SafetyGuards, support_geometry
 from planners.raibert import RaibertConfig, RaibertPlanner
 from policies.features import OBS_BOUND, ObsConfig, goal_direction, observe
@@ -45,7 +45,7 @@ from sim.exceptions import ConfigError
 from sim.state import Command, RobotState
 from sim.terrain import Heightfield
 from sim.terrain_families import TERRAINS, TerrainConfig, make_terrain
-from sim.world import World, WorldConfig
+from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig, has_fallen
 
 PLAN_EVERY = 5
 """Sim ticks between prior / guard updates (= bench.trial.PLAN_EVERY, 100 Hz)."""
@@ -99,9 +99,9 @@ class RewardConfig:
 class TerminationConfig:
     """Failure checks (the fall checks equal bench.trial's)."""
 
-    min_base_clearance: float = 0.10
+    min_base_clearance: float = MIN_BASE_CLEARANCE
     """Base height above the terrain under it below which the robot has fallen [m]."""
-    max_tilt: float = 1.0
+    max_tilt: float = MAX_TILT
     """|roll| or |pitch| beyond which the robot has fallen [rad]."""
     solver_failure_ticks: int = 50
     """Consecutive failing WBC ticks that end the episode."""
@@ -239,18 +239,14 @@ def plan_context(
     state: RobotState, terrain: Heightfield, cmd: Command, stack: LocomotionStack
 ) -> PlanContext:
     """The PlanContext bench.trial builds at one tick."""
-    timing = stack.timing(state.t)
-    return PlanContext(
-        state=state,
-        terrain=terrain,
-        command=cmd,
-        contact=timing.contact,
-        time_to_touchdown=timing.time_to_touchdown,
-        stance_time=timing.stance_time,
-        swing_time=timing.swing_time,
-        hips_body=stack.hips_body,
-        body_height=stack.cfg.reference.com_height,
-        foot_radius=stack.foot_radius,
+    return make_context(
+        state,
+        terrain,
+        cmd,
+        stack.timing(state.t),
+        stack.hips_body,
+        stack.cfg.reference.com_height,
+        stack.foot_radius,
     )
 
 
@@ -433,13 +429,7 @@ class ResidualFootstepEnv(gym.Env):
         assert self._world is not None
         if self._world.diverged:
             return "diverged"
-        ground = float(self.terrain.height(st.pos[0], st.pos[1]))
-        if (
-            st.trunk_contact
-            or st.pos[2] - ground < tc.min_base_clearance
-            or abs(st.rpy[0]) > tc.max_tilt
-            or abs(st.rpy[1]) > tc.max_tilt
-        ):
+        if has_fallen(st, self.terrain, tc.min_base_clearance, tc.max_tilt):
             return "fall"
         if self.stack.failing_ticks >= tc.solver_failure_ticks:
             return "solver_failure"

@@ -209,6 +209,9 @@ def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"residual checkpoint {directory}: bad env_config ({exc})") from None
     obs_space = observation_space(env_cfg.obs)
+    import torch
+
+    torch.set_num_threads(1)  # a 2-layer MLP per 0.05 s: threads only contend with the sim
     try:
         model = PPO.load(
             directory / MODEL_FILE,

@@ -72,6 +72,28 @@ class WorldConfig:
     physical: a leg whipping into a hole reaches ~50 rad/s and is a fall, not a divergence."""
 
 
+MIN_BASE_CLEARANCE = 0.10
+"""Base height above the terrain under it below which the robot has fallen [m]."""
+MAX_TILT = 1.0
+"""|roll| or |pitch| beyond which the robot has fallen [rad]."""
+
+
+def has_fallen(
+    state: RobotState,
+    terrain: Heightfield,
+    min_clearance: float = MIN_BASE_CLEARANCE,
+    max_tilt: float = MAX_TILT,
+) -> bool:
+    """Trunk, hip or thigh on the ground, base too low over the terrain, or tipped over."""
+    ground = float(terrain.height(state.pos[0], state.pos[1]))
+    return (
+        state.trunk_contact
+        or state.pos[2] - ground < min_clearance
+        or abs(state.rpy[0]) > max_tilt
+        or abs(state.rpy[1]) > max_tilt
+    )
+
+
 class World:
     """Robot + terrain. `reset()`, then `state()` / `step(tau)` at `dt`."""
 
