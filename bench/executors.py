@@ -148,7 +148,10 @@ class LocalExecutor:
         for var in _THREAD_VARS:  # one BLAS thread per worker; inherited by the forkserver
             os.environ.setdefault(var, "1")
         self._ctx = mp.get_context("forkserver")
-        self._ctx.set_forkserver_preload(["bench.executors", "bench.trial"])
+        # SB3 brings torch (3-13 s to import): paid once in the server, not per trial.
+        self._ctx.set_forkserver_preload(
+            ["bench.executors", "bench.trial", "policies.residual", "stable_baselines3"]
+        )
 
     def _start(self, task: TrialTask):
         parent, child = self._ctx.Pipe(duplex=False)

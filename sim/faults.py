@@ -42,9 +42,9 @@ if TYPE_CHECKING:
 MODES = ("zero", "weak", "lock")
 WEAK_SCALE = 0.3
 """Fraction of its torque a weak motor keeps."""
-LOCK_STIFFNESS = 500.0
+LOCK_STIFFNESS = 1000.0
 """Joint spring of a locked joint [N m/rad]."""
-LOCK_DAMPING = 5.0
+LOCK_DAMPING = 8.0
 """Joint damping of a locked joint [N m s/rad] (about critical with the spring)."""
 _EPS = 1e-9
 
