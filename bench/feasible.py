@@ -78,10 +78,15 @@ class FeasibleCheck:
 
 
 def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = np.cross(n, a)
+    """Two unit tangents orthogonal to the unit normal n and to each other."""
+    x, y, z = (float(v) for v in n)
+    if abs(x) < 0.9:  # n × e_x
+        t1 = np.array([0.0, z, -y])
+    else:  # n × e_y
+        t1 = np.array([-z, 0.0, x])
     t1 /= np.linalg.norm(t1)
-    return t1, np.cross(n, t1)
+    a, b, c = t1
+    return t1, np.array([y * c - z * b, z * a - x * c, x * b - y * a])
 
 
 def _skew(r: np.ndarray) -> np.ndarray:

@@ -157,22 +157,28 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
 
 
 def _print_table(res: dict[str, Any]) -> None:
-    print(f"rough terrain d=0.3, raibert, 0.4 m/s, {res['trial']['duration_s']:.1f} s: "
-          f"{res['trial']['outcome']}")
+    print(
+        f"rough terrain d=0.3, raibert, 0.4 m/s, {res['trial']['duration_s']:.1f} s: "
+        f"{res['trial']['outcome']}"
+    )
     m = res["mj_step_us"]
     print(f"{'bare mj_step':<34}{m['median']:>10.1f} us {m['p99']:>10.1f} us (p99)")
     print("MPC tick (build + solve), per backend:")
     for name, r in res["mpc"].items():
         star = " *" if name == res["mpc_default_backend"] else ""
         t, s = r["tick_ms"], r["solve_ms"]
-        print(f"  {name + star:<32}{t['median']:>10.3f} ms {t['p99']:>10.3f} ms (p99)   "
-              f"solve {s['median']:.3f} ms   failures {r['failures']}")
+        print(
+            f"  {name + star:<32}{t['median']:>10.3f} ms {t['p99']:>10.3f} ms (p99)   "
+            f"solve {s['median']:.3f} ms   failures {r['failures']}"
+        )
     print("WBC tick, per backend:")
     for name, r in res["wbc"].items():
         star = " *" if name == res["wbc_default_backend"] else ""
         t, s = r["tick_us"], r["solve_us"]
-        print(f"  {name + star:<32}{t['median']:>10.1f} us {t['p99']:>10.1f} us (p99)   "
-              f"solve {s['median']:.1f} us   failures {r['failures']}")
+        print(
+            f"  {name + star:<32}{t['median']:>10.1f} us {t['p99']:>10.1f} us (p99)   "
+            f"solve {s['median']:.1f} us   failures {r['failures']}"
+        )
     c = res["control_step_us"]
     print(f"{'whole control step (stack)':<34}{c['median']:>10.1f} us {c['p99']:>10.1f} us (p99)")
     print(f"{'closed-loop real-time factor':<34}{res['loop_rtf']:>10.2f} x")

@@ -218,28 +218,30 @@ def fault_outcomes(df: pd.DataFrame, path: str | Path) -> Path:
 
 
 TRACE_LINES = (
-    ("margin", "COM margin", "-"),
-    ("cop_margin", "COP margin", ":"),
-    ("zmp_margin", "ZMP margin", "--"),
+    ("margin", "COM margin", "-", "#1e88e5"),
+    ("cop_margin", "COP margin", ":", "#43a047"),
+    ("zmp_margin", "ZMP margin", "--", "#fb8c00"),
 )
+TRACE_BEFORE_S = 2.0
+"""Time shown before the first fault onset [s]."""
 
 
 def fault_traces(rows: pd.DataFrame, traces_dir: str | Path, path: str | Path) -> Path | None:
     """Margin traces (COM, COP, ZMP to the support polygon; COM to the feasible region) of
-    the trials in `rows` (one per planner: a representative trial), one panel each, with the
-    fault onsets; None when none of them has a trace file."""
+    the trials in `rows` (one per planner: a representative trial), one panel each, from
+    TRACE_BEFORE_S before the first fault onset to the end, with the onsets (red) and the
+    failure (black dashed); None when none of them has a trace file."""
     files = [(r, Path(traces_dir) / f"{r.trial_id}.npz") for _, r in rows.iterrows()]
     files = [(r, f) for r, f in files if f.is_file()]
     if not files:
         return None
-    colours = _colours(planners_of(rows))
     fig, axes = plt.subplots(len(files), 1, figsize=(8.0, 2.4 * len(files)), squeeze=False)
     for ax, (r, f) in zip(axes[:, 0], files, strict=True):
         with np.load(f) as z:
             tr = {k: z[k] for k in z.files}
         t = tr["t"]
-        for key, label, ls in TRACE_LINES:
-            ax.plot(t, tr[key], ls=ls, lw=1.0, color=colours[r.planner], label=label)
+        for key, label, ls, colour in TRACE_LINES:
+            ax.plot(t, tr[key], ls=ls, lw=1.0, color=colour, label=label)
         if len(tr.get("feasible_t", ())):
             ax.plot(
                 tr["feasible_t"],
@@ -260,6 +262,12 @@ def fault_traces(rows: pd.DataFrame, traces_dir: str | Path, path: str | Path) -
                 va="top",
                 ha="left",
             )
+        t_end = float(tr["t_end"])
+        if not bool(r.success):
+            ax.axvline(t_end, color="k", ls="--", lw=1.0)
+        onsets = tr["fault_onsets"]
+        t0 = max(0.0, float(onsets.min()) - TRACE_BEFORE_S) if len(onsets) else 0.0
+        ax.set_xlim(t0, t_end + 0.1)
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylim(-0.25, 0.25)
         ax.set_title(

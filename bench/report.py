@@ -233,7 +233,7 @@ def representative(df: pd.DataFrame, traces: Path | None = None) -> pd.DataFrame
     return best.set_index("planner").loc[planners].reset_index()[df.columns]
 
 
-def _faults_section(df: pd.DataFrame, planners: list[str], traces_png: bool) -> str:
+def _faults_section(df: pd.DataFrame, planners: list[str], traced: pd.DataFrame | None) -> str:
     out = [
         "## Faults\n",
         "Fault scenarios (sim.faults.FAULTS) drawn from the trial seed: every planner meets the "
@@ -310,10 +310,18 @@ def _faults_section(df: pd.DataFrame, planners: list[str], traces_png: bool) -> 
         rows.append([*cells, "; ".join(res)])
     out.append(md_table(["terrain", "difficulty", "seed", "faults drawn", "outcomes"], rows))
     out.append("\n### Margin traces of a representative trial per planner\n")
-    if traces_png:
+    if traced is not None and len(traced):
+        first = traced.iloc[0]
+        outcomes = "; ".join(
+            f"{r.planner}: {r.outcome} at {_f(float(r.duration_s), 2)} s"
+            for _, r in traced.iterrows()
+        )
         out.append(
-            "Signed distance to the support polygon of the COM, COP and ZMP projections and of "
-            "the COM to the feasible region (dots); red lines: fault onsets.\n"
+            f"{first.terrain}, difficulty {first.difficulty:g}, seed {first.seed} ({outcomes}): "
+            "the first pairing whose outcomes differ between planners, else the first where "
+            "the fault took effect for all. Signed distance to the support polygon of the "
+            "COM, COP and ZMP ground points, and of the COM to the feasible region (dots); "
+            "red lines: fault onsets.\n"
         )
         out.append(f"![{FAULT_TRACES}]({PLOTS_DIR}/{FAULT_TRACES}.png)\n")
     else:
@@ -326,9 +334,10 @@ def render(
     df: pd.DataFrame,
     manifest: dict | None = None,
     title: str = "results",
-    traces_png: bool = False,
+    traced: pd.DataFrame | None = None,
 ) -> str:
-    """The markdown report of a trials frame (`traces_png`: plots/fault_traces.png exists)."""
+    """The markdown report of a trials frame (`traced`: the trials plotted in
+    plots/fault_traces.png, if any)."""
     planners = stats.planners_of(df)
     counts = df.outcome.value_counts()
     head = [f"# stepbench: {title}\n"]
@@ -354,7 +363,7 @@ def render(
             _paired_section(df, planners),
             _margin_section(df, planners),
             _failure_section(df),
-            *([_faults_section(df, planners, traces_png)] if fault_sets(df) else []),
+            *([_faults_section(df, planners, traced)] if fault_sets(df) else []),
             "## Plots\n",
             plots + "\n",
         ]
@@ -368,17 +377,17 @@ def generate(directory: str | Path) -> Path:
     if df.empty:
         raise SchemaError(f"{directory / CSV_NAME}: no trials")
     plot_all(df, directory / PLOTS_DIR)
-    traces_png = False
+    traced = None
     if fault_sets(df):
         for name, fn in FAULT_PLOTS.items():
             fn(df, directory / PLOTS_DIR / f"{name}.png")
         traces = directory / TRACES_DIR
         rows = representative(df[df.faults != ""], traces)
-        if len(rows):
-            png = directory / PLOTS_DIR / f"{FAULT_TRACES}.png"
-            traces_png = fault_traces(rows, traces, png) is not None
+        png = directory / PLOTS_DIR / f"{FAULT_TRACES}.png"
+        if len(rows) and fault_traces(rows, traces, png) is not None:
+            traced = rows
     path = directory / REPORT
-    text = render(df, read_manifest(directory), directory.name, traces_png)
+    text = render(df, read_manifest(directory), directory.name, traced)
     path.write_text(text, encoding="utf-8")
     return path
 

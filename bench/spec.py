@@ -70,6 +70,11 @@ class TrialSpec:
         for v, name in ((self.vx, "vx"), (self.vy, "vy"), (self.yaw_rate, "yaw_rate")):
             if not math.isfinite(v) or abs(v) > 2.0:
                 raise ConfigError(f"{name} must be finite with |{name}| <= 2, got {v}")
+        from sim.faults import FAULTS
+
+        for f in self.faults:
+            if f not in FAULTS:
+                raise ConfigError(f"unknown fault {f!r}; valid faults: {', '.join(FAULTS)}")
         if not (0.0 < self.path_speed <= 1.5):
             raise ConfigError(f"path_speed must be in (0, 1.5] m/s, got {self.path_speed}")
         return self

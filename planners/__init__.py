@@ -10,6 +10,7 @@ from planners.quadsdk import QuadSDKPlanner
 from planners.raibert import RaibertPlanner
 from sim.exceptions import ConfigError
 
+
 def _residual(**cfg: Any) -> FootstepPlanner:
     """The residual PPO planner; imported lazily (planners do not depend on policies)."""
     from policies.residual import ResidualPlanner
@@ -37,4 +38,11 @@ def make_planner(name: str, **cfg: Any) -> FootstepPlanner:
     return factory(**cfg)
 
 
-__all__ = ["LEARNED_PLANNERS", "PLANNERS", "FootholdPlan", "FootstepPlanner", "PlanContext", "make_planner"]
+__all__ = [
+    "LEARNED_PLANNERS",
+    "PLANNERS",
+    "FootholdPlan",
+    "FootstepPlanner",
+    "PlanContext",
+    "make_planner",
+]

@@ -35,11 +35,11 @@ def test_user_terrain_file_and_carried_fields(tmp_path):
         terrain_resolution=0.04,
         seeds=2,
         difficulties=(0.0,),
-        faults=("calf:FL",),
+        faults=("calf_loss",),
     )
     specs = build_grid(cfg)
     assert [s.terrain for s in specs] == ["file", "file"]
-    assert specs[0].terrain_file == str(path.resolve()) and specs[0].faults == ("calf:FL",)
+    assert specs[0].terrain_file == str(path.resolve()) and specs[0].faults == ("calf_loss",)
 
 
 @pytest.mark.parametrize(

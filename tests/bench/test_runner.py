@@ -240,7 +240,7 @@ def test_user_terrain_file_faults_and_checkpoint_are_carried(tmp_path):
             "--terrain-resolution",
             "0.05",
             "--faults",
-            "calf:FL,hip:RR",
+            "calf_loss,hip_lock",
             "--checkpoint",
             str(ckpt),
             "--planners",
@@ -254,7 +254,7 @@ def test_user_terrain_file_faults_and_checkpoint_are_carried(tmp_path):
     grid = compare.grid_from_args(a).resolved()
     (spec,) = build_grid(grid)
     assert spec.terrain == "file" and spec.terrain_file == str(hf.resolve())
-    assert spec.faults == ("calf:FL", "hip:RR") and spec.checkpoint == str(ckpt.resolve())
+    assert spec.faults == ("calf_loss", "hip_lock") and spec.checkpoint == str(ckpt.resolve())
     assert compare.default_out(a) == Path("results/hf")
     m = build_manifest(grid.to_dict(), {}, {}, [0], 1)
     assert m["hashes"]["checkpoint"]["sha256"] == hashlib.sha256(b"weights").hexdigest()
