@@ -14,7 +14,9 @@ Medians and p99 are printed; compare figures only within one run (machines are n
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 import time
 from dataclasses import replace
@@ -38,6 +40,20 @@ WBC_REPLAY_TICKS = 600
 """Consecutive recorded ticks replayed per WBC backend (warm starts see a real sequence)."""
 
 TARGETS = {"mpc_tick_ms_median": 0.5, "wbc_tick_us_median": 150.0, "loop_rtf": 5.0}
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send fd 1 to stderr (qpOASES prints a banner from C on every construction)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _stats(samples: list[float]) -> dict[str, float]:
@@ -197,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     if not a.duration > 0:
         print("error: --duration must be > 0", file=sys.stderr)
         return 2
-    res = measure(a.duration)
+    with _stdout_to_stderr():
+        res = measure(a.duration)
     if a.json:
         print(json.dumps(res))
     else:

@@ -186,7 +186,14 @@ class ConvexMPC:
         self.mass = float(mass)
         self.inertia_body = inertia
         self._inertia_inv = np.linalg.inv(inertia)
-        self.backend: QPBackend = make_backend(cfg.backend, **dict(cfg.backend_options))
+        opts = dict(cfg.backend_options)
+        if cfg.backend in ("proxsuite", "osqp"):
+            # The condensed variables change meaning from solve to solve (which legs are in
+            # stance at which step shifts with the gait), so the previous solution is a bad
+            # start: ProxSuite then ran into its iteration limit (1.5 M inner iterations,
+            # ~60 s) on problems it solves in 0.3 ms cold.
+            opts.setdefault("warm_start", False)
+        self.backend: QPBackend = make_backend(cfg.backend, **opts)
 
         N, dt = cfg.horizon, cfg.dt
         self._t = dt * np.arange(N + 1, dtype=np.float64)

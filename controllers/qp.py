@@ -441,10 +441,19 @@ class ProxsuiteBackend(QPBackend):
             self._qp, self._key = qp, key
         else:
             qp = self._qp
-            qp.update(problem.H, problem.g, problem.A, problem.b, Gm, lo_v, hi_v)
-            if self._warm:
+            import os
+            mode = os.environ.get("PXMODE", "prev")
+            upd = bool(os.environ.get("PXUPD"))
+            qp.update(problem.H, problem.g, problem.A, problem.b, Gm, lo_v, hi_v, update_preconditioner=upd)
+            if self._warm and mode == "prev":
                 qp.settings.initial_guess = self._guess.WARM_START_WITH_PREVIOUS_RESULT
-            qp.solve()
+                qp.solve()
+            elif self._warm and mode == "explicit":
+                x, y, z = qp.results.x.copy(), qp.results.y.copy(), qp.results.z.copy()
+                qp.settings.initial_guess = self._guess.WARM_START
+                qp.solve(x, y, z)
+            else:
+                qp.solve()
         res = qp.results
         status = self._status.get(res.info.status, "error")
         z_ineq, z_box = problem.split_stacked_duals(np.array(res.z))
