@@ -252,6 +252,27 @@ def test_all_backends_agree_on_an_mpc_problem() -> None:
         assert err < 1e-3, (name, err)
 
 
+@pytest.mark.parametrize("name", ["proxsuite", "osqp", "casadi", "daqp"])
+def test_warm_started_backends_follow_a_gait_stream(name: str) -> None:
+    """Persistent workspaces stay right while the contact table rolls (same QP size).
+
+    ProxSuite's WARM_START_WITH_PREVIOUS_RESULT stalled on exactly this stream.
+    """
+    cfg = MPCConfig(horizon=N, dt=DT)
+    warm = ConvexMPC(dataclasses.replace(cfg, backend=name), MASS, INERTIA)
+    fresh = ConvexMPC(cfg, MASS, INERTIA)
+    rng = np.random.default_rng(1)
+    for k in range(10):
+        x0 = stand_state()
+        x0[9] = 0.3 + 0.2 * rng.random()
+        x0[6:9] = 0.1 * rng.standard_normal(3)
+        args = (x0, forward_reference(x0, 0.5), feet_on_ground(), np.roll(trot_contact(), -k, 0))
+        a, b = warm.solve(*args), fresh.solve(*args)
+        assert a.ok, (name, k, a.status)
+        err = np.linalg.norm(a.forces_horizon - b.forces_horizon)
+        assert err < 1e-3 * np.linalg.norm(b.forces_horizon), (name, k, err)
+
+
 # ------------------------------------------------------------------------------------------
 # Failure as data, configuration, shapes
 # ------------------------------------------------------------------------------------------
