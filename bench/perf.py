@@ -33,7 +33,7 @@ from controllers.wbc import WholeBodyController
 from sim.robot import body_inertia
 from sim.world import World
 
-MPC_BACKENDS = ("daqp", "proxsuite", "osqp", "casadi", "qpsolvers:quadprog")
+MPC_BACKENDS = ("quadprog", "daqp", "proxsuite", "osqp", "casadi", "qpsolvers:daqp")
 WBC_BACKENDS = ("daqp", "proxsuite", "qpsolvers:quadprog", "osqp")
 
 WBC_REPLAY_TICKS = 600

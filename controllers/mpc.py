@@ -71,8 +71,12 @@ class MPCConfig:
     R‖U − U_g‖² with U_g sharing m·g evenly over the stance feet of each step. With "zero"
     the end of the horizon sheds force and the first step over-pushes (static stand at
     N = 10, R = 1e-5: Σf_z = 1.045 m·g); "gravity" removes that bias."""
-    backend: str = "daqp"
-    """QP backend name (controllers.qp.backend_names()); DAQP was the fastest here."""
+    backend: str = "quadprog"
+    """QP backend name (controllers.qp.backend_names()). quadprog (direct) and DAQP tie on the
+    N = 10 trot (build + solve medians 0.21 / 0.19 ms); quadprog was faster accelerating with
+    friction rows active (0.32 / 0.32 ms, solve 0.21 / 0.23) and has no multi-ms outliers
+    (one 120-variable stand QP: quadprog 0.42 ms, DAQP 0.97 ms); ProxSuite 0.39, OSQP 0.93,
+    CasADi/qpOASES 1.05 ms on the trot."""
     backend_options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     """Options passed to controllers.qp.make_backend."""
 
