@@ -1,4 +1,5 @@
 .DEFAULT_GOAL := help
+.PHONY: help setup test test-slow lint perf bench bench-smoke train
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PYTHON ?= python3

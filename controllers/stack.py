@@ -203,21 +203,17 @@ class LocomotionStack:
             self._mpc_bad += 1
 
     def _current_forces(self, contact: np.ndarray) -> np.ndarray:
-        n_st = int(contact.sum())
-        static = np.zeros((4, 3))
-        if n_st:
-            static[contact, 2] = self.mass * GRAVITY / n_st
-        if self._plan is None or self._mpc_bad > self.cfg.mpc_hold:
-            if self._mpc_bad:
-                self.counters.fallback_ticks += 1
-            return static
+        """MPC forces for this tick (the plan's step that covers now), or a fallback."""
         if self._mpc_bad:
             self.counters.fallback_ticks += 1
-        k = (self._tick - self._plan_tick) // self.cfg.mpc_every
-        k = min(k, self.cfg.mpc.horizon - 1)
-        f = self._plan.forces_horizon[k].copy()
-        f[~contact] = 0.0
-        return f
+        if self._plan is None or self._mpc_bad > self.cfg.mpc_hold:
+            static = np.zeros((4, 3))  # "mpc_static": m g over the stance feet
+            n_st = int(contact.sum())
+            if n_st:
+                static[contact, 2] = self.mass * GRAVITY / n_st
+            return static
+        k = min((self._tick - self._plan_tick) // self.cfg.mpc_every, self.cfg.mpc.horizon - 1)
+        return self._plan.forces_horizon[k] * contact[:, None]
 
     def _wbc_reference(
         self,

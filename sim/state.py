@@ -6,6 +6,7 @@ Pinocchio free flyer: q = [p (3), quat xyzw (4)], v = [v body (3), omega body (3
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,16 +26,18 @@ def quat_wxyz_to_rot(q: np.ndarray) -> np.ndarray:
 
 def rot_to_rpy(R: np.ndarray) -> np.ndarray:
     """Roll, pitch, yaw (ZYX convention) of a rotation matrix [rad]."""
-    pitch = -np.arcsin(np.clip(R[2, 0], -1.0, 1.0))
-    roll = np.arctan2(R[2, 1], R[2, 2])
-    yaw = np.arctan2(R[1, 0], R[0, 0])
+    r = R.tolist()  # scalar math on Python floats: ~4x faster than numpy on 3 numbers
+    pitch = -math.asin(min(1.0, max(-1.0, r[2][0])))
+    roll = math.atan2(r[2][1], r[2][2])
+    yaw = math.atan2(r[1][0], r[0][0])
     return np.array([roll, pitch, yaw])
 
 
 def rpy_to_rot(rpy: np.ndarray) -> np.ndarray:
     """Rotation matrix R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    r, p, y = rpy.tolist()
+    cr, sr, cp, sp = math.cos(r), math.sin(r), math.cos(p), math.sin(p)
+    cy, sy = math.cos(y), math.sin(y)
     return np.array(
         [
             [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],

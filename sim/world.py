@@ -94,6 +94,13 @@ def has_fallen(
     )
 
 
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """A contiguous index array as a slice (a view instead of a fancy-index copy)."""
+    if idx.size and np.all(np.diff(idx) == 1):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 class World:
     """Robot + terrain. `reset()`, then `state()` / `step(tau)` at `dt`."""
 
@@ -121,11 +128,13 @@ class World:
         self._patch: FrictionPatch | None = None
         self._foot_force = np.zeros((4, 3))
         self._warn_idx = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
+        self._jq = _as_slice(self.index.qpos)
+        self._jv = _as_slice(self.index.dof)
         self._pin_maps = (
-            self.index.qpos,
-            self.index.dof,
-            self.robot.q_idx,
-            self.robot.v_idx,
+            self._jq,
+            self._jv,
+            _as_slice(self.robot.q_idx),
+            _as_slice(self.robot.v_idx),
             self.robot.model.nq,
             self.robot.model.nv,
         )
@@ -265,8 +274,8 @@ class World:
             rpy=rot_to_rpy(R),
             vel=qvel[0:3].copy(),
             omega=R @ qvel[3:6],
-            q=qpos[ix.qpos].copy(),
-            dq=qvel[ix.dof].copy(),
+            q=qpos[self._jq].copy(),
+            dq=qvel[self._jv].copy(),
             q_pin=q_pin,
             v_pin=v_pin,
             foot_pos=d.geom_xpos[ix.foot_geoms].copy(),
