@@ -85,7 +85,7 @@ def parser() -> OneLineParser:
     p.add_argument(
         "--terrain",
         default="rough",
-        help=f"one family or 'all': {', '.join(TERRAINS)} (default rough)",
+        help=f"a family, a comma list or 'all': {', '.join(TERRAINS)} (default rough)",
     )
     p.add_argument(
         "--planners",
@@ -125,7 +125,11 @@ def parser() -> OneLineParser:
 
 
 def grid_from_args(a: argparse.Namespace) -> GridConfig:
-    terrains = tuple(TERRAINS) if a.terrain == "all" else (a.terrain,)
+    terrains = (
+        tuple(TERRAINS)
+        if a.terrain == "all"
+        else tuple(t.strip() for t in a.terrain.split(",") if t.strip())
+    )
     return GridConfig(
         planners=tuple(a.planners),
         terrains=terrains,
@@ -144,7 +148,7 @@ def grid_from_args(a: argparse.Namespace) -> GridConfig:
 
 
 def default_out(a: argparse.Namespace) -> Path:
-    name = Path(a.terrain_file).stem if a.terrain_file else a.terrain
+    name = Path(a.terrain_file).stem if a.terrain_file else a.terrain.replace(",", "-")
     return Path("results") / name
 
 

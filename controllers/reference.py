@@ -9,6 +9,7 @@ follows the ground slope along the heading, both low-pass filtered.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,4 +135,5 @@ class BodyReference:
 
 
 def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
+    """Angle wrapped to [-pi, pi)."""
+    return (float(a) + math.pi) % (2 * math.pi) - math.pi

@@ -14,6 +14,7 @@ Torques are always finite and inside the actuator limits.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -92,6 +93,7 @@ class LocomotionStack:
         self.hips_body[:, 2] = 0.0
         self.foot_radius = robot.desc.foot_radius
         self.tau_max = robot.torque_limits()
+        self._neg_tau_max = -self.tau_max
         self.counters = StackCounters()
         self._tick = 0
         self._liftoff = np.zeros((4, 3))
@@ -145,7 +147,8 @@ class LocomotionStack:
         gait, tau_g = self._gait_at(t)
         contact = gait.contact(tau_g)
         lifted = self._prev_contact & ~contact
-        self._liftoff[lifted] = state.foot_pos[lifted]
+        if lifted.any():
+            self._liftoff[lifted] = state.foot_pos[lifted]
         self._prev_contact = contact
         if gait is self.stand and self.gait is not self.stand:
             command = Command()
@@ -161,9 +164,9 @@ class LocomotionStack:
         out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos, state.R)
         self.counters.wbc_us.append((time.perf_counter() - t0) * 1e6)
         self._tick += 1
-        if out.ok and np.all(np.isfinite(out.tau)):
+        if out.ok and math.isfinite(out.tau.sum()):
             self._wbc_bad = 0
-            tau = np.clip(out.tau, -self.tau_max, self.tau_max)
+            tau = np.minimum(np.maximum(out.tau, self._neg_tau_max), self.tau_max)
             self._last_tau = tau
             return tau
         self.counters.wbc_fail += 1

@@ -145,16 +145,17 @@ class WholeBodyController:
         self._u = np.zeros(32)
         self._A = np.zeros((6 + 12, self.n))
         self._b = np.zeros(18)
-        self._Jt = np.zeros((3 + 3 + 12 + 12 + 12, self.n))
-        self._rt = np.zeros(self._Jt.shape[0])
-        self._wt = np.zeros(self._Jt.shape[0])
-        self._Jt[6 + 12 + 0 : 6 + 12 + 12, nv : nv + 12] = np.eye(12)
-        self._Jt[30:42, self._jv] = np.eye(12)
+        # Tasks on q̈ (rows: COM 3, base orientation 3, feet 12); the force and posture tasks
+        # have constant (identity) Jacobians, so their Hessian part is precomputed.
+        self._Jt = np.zeros((18, nv))
+        self._rt = np.zeros(18)
+        self._wt = np.zeros(18)
         self._wt[0:3] = cfg.w_com
         self._wt[3:6] = cfg.w_ori
-        self._wt[18:30] = cfg.w_force
-        self._wt[30:42] = cfg.w_posture
-        self._reg = cfg.w_reg * np.eye(self.n)
+        self._H_const = cfg.w_reg * np.eye(self.n)
+        self._H_const[nv:, nv:] += cfg.w_force * np.eye(12)
+        self._H_const[self._jv, self._jv] += cfg.w_posture * np.eye(12)
+        self._g = np.zeros(self.n)
         self._kp_com = np.asarray(cfg.kp_com)
         self._kd_com = np.asarray(cfg.kd_com)
         self._kp_ori = np.asarray(cfg.kp_ori)
@@ -227,7 +228,7 @@ class WholeBodyController:
             + self._kd_com * (ref.com_vel - d.vcom[0])
             - d.acom[0]
         )
-        Jt[0:3, 0:nv] = d.Jcom
+        Jt[0:3] = d.Jcom
         omega = R @ v[3:6]
         E = ref.R @ R.T
         e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
@@ -240,14 +241,17 @@ class WholeBodyController:
             + cfg.kd_swing * (ref.foot_vel.reshape(12) - foot_vel)
             - dJv
         )
-        Jt[6:18, 0:nv] = Jc
+        Jt[6:18] = Jc
         wt[6:18] = w_sw
-        rt[18:30] = ref.forces.reshape(12)
-        rt[30:42] = cfg.kp_posture * (self._q_nom - q[self._jq]) - cfg.kd_posture * v[jv]
         Jw = Jt * wt[:, None]
-        H = Jt.T @ Jw
-        H += self._reg
-        g = -(Jw.T @ rt)
+        H = self._H_const.copy()
+        H[0:nv, 0:nv] += Jt.T @ Jw
+        g = self._g
+        g[0:nv] = -(Jw.T @ rt)
+        g[jv] -= cfg.w_posture * (
+            cfg.kp_posture * (self._q_nom - q[self._jq]) - cfg.kd_posture * v[jv]
+        )
+        g[nv:] = -cfg.w_force * ref.forces.reshape(12)
         problem = None
         t0 = time.perf_counter()
         if self._hot is not None:
