@@ -110,3 +110,45 @@ def test_friction_and_torque_limits_hold_and_swing_forces_vanish():
     assert (np.abs(f[stance, 0]) <= 0.3 * fz + 1e-5).all()
     assert (np.abs(f[stance, 1]) <= 0.3 * fz + 1e-5).all()
     assert (np.abs(out.tau) <= robot.torque_limits() + 1e-5).all()
+
+
+def test_wbc_alone_holds_a_stand_and_rejects_a_shove():
+    from sim.terrain_families import make_terrain
+    from sim.world import World, has_fallen
+
+    world = World(make_terrain("flat", 0.0, 0))
+    state = world.reset()
+    wbc = WholeBodyController(world.robot)
+    mg = world.robot.mass * 9.81
+    com_ref = state.com.copy()
+    com_ref[2] = 0.27
+    z3, z43 = np.zeros(3), np.zeros((4, 3))
+    ref = WBCReference(
+        com_pos=com_ref,
+        com_vel=z3,
+        com_acc=z3,
+        R=np.eye(3),
+        omega=z3,
+        ang_acc=z3,
+        stance=np.ones(4, bool),
+        forces=np.tile([0.0, 0.0, mg / 4], (4, 1)),
+        foot_pos=z43,
+        foot_vel=z43,
+        foot_acc=z43,
+    )
+    peak = 0.0
+    for k in range(1500):
+        if k == 500:
+            world.apply_base_force(np.array([60.0, 0.0, 0.0]))  # 6 N s shove
+        if k == 550:
+            world.apply_base_force(np.zeros(3))
+        out = wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos, state.R)
+        assert out.ok
+        world.step(out.tau)
+        state = world.state()
+        assert not has_fallen(state, world.terrain)
+        if k > 500:
+            peak = max(peak, abs(state.com[0] - com_ref[0]))
+    assert peak > 0.003  # the shove really moved the body ...
+    assert np.linalg.norm(state.com - com_ref) < 0.01  # ... and the WBC brought it back
+    assert state.foot_force[:, 2].sum() == pytest.approx(mg, rel=0.02)
