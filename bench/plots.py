@@ -66,7 +66,8 @@ def success_vs_difficulty(df: pd.DataFrame, path: str | Path) -> Path:
                 continue
             x = r.difficulty.to_numpy(float) + (i * 0.015 - width / 2)
             y = r.rate.to_numpy(float)
-            err = np.vstack([y - r.lo.to_numpy(float), r.hi.to_numpy(float) - y])
+            # Clipped at 0: Wilson bounds can miss k/n by rounding at k = 0 or k = n.
+            err = np.clip(np.vstack([y - r.lo.to_numpy(float), r.hi.to_numpy(float) - y]), 0, None)
             ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=p, color=colours[p])
         ax.set_title(terrain)
         ax.set_xlabel("difficulty")
@@ -199,7 +200,8 @@ def fault_outcomes(df: pd.DataFrame, path: str | Path) -> Path:
             lo, hi = wilson(k, n)
             rate = k / n
             ax.bar(i, rate, color=colours[p], alpha=0.7)
-            ax.errorbar(i, rate, yerr=[[rate - lo], [hi - rate]], color="k", capsize=3)
+            yerr = [[max(0.0, rate - lo)], [max(0.0, hi - rate)]]
+            ax.errorbar(i, rate, yerr=yerr, color="k", capsize=3)
         ax.set_xticks(x, planners)
         ax.set_ylim(0, 1.05)
         ax.set_title(fs or "no faults", fontsize=9)
