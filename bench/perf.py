@@ -142,7 +142,14 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
     spec = TrialSpec(terrain="rough", difficulty=0.3, seed=0, duration=duration, vx=0.4)
     stack_cfg = StackConfig()
     rec = _Recorder()
-    row_clean = run_trial(spec, stack_cfg=stack_cfg)  # the clean closed-loop real-time factor
+    marks: dict[str, float] = {}
+
+    def mark_start(ctx) -> None:
+        marks["loop_start"] = time.perf_counter()
+
+    # The clean closed loop: no recording; the clock starts once world, stack and planner exist.
+    row_clean = run_trial(spec, stack_cfg=stack_cfg, setup=mark_start)
+    loop_wall = time.perf_counter() - marks["loop_start"]
     holder: dict[str, Any] = {}
 
     def instrument(ctx) -> None:
@@ -167,7 +174,8 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
         "wbc_tick_us_median": wbc[default_wbc]["tick_us"]["median"],
         "wbc": wbc,
         "control_step_us": _stats(rec.step_us),
-        "loop_rtf": row_clean["rtf"],
+        "loop_rtf": row_clean["duration_s"] / loop_wall,
+        "trial_rtf_incl_setup": row_clean["rtf"],
         "recorded_run_outcome": row["outcome"],
     }
 
@@ -198,6 +206,7 @@ def _print_table(res: dict[str, Any]) -> None:
     c = res["control_step_us"]
     print(f"{'whole control step (stack)':<34}{c['median']:>10.1f} us {c['p99']:>10.1f} us (p99)")
     print(f"{'closed-loop real-time factor':<34}{res['loop_rtf']:>10.2f} x")
+    print(f"{'  incl. terrain + world + stack build':<34}{res['trial_rtf_incl_setup']:>10.2f} x")
     print("targets: MPC <= 0.5 ms, WBC <= 150 us, loop >= 5x   (* = default backend)")
     for key, target in TARGETS.items():
         val = res[key]
