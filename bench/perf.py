@@ -94,36 +94,52 @@ class _Recorder:
         stack.step = timed_step
 
 
-def _time_mpc(stack_cfg: StackConfig, rec: _Recorder, mass: float, inertia: np.ndarray):
+def _replay(label: str, names, build, inputs, call, unit: str, scale: float):
+    """Time `call(controller, inputs)` for a controller built per backend name.
+
+    Returns {name: {"tick_<unit>": stats, "solve_<unit>": stats, "failures": n}}.
+    """
     out: dict[str, Any] = {}
-    for name in MPC_BACKENDS:
-        print(f"timing MPC backend {name} ...", file=sys.stderr)
-        mpc = ConvexMPC(replace(stack_cfg.mpc, backend=name), mass, inertia)
+    for name in names:
+        print(f"timing {label} backend {name} ...", file=sys.stderr)
+        ctrl = build(name)
         ticks, solves, fails = [], [], 0
-        for inp in rec.mpc_inputs:
+        for inp in inputs:
             t0 = time.perf_counter()
-            sol = mpc.solve(*inp)
-            ticks.append((time.perf_counter() - t0) * 1e3)
-            solves.append(sol.solve_time_s * 1e3)
-            fails += not sol.ok
-        out[name] = {"tick_ms": _stats(ticks), "solve_ms": _stats(solves), "failures": fails}
+            res = call(ctrl, inp)
+            ticks.append((time.perf_counter() - t0) * scale)
+            solves.append(res.solve_time_s * scale)
+            fails += not res.ok
+        out[name] = {
+            f"tick_{unit}": _stats(ticks),
+            f"solve_{unit}": _stats(solves),
+            "failures": fails,
+        }
     return out
+
+
+def _time_mpc(stack_cfg: StackConfig, rec: _Recorder, mass: float, inertia: np.ndarray):
+    return _replay(
+        "MPC",
+        MPC_BACKENDS,
+        lambda name: ConvexMPC(replace(stack_cfg.mpc, backend=name), mass, inertia),
+        rec.mpc_inputs,
+        lambda mpc, inp: mpc.solve(*inp),
+        "ms",
+        1e3,
+    )
 
 
 def _time_wbc(robot, stack_cfg: StackConfig, rec: _Recorder):
-    out: dict[str, Any] = {}
-    for name in WBC_BACKENDS:
-        print(f"timing WBC backend {name} ...", file=sys.stderr)
-        wbc = WholeBodyController(robot, replace(stack_cfg.wbc, backend=name))
-        ticks, solves, fails = [], [], 0
-        for inp in rec.wbc_inputs[:WBC_REPLAY_TICKS]:
-            t0 = time.perf_counter()
-            res = wbc.compute(*inp)
-            ticks.append((time.perf_counter() - t0) * 1e6)
-            solves.append(res.solve_time_s * 1e6)
-            fails += not res.ok
-        out[name] = {"tick_us": _stats(ticks), "solve_us": _stats(solves), "failures": fails}
-    return out
+    return _replay(
+        "WBC",
+        WBC_BACKENDS,
+        lambda name: WholeBodyController(robot, replace(stack_cfg.wbc, backend=name)),
+        rec.wbc_inputs[:WBC_REPLAY_TICKS],
+        lambda wbc, inp: wbc.compute(*inp),
+        "us",
+        1e6,
+    )
 
 
 def _time_mj_step(spec: TrialSpec, rec: _Recorder) -> dict[str, float]:

@@ -164,6 +164,18 @@ class QPProblem:
         )
 
     @cached_property
+    def two_sided(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(M, lo, hi)``: the equality rows (lo = hi = b) followed by :attr:`stacked`."""
+        G, lo, hi = self.stacked
+        if self.A is None or self.b is None:
+            return G, lo, hi
+        return (
+            np.vstack([self.A, G]),
+            np.concatenate([self.b, lo]),
+            np.concatenate([self.b, hi]),
+        )
+
+    @cached_property
     def one_sided(self) -> tuple[FloatArray, FloatArray, IntArray | None, FloatArray | None]:
         """``(G, h, rows, signs)`` with G x ≤ h, finite h only.
 
@@ -535,13 +547,7 @@ class OsqpBackend(QPBackend):
 
     def _solve(self, problem: QPProblem) -> _Raw:
         sp = self._sp
-        G, lo, hi = problem.stacked
-        if problem.A is not None and problem.b is not None:
-            M = np.vstack([problem.A, G])
-            lo = np.concatenate([problem.b, lo])
-            hi = np.concatenate([problem.b, hi])
-        else:
-            M = G
+        M, lo, hi = problem.two_sided
         P = sp.triu(sp.csc_matrix(problem.H), format="csc")
         Am = sp.csc_matrix(M)
         P.sort_indices()
@@ -613,13 +619,7 @@ class CasadiBackend(QPBackend):
 
     def _solve(self, problem: QPProblem) -> _Raw:
         ca = self._ca
-        G, lo, hi = problem.stacked
-        if problem.A is not None and problem.b is not None:
-            M = np.vstack([problem.A, G])
-            lo = np.concatenate([problem.b, lo])
-            hi = np.concatenate([problem.b, hi])
-        else:
-            M = G
+        M, lo, hi = problem.two_sided
         n, m = problem.n, M.shape[0]
         if self._fn is None or self._key != (n, m):
             sparsity = {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(m, n)}
