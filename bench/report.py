@@ -81,6 +81,21 @@ def _success_section(df: pd.DataFrame, planners: list[str]) -> str:
     return "\n".join(out)
 
 
+def _pair_row(label: str, r) -> list:
+    """One row of the paired-comparison table."""
+    return [
+        label,
+        f"{r.a} vs {r.b}",
+        r.pairs,
+        r.both,
+        r.a_only,
+        r.b_only,
+        r.neither,
+        f"{_f(r['diff'], 2)} [{_f(r.diff_lo, 2)}, {_f(r.diff_hi, 2)}]",
+        _p(r.p_mcnemar),
+    ]
+
+
 def _paired_section(df: pd.DataFrame, planners: list[str]) -> str:
     if len(planners) < 2:
         return "## Paired comparison\n\nOne planner only: nothing to pair.\n"
@@ -93,35 +108,10 @@ def _paired_section(df: pd.DataFrame, planners: list[str]) -> str:
     per = stats.paired_success(df)
     pooled = stats.paired_success(df, by=("terrain",))
     for terrain in dict.fromkeys(df.terrain):
-        rows = []
-        for _, r in per[per.terrain == terrain].iterrows():
-            rows.append(
-                [
-                    f"{r.difficulty:g}",
-                    f"{r.a} vs {r.b}",
-                    r.pairs,
-                    r.both,
-                    r.a_only,
-                    r.b_only,
-                    r.neither,
-                    f"{_f(r['diff'], 2)} [{_f(r.diff_lo, 2)}, {_f(r.diff_hi, 2)}]",
-                    _p(r.p_mcnemar),
-                ]
-            )
-        for _, r in pooled[pooled.terrain == terrain].iterrows():
-            rows.append(
-                [
-                    "all",
-                    f"{r.a} vs {r.b}",
-                    r.pairs,
-                    r.both,
-                    r.a_only,
-                    r.b_only,
-                    r.neither,
-                    f"{_f(r['diff'], 2)} [{_f(r.diff_lo, 2)}, {_f(r.diff_hi, 2)}]",
-                    _p(r.p_mcnemar),
-                ]
-            )
+        rows = [
+            _pair_row(f"{r.difficulty:g}", r) for _, r in per[per.terrain == terrain].iterrows()
+        ]
+        rows += [_pair_row("all", r) for _, r in pooled[pooled.terrain == terrain].iterrows()]
         header = ["difficulty", "pair", "pairs", "both", "a_only", "b_only", "neither", "diff", "p"]
         out.append(f"### {terrain}\n\n" + md_table(header, rows))
     return "\n".join(out)
