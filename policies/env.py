@@ -13,10 +13,14 @@ shifted foothold + foot radius + residual z), then through ``planners.guards.Saf
 
 Reward (seed eq. 5), per policy step, every term in ``info["reward_terms"]`` (weighted):
     r = w_prog Δx_com·ĝ + w_track (−‖Δx_com/Δt − v_d‖) + w_stab r_stab − w_res ‖a‖²
-        − w_coll 1{e_min < e_coll} + w_alive
+        − w_coll 1{e_min < e_coll} + w_alive − w_foot r_foot
 with r_stab = mean over the step's plan ticks of clip(margin / stab_scale, stab_clip), the
 signed COM margin to the support polygon of the feet in contact (samples with fewer than
 2 feet in contact are skipped), e_min the smallest planar distance between any two feet.
+r_foot (a shaping term added to eq. 5) is the mean over the plan ticks of the summed hazard
+(policies.hazard: 1 on a hole or step-edge vertex, 0 beyond ``hazard_falloff``) of the
+planned footholds of the legs in swing: a dense signal that a foot is about to land in a
+gap, where eq. 5 alone waits for the fall.
 
 Terminations: the benchmark's falls (trunk contact, base < 0.10 m above the terrain,
 |roll| or |pitch| > 1 rad), ``World.diverged``, 50 failing WBC ticks, and the seed's support
@@ -41,6 +45,7 @@ from planners.base import PlanContext, make_context
 from planners.guards import GuardConfig, GuardResult, SafetyGuards, support_geometry
 from planners.raibert import RaibertConfig, RaibertPlanner
 from policies.features import OBS_BOUND, ObsConfig, goal_direction, observe
+from policies.hazard import hazard_map
 from sim.exceptions import ConfigError
 from sim.state import Command, RobotState
 from sim.terrain import Heightfield
@@ -58,8 +63,10 @@ EVAL_SEED_LIMIT = 100_000
 class ActionConfig:
     """Scaling of the 12-D action in [-1, 1] to a foothold residual."""
 
-    scale_xy: float = 0.05
-    """Largest residual along heading x and y [m]."""
+    scale_xy: float = 0.12
+    """Largest residual along heading x and y [m]. Wide enough to move a Raibert foothold
+    out of a benchmark gap (0.09-0.29 m wide at difficulty 0.2-0.8); the residual penalty
+    keeps the mean small where the prior is already safe."""
     scale_z: float = 0.02
     """Largest residual along z [m]."""
 
@@ -81,12 +88,17 @@ class RewardConfig:
     """Per m/s of planar velocity error (mean over the policy step)."""
     w_stab: float = 0.5
     """Per unit of r_stab."""
-    w_res: float = 0.02
+    w_res: float = 0.1
     """Per unit of ‖a‖², a the normalised action in [-1, 1]^12."""
     w_coll: float = 1.0
     """Per policy step with e_min < e_coll."""
     w_alive: float = 1.0
     """Per policy step survived."""
+    w_foot: float = 1.0
+    """Per unit of foothold hazard: the mean over the step's plan ticks of the summed
+    hazard (policies.hazard) of the planned footholds of the legs in swing."""
+    hazard_falloff: float = 0.06
+    """Distance from a hole or edge vertex at which the hazard reaches 0 [m]."""
     e_coll: float = 0.05
     """Foot distance below which the collision penalty applies [m]."""
     stab_scale: float = 0.05
@@ -129,16 +141,16 @@ class Stage:
 
 @dataclass(frozen=True)
 class Curriculum:
-    """Terrain curriculum: rough first, then stones, gaps, then every family."""
+    """Terrain curriculum: the families where the prior fails (stones, gaps) and rough
+    ground at easy to medium difficulty first, then every family over the whole range, with
+    most weight where footholds matter (stones, gaps)."""
 
     stages: tuple[Stage, ...] = (
-        Stage(0.3, ("rough", "flat"), (0.8, 0.2), (0.0, 0.5)),
-        Stage(0.55, ("rough", "stones"), (0.5, 0.5), (0.1, 0.7)),
-        Stage(0.8, ("rough", "stones", "gaps"), (0.35, 0.35, 0.3), (0.2, 0.9)),
+        Stage(0.25, ("rough", "stones", "gaps"), (0.2, 0.4, 0.4), (0.0, 0.6)),
         Stage(
             1.0,
             ("flat", "rough", "slopes", "stairs", "stones", "gaps"),
-            (0.05, 0.25, 0.15, 0.15, 0.2, 0.2),
+            (0.05, 0.15, 0.1, 0.1, 0.3, 0.3),
             (0.0, 1.0),
         ),
     )
@@ -327,6 +339,7 @@ class ResidualFootstepEnv(gym.Env):
             cmd = c if isinstance(c, Command) else Command(*map(float, c))
         self.terrain = make_terrain(family, difficulty, tseed, cfg.terrain)
         self._world = World(self.terrain, WorldConfig())
+        self.hazard = hazard_map(self.terrain, cfg.reward.hazard_falloff)
         self.state = self._world.reset()
         self.stack = LocomotionStack(self._world.robot, self._world.dt, StackConfig(gait=cfg.gait))
         self.command = cmd
@@ -358,6 +371,7 @@ class ResidualFootstepEnv(gym.Env):
         com0 = st.com[0:2].copy()
         t0 = st.t
         stab: list[float] = []
+        hazard: list[float] = []
         collided = False
         reason = ""
         counters: dict[str, int] = {}
@@ -366,6 +380,12 @@ class ResidualFootstepEnv(gym.Env):
             if self._tick % PLAN_EVERY == 0 or footholds is None:
                 ctx, nominal = self._context_nominal()
                 footholds, applied, g = compose(ctx, nominal, residual, self.guards)
+                swing = ~np.asarray(ctx.contact, dtype=bool)
+                if swing.any():
+                    h = self.hazard(footholds[swing, 0], footholds[swing, 1])
+                    hazard.append(float(np.sum(h)))
+                else:
+                    hazard.append(0.0)
                 for k, v in g.counters.items():
                     counters[k] = counters.get(k, 0) + v
                 reason, margin, e_min = self._support_checks(st)
@@ -398,6 +418,7 @@ class ResidualFootstepEnv(gym.Env):
             "res": -rc.w_res * float(a @ a),
             "coll": -rc.w_coll * float(collided),
             "alive": rc.w_alive * float(not terminated),
+            "foot": -rc.w_foot * (float(np.mean(hazard)) if hazard else 0.0),
         }
         terms = {k: (v if math.isfinite(v) else 0.0) for k, v in terms.items()}
         reward = float(sum(terms.values()))
@@ -464,8 +485,12 @@ class ResidualFootstepEnv(gym.Env):
         return ""
 
 
+REWARD_TERMS = ("prog", "track", "stab", "res", "coll", "alive", "foot")
+"""Names of the reward terms in ``info["reward_terms"]``."""
+
 __all__ = [
     "ACTION_SPACE",
+    "REWARD_TERMS",
     "PLAN_EVERY",
     "TRAIN_TERRAIN",
     "ActionConfig",

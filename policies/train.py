@@ -32,9 +32,16 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+# Every process is single-threaded: an environment steps small matrices, and BLAS / OpenMP
+# thread pools in the learner and in each worker only oversubscribe the cores (2 envs on 2
+# cores: 84 env-steps/s with the default pools, 108 with one thread each). Set before numpy
+# loads; the SubprocVecEnv workers inherit it.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import numpy as np
 
-from policies.env import EnvConfig, ResidualFootstepEnv
+from policies.env import REWARD_TERMS, EnvConfig, ResidualFootstepEnv
 from policies.features import ObsConfig
 from policies.residual import (
     CURVE_FILE,
@@ -62,6 +69,7 @@ CURVE_FIELDS = (
     "rew_res",
     "rew_coll",
     "rew_alive",
+    "rew_foot",
     "end_fall",
     "end_diverged",
     "end_solver_failure",
@@ -185,7 +193,7 @@ def _callbacks(
             buf = self.model.ep_info_buffer
             row["ep_rew_mean"] = float(np.mean([e["r"] for e in buf])) if buf else float("nan")
             row["ep_len_mean"] = float(np.mean([e["l"] for e in buf])) if buf else float("nan")
-            for k in ("prog", "track", "stab", "res", "coll", "alive"):
+            for k in REWARD_TERMS:
                 row[f"rew_{k}"] = self.sums[k] / n
                 self.logger.record(f"reward/{k}", row[f"rew_{k}"])
             for k in CURVE_FIELDS:

@@ -43,7 +43,7 @@ def test_reset_and_step_are_finite_on_every_family(env, family):
         assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs)
         assert math.isfinite(reward)
         terms = info["reward_terms"]
-        assert set(terms) == {"prog", "track", "stab", "res", "coll", "alive"}
+        assert set(terms) == {"prog", "track", "stab", "res", "coll", "alive", "foot"}
         assert reward == pytest.approx(sum(terms.values()))
         assert np.all(np.isfinite(info["residual"]))
         if terminated or truncated:
@@ -129,12 +129,13 @@ def test_fall_checks_equal_the_benchmark():
     assert PLAN_EVERY == trial.PLAN_EVERY
 
 
-def test_curriculum_goes_rough_first_with_training_seeds():
+def test_curriculum_starts_where_the_prior_fails_with_training_seeds():
     cur = Curriculum()
     rng = np.random.default_rng(0)
     early = [cur.draw(0.0, rng) for _ in range(50)]
-    assert {f for f, _, _ in early} <= {"rough", "flat"}
-    assert sum(f == "rough" for f, _, _ in early) > 25
+    assert {f for f, _, _ in early} <= {"rough", "stones", "gaps"}
+    assert sum(f in ("stones", "gaps") for f, _, _ in early) > 25
+    assert max(d for _, d, _ in early) <= 0.6
     late = {cur.draw(0.99, rng)[0] for _ in range(200)}
     assert late == set(TERRAINS)
     assert min(s for _, _, s in early) >= 100_000
@@ -147,7 +148,7 @@ def test_curriculum_goes_rough_first_with_training_seeds():
 
 
 def test_action_bounds_and_heading_frame():
-    ac = ActionConfig()
+    ac = ActionConfig(scale_xy=0.05, scale_z=0.02)
     r = ac.residual(np.ones(12), yaw=0.0)
     assert r == pytest.approx(np.tile([0.05, 0.05, 0.02], (4, 1)))
     r = ac.residual(np.tile([1.0, 0.0, -1.0], 4), yaw=math.pi / 2)

@@ -49,7 +49,7 @@ def test_ppo_smoke_training_writes_a_complete_checkpoint(trained):
     m = json.loads((out / "manifest.json").read_text())
     assert m["steps"] == 256 and m["command"] == "pytest" and m["seed"] == 0
     assert set(m["files"]) == {"model.zip", "vecnormalize.pkl", "learning_curve.csv"}
-    assert m["observation"]["size"] == 114 and m["action"]["bounds_m"] == [0.05, 0.05, 0.02]
+    assert m["observation"]["size"] == 114 and m["action"]["bounds_m"] == [0.12, 0.12, 0.02]
     with open(out / "learning_curve.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [int(r["timesteps"]) for r in rows] == [128, 256]
@@ -127,7 +127,7 @@ def test_benchmark_trial_runs_exactly_the_training_environment(trained):
     assert seen["queries"] == n * 5  # one query per 25 ticks, seen on its 5 ticks
     res = np.array(residuals)
     assert np.all(np.abs(res[..., 2]) <= 0.02 + 1e-12)
-    assert np.all(np.hypot(res[..., 0], res[..., 1]) <= 0.05 * np.sqrt(2) + 1e-12)
+    assert np.all(np.hypot(res[..., 0], res[..., 1]) <= 0.12 * np.sqrt(2) + 1e-12)
 
 
 def test_registry_builds_the_residual_planner_with_a_checkpoint(trained):
