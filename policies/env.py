@@ -94,7 +94,7 @@ class RewardConfig:
     """Per policy step with e_min < e_coll."""
     w_alive: float = 1.0
     """Per policy step survived."""
-    w_foot: float = 1.0
+    w_foot: float = 2.0
     """Per unit of foothold hazard: the mean over the step's plan ticks of the summed
     hazard (policies.hazard) of the planned footholds of the legs in swing."""
     hazard_falloff: float = 0.06

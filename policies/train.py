@@ -101,9 +101,11 @@ class TrainConfig:
     learning_rate: float = 3e-4
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
-    log_std_init: float = -1.0
-    """Initial log std of the Gaussian policy: std 0.37 explores about ±2 cm of the ±5 cm
-    residual instead of saturating it (SB3's default 0.0)."""
+    log_std_init: float = -1.6
+    """Initial log std of the Gaussian policy: std 0.2 explores about ±2.4 cm of the ±12 cm
+    residual instead of saturating it (SB3's default 0.0). With -1.0 (std 4.4 cm) a fifth to
+    a quarter of the training episodes ended in the support-area check from exploration
+    noise alone, and the std grew."""
     net_arch: tuple[int, ...] = (64, 64)
     """Hidden layers of the policy and value MLPs."""
     checkpoint_every: int = 20_000

@@ -154,3 +154,21 @@ def test_action_bounds_and_heading_frame():
     r = ac.residual(np.tile([1.0, 0.0, -1.0], 4), yaw=math.pi / 2)
     assert r == pytest.approx(np.tile([0.0, 0.05, -0.02], (4, 1)), abs=1e-12)
     assert ac.residual(10 * np.ones(12), 0.0).max() == pytest.approx(0.05)  # clipped
+
+
+def test_foothold_term_penalises_swing_feet_over_holes_only():
+    """Zero residual: the foot term is 0 on flat ground and < 0 once Raibert's swing
+    footholds reach the gaps between stepping stones."""
+    env = ResidualFootstepEnv(EnvConfig(episode_time=2.0))
+    zero = np.zeros(12)
+    env.reset(seed=0, options={"terrain": "flat", "difficulty": 0.0, "command": (0.5, 0, 0)})
+    flat = [env.step(zero)[4]["reward_terms"]["foot"] for _ in range(10)]
+    assert all(f == 0.0 for f in flat)
+    env.reset(seed=0, options={"terrain": "stones", "difficulty": 0.8, "command": (0.5, 0, 0)})
+    stones = []
+    for _ in range(40):
+        _, _, terminated, truncated, info = env.step(zero)
+        stones.append(info["reward_terms"]["foot"])
+        if terminated or truncated:
+            break
+    assert min(stones) < -0.1 and max(stones) <= 0.0
