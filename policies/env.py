@@ -18,7 +18,7 @@ with r_stab = mean over the step's plan ticks of clip(margin / stab_scale, stab_
 signed COM margin to the support polygon of the feet in contact (samples with fewer than
 2 feet in contact are skipped), e_min the smallest planar distance between any two feet.
 r_foot (a shaping term added to eq. 5) is the mean over the plan ticks of the summed hazard
-(policies.hazard: 1 on a hole or step-edge vertex, 0 beyond ``hazard_falloff``) of the
+(policies.hazard: >= 1 on a hole or step-edge vertex, 0 beyond ``hazard_falloff``) of the
 planned footholds of the legs in swing: a dense signal that a foot is about to land in a
 gap, where eq. 5 alone waits for the fall.
 
@@ -94,11 +94,13 @@ class RewardConfig:
     """Per policy step with e_min < e_coll."""
     w_alive: float = 1.0
     """Per policy step survived."""
-    w_foot: float = 2.0
+    w_foot: float = 3.0
     """Per unit of foothold hazard: the mean over the step's plan ticks of the summed
     hazard (policies.hazard) of the planned footholds of the legs in swing."""
     hazard_falloff: float = 0.06
     """Distance from a hole or edge vertex at which the hazard reaches 0 [m]."""
+    hazard_max: float = 3.0
+    """Largest hazard of one foothold (deep inside a hole)."""
     e_coll: float = 0.05
     """Foot distance below which the collision penalty applies [m]."""
     stab_scale: float = 0.05
@@ -146,11 +148,11 @@ class Curriculum:
     most weight where footholds matter (stones, gaps)."""
 
     stages: tuple[Stage, ...] = (
-        Stage(0.25, ("rough", "stones", "gaps"), (0.2, 0.4, 0.4), (0.0, 0.6)),
+        Stage(0.3, ("rough", "stones", "gaps"), (0.25, 0.25, 0.5), (0.0, 0.6)),
         Stage(
             1.0,
             ("flat", "rough", "slopes", "stairs", "stones", "gaps"),
-            (0.05, 0.15, 0.1, 0.1, 0.3, 0.3),
+            (0.05, 0.15, 0.1, 0.1, 0.25, 0.35),
             (0.0, 1.0),
         ),
     )
@@ -339,7 +341,7 @@ class ResidualFootstepEnv(gym.Env):
             cmd = c if isinstance(c, Command) else Command(*map(float, c))
         self.terrain = make_terrain(family, difficulty, tseed, cfg.terrain)
         self._world = World(self.terrain, WorldConfig())
-        self.hazard = hazard_map(self.terrain, cfg.reward.hazard_falloff)
+        self.hazard = hazard_map(self.terrain, cfg.reward.hazard_falloff, cfg.reward.hazard_max)
         self.state = self._world.reset()
         self.stack = LocomotionStack(self._world.robot, self._world.dt, StackConfig(gait=cfg.gait))
         self.command = cmd

@@ -24,19 +24,21 @@ def test_trench_is_hazardous_and_open_ground_is_not():
     holes = np.flatnonzero(tmap.hole[row])
     assert holes.size > 0
     x_hole = xs[holes[holes.size // 2]]
-    assert h(np.array([x_hole]), np.array([0.0]))[0] == pytest.approx(1.0)
-    # the trench's first hole vertex along +x: walking back from it the hazard falls to 0
-    first = holes[0]
-    edge_x = xs[first]
+    edge_x = xs[holes[0]]  # the trench's first hole vertex along +x
+    centre = h(np.array([x_hole]), np.array([0.0]))[0]
+    rim = h(np.array([edge_x]), np.array([0.0]))[0]
+    assert 1.0 < rim < centre <= 3.0  # deeper inside the trench is worse
+    # walking back from the trench the hazard falls to 0 on solid ground
     back = np.array([edge_x - d for d in (0.0, 0.04, 0.08, 0.12, 0.2)])
     vals = h(back, np.zeros_like(back))
-    assert vals[0] == pytest.approx(1.0)
     assert np.all(np.diff(vals) <= 1e-12)  # non-increasing away from the trench
-    assert vals[-1] == 0.0
+    assert vals[2] <= 1.0 and vals[-1] == 0.0
     # outside the field everything is a hazard
-    assert h(np.array([xs[-1] + 1.0]), np.array([0.0]))[0] == 1.0
+    assert h(np.array([xs[-1] + 1.0]), np.array([0.0]))[0] == 3.0
 
 
 def test_bad_falloff_is_a_config_error():
     with pytest.raises(ConfigError):
         hazard_map(make_terrain("flat", 0.0, 0), falloff=0.0)
+    with pytest.raises(ConfigError):
+        hazard_map(make_terrain("flat", 0.0, 0), max_hazard=0.5)
