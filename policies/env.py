@@ -212,8 +212,12 @@ class CommandConfig:
         )
 
 
-TRAIN_TERRAIN = TerrainConfig(pad_start=-1.0, pad_end=0.5, length=6.0)
-"""Training field: the benchmark's families on a shorter field with a short spawn pad."""
+TRAIN_TERRAIN = TerrainConfig(pad_start=-1.0, pad_end=0.3, length=6.0, trench_spacing=(0.4, 0.9))
+"""Training field: the benchmark's families on a shorter field with a short spawn pad, and
+trenches 0.4-0.9 m apart instead of 1.0-1.5 m. A foothold only matters near a hole and an
+episode ends at the first foot in one, so on the benchmark's spacing most policy steps of a
+gaps episode carry no foothold signal (measured: 2 of 120 steps put a Raibert foothold within
+3 cm of a hazard gradient at difficulty 0.3)."""
 
 
 @dataclass(frozen=True)
