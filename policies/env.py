@@ -46,6 +46,7 @@ from planners.guards import GuardConfig, GuardResult, SafetyGuards, support_geom
 from planners.raibert import RaibertConfig, RaibertPlanner
 from policies.features import OBS_BOUND, ObsConfig, goal_direction, observe
 from policies.hazard import hazard_map
+from policies.teacher import TeacherPlanner, teacher_action
 from sim.exceptions import ConfigError
 from sim.state import Command, RobotState
 from sim.terrain import Heightfield
@@ -63,10 +64,11 @@ EVAL_SEED_LIMIT = 100_000
 class ActionConfig:
     """Scaling of the 12-D action in [-1, 1] to a foothold residual."""
 
-    scale_xy: float = 0.12
-    """Largest residual along heading x and y [m]. Wide enough to move a Raibert foothold
-    out of a benchmark gap (0.09-0.29 m wide at difficulty 0.2-0.8); the residual penalty
-    keeps the mean small where the prior is already safe."""
+    scale_xy: float = 0.25
+    """Largest residual along heading x and y [m]: Quad-SDK's foothold search radius, so the
+    teacher (policies.teacher) can be imitated everywhere. A ±0.12 m box held the teacher's
+    gaps crossings to difficulty 0.4 (0/3 at 0.6, 3/3 with ±0.25 m); the residual penalty and
+    the teacher's zero residual on safe ground keep the mean small."""
     scale_z: float = 0.02
     """Largest residual along z [m]."""
 
@@ -321,6 +323,7 @@ class ResidualFootstepEnv(gym.Env):
         self.guards = SafetyGuards(cfg=cfg.guards)
         self.progress = 0.0
         self._world: World | None = None
+        self._teacher: TeacherPlanner | None = None
 
     # -- curriculum ---------------------------------------------------------------------------
     def set_progress(self, progress: float) -> None:
@@ -347,6 +350,7 @@ class ResidualFootstepEnv(gym.Env):
         self._world = World(self.terrain, WorldConfig())
         self.hazard = hazard_map(self.terrain, cfg.reward.hazard_falloff, cfg.reward.hazard_max)
         self.state = self._world.reset()
+        self._teacher = None
         self.stack = LocomotionStack(self._world.robot, self._world.dt, StackConfig(gait=cfg.gait))
         self.command = cmd
         dt = self._world.dt
@@ -387,11 +391,7 @@ class ResidualFootstepEnv(gym.Env):
                 ctx, nominal = self._context_nominal()
                 footholds, applied, g = compose(ctx, nominal, residual, self.guards)
                 swing = ~np.asarray(ctx.contact, dtype=bool)
-                if swing.any():
-                    h = self.hazard(footholds[swing, 0], footholds[swing, 1])
-                    hazard.append(float(np.sum(h)))
-                else:
-                    hazard.append(0.0)
+                hazard.append(float(np.sum(self.hazard(footholds[swing, 0], footholds[swing, 1]))))
                 for k, v in g.counters.items():
                     counters[k] = counters.get(k, 0) + v
                 reason, margin, e_min = self._support_checks(st)
@@ -436,6 +436,19 @@ class ResidualFootstepEnv(gym.Env):
             **self.episode,
         }
         return self._observe(), reward, terminated, truncated, info
+
+    def teacher_action(self) -> np.ndarray:
+        """The teacher's action (12,) at the current state (policies.teacher): Quad-SDK's
+        search around the Raibert footholds as a normalised residual. Call once per policy
+        step, before ``step`` (the teacher keeps its previous footholds as hysteresis)."""
+        if self._world is None:
+            raise ConfigError("ResidualFootstepEnv.teacher_action called before reset")
+        if self._teacher is None:
+            self._teacher = TeacherPlanner(prior=self.cfg.prior)
+        ctx, nominal = self._context_nominal()
+        footholds = self._teacher.plan(ctx).footholds
+        yaw = float(self.state.rpy[2])
+        return teacher_action(footholds, nominal, yaw, self.cfg.action.scale_xy).astype(np.float32)
 
     # -- internals ----------------------------------------------------------------------------
     def _context_nominal(self) -> tuple[PlanContext, np.ndarray]:

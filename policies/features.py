@@ -12,13 +12,17 @@ yaw        2     (sin psi, cos psi) of the base yaw psi
 goal       2     unit goal direction: the commanded planar velocity's direction, or the
                  course direction (world +x) when the command is (almost) zero
 feet       8     planar foot positions relative to the COM, (x, y) per leg FL FR RL RR [m]
+phase      8     (``phase`` variant, the default) per leg the scheduled contact (1 stance, 0
+                 swing), then per leg the time to its next touchdown over the gait cycle
 patches    4 n²  (terrain variant only) n x n heightmap per leg, ``patch_res`` apart,
                  centred on the leg's nominal (Raibert) foothold and aligned with the
                  heading, minus the height of the ground under that foot now [m],
                  clipped to ±``patch_clip``; rows along heading y, columns along heading x
 =========  ====  ==========================================================================
 
-The blind variant (``ObsConfig(terrain=False)``) drops the patches.
+The blind variant (``ObsConfig(terrain=False)``) drops the patches. The gait phase is not in
+the seed's list; it is on by default because where a foothold can still move depends on it
+(the teacher, policies.teacher, holds a swing foothold over the second half of the swing).
 """
 
 from __future__ import annotations
@@ -42,8 +46,11 @@ class ObsConfig:
 
     terrain: bool = True
     """Include the heightmap patches (False: the blind variant)."""
-    patch_n: int = 5
-    """Heightmap samples per side of each leg's patch (odd: the centre is the foothold)."""
+    phase: bool = True
+    """Include the gait phase (scheduled contact and time to touchdown per leg)."""
+    patch_n: int = 9
+    """Heightmap samples per side of each leg's patch (odd: the centre is the foothold); 9
+    at 0.05 m see ±0.2 m around it, most of the ±0.25 m residual box."""
     patch_res: float = 0.05
     """Spacing of the heightmap samples [m]."""
     patch_clip: float = 0.4
@@ -61,6 +68,8 @@ class ObsConfig:
     def layout(self) -> dict[str, slice]:
         """Slice of each named block in the observation vector."""
         sizes = {"vel": 2, "yaw": 2, "goal": 2, "feet": 8}
+        if self.phase:
+            sizes["phase"] = 8
         if self.terrain:
             sizes["patches"] = 4 * self.patch_n**2
         out: dict[str, slice] = {}
@@ -73,7 +82,7 @@ class ObsConfig:
     @property
     def size(self) -> int:
         """Length of the observation vector."""
-        return 14 + (4 * self.patch_n**2 if self.terrain else 0)
+        return 14 + 8 * self.phase + (4 * self.patch_n**2 if self.terrain else 0)
 
 
 def to_heading(xy: np.ndarray, yaw: float) -> np.ndarray:
@@ -102,6 +111,10 @@ def observe(ctx: PlanContext, nominal: np.ndarray, cfg: ObsConfig = ObsConfig())
         to_heading(goal_direction(st, ctx.command, cfg.min_goal_speed), yaw),
         to_heading(st.foot_pos[:, 0:2] - st.com[None, 0:2], yaw).ravel(),
     ]
+    if cfg.phase:
+        cycle = max(ctx.stance_time + ctx.swing_time, 1e-9)
+        parts.append(np.asarray(ctx.contact, dtype=float))
+        parts.append(np.asarray(ctx.time_to_touchdown, dtype=float) / cycle)
     if cfg.terrain:
         half = 0.5 * (cfg.patch_n - 1) * cfg.patch_res
         ground = st.foot_pos[:, 2] - ctx.foot_radius

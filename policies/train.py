@@ -1,7 +1,7 @@
 """Train the residual footstep policy with SB3 PPO.
 
     python -m policies.train [--total-steps 1250000] [--seed 0] \
-        [--out policies/checkpoints/residual_v2] [--n-envs N] [--resume] [--blind]
+        [--out policies/checkpoints/residual_v3] [--n-envs N] [--resume] [--blind]
 
 Parallel environments (SubprocVecEnv, n_envs = os.cpu_count() by default) under VecMonitor
 and VecNormalize; the PPO hyperparameters default to seed 000's (rollout 2048 steps in all,
@@ -27,7 +27,7 @@ import sys
 import time
 from collections import defaultdict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -43,6 +43,7 @@ import numpy as np
 
 from policies.env import REWARD_TERMS, EnvConfig, ResidualFootstepEnv
 from policies.features import ObsConfig
+from policies.imitation import ImitationConfig, pretrain
 from policies.residual import (
     CURVE_FILE,
     MODEL_FILE,
@@ -98,16 +99,20 @@ class TrainConfig:
     gae_lambda: float = 0.95
     clip_range: float = 0.2
     ent_coef: float = 0.01
-    learning_rate: float = 3e-4
+    learning_rate: float = 1e-4
+    """Adam step size (SB3's 3e-4 with the imitation warm start undid much of it within the
+    first rollouts, before the value network had caught up)."""
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
-    log_std_init: float = -1.6
-    """Initial log std of the Gaussian policy: std 0.2 explores about ±2.4 cm of the ±12 cm
-    residual instead of saturating it (SB3's default 0.0). With -1.0 (std 4.4 cm) a fifth to
-    a quarter of the training episodes ended in the support-area check from exploration
-    noise alone, and the std grew."""
-    net_arch: tuple[int, ...] = (64, 64)
-    """Hidden layers of the policy and value MLPs."""
+    log_std_init: float = -2.3
+    """Initial log std of the Gaussian policy: std 0.1 explores about ±2.5 cm of the ±25 cm
+    residual instead of saturating it (SB3's default 0.0). With std 0.37 on a ±12 cm box
+    a fifth to a quarter of the training episodes ended in the support-area check from
+    exploration noise alone."""
+    net_arch: tuple[int, ...] = (256, 256)
+    """Hidden layers of the policy and value MLPs (the input has 346 entries)."""
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    """DAgger warm start on the teacher before PPO (policies.imitation; steps 0: none)."""
     checkpoint_every: int = 20_000
     """Environment steps between periodic checkpoints."""
     torch_threads: int = 1
@@ -350,6 +355,11 @@ def train(
             verbose=0,
         )
         state = {"wall_s_before": 0.0, "commands": [command]}
+        if cfg.imitation.steps > 0:
+            imitation = pretrain(model, vecnorm, cfg.imitation, cfg.seed, log=_log)
+            state["imitation"] = dataclasses.asdict(imitation)
+            im_manifest = {"command": command, "steps": 0, "imitation": state["imitation"]}
+            save_policy(model, vecnorm, run_dir / "imitation", env_cfg, im_manifest)
     state["train_config"] = config_to_dict(cfg)
     state["env_config"] = config_to_dict(env_cfg)
     (run_dir / STATE_FILE).write_text(json.dumps(state, indent=2) + "\n")
@@ -372,8 +382,9 @@ def train(
         "command": state["commands"][0],
         "resumed_with": state["commands"][1:],
         "steps": int(model.num_timesteps),
+        "imitation": state.get("imitation"),
         "wall_time_s": round(wall, 1),
-        "env_steps_per_s": round(model.num_timesteps / wall, 2) if wall > 0 else None,
+        "env_steps_per_s": round(_ppo_steps_per_s(model.num_timesteps, wall, state), 2),
         "seed": cfg.seed,
         "n_envs": cfg.n_envs,
         "cpu_count": os.cpu_count(),
@@ -420,6 +431,17 @@ def save_policy(
     return out
 
 
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _ppo_steps_per_s(steps: int, wall: float, state: dict[str, Any]) -> float:
+    """PPO env-steps per second of wall time, the imitation phase's time taken out."""
+    im = state.get("imitation") or {}
+    ppo_wall = wall - float(im.get("wall_s", 0.0))
+    return steps / ppo_wall if ppo_wall > 0 else float("nan")
+
+
 def _truncate_curve(path: Path, steps: int) -> None:
     """Drop learning-curve rows past ``steps`` (written after the checkpoint we resume)."""
     if not path.exists():
@@ -437,7 +459,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m policies.train", description=__doc__.split("\n")[0])
     p.add_argument("--total-steps", type=int, default=d.total_steps)
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v2"))
+    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v3"))
     p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<out name>")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
     p.add_argument("--overwrite", action="store_true", help="restart from scratch")
@@ -446,6 +468,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--batch-size", type=int, default=d.batch_size)
     p.add_argument("--epochs", type=int, default=d.n_epochs)
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    p.add_argument(
+        "--imitation-steps",
+        type=int,
+        default=d.imitation.steps,
+        help="DAgger env steps before PPO (0: none)",
+    )
+    p.add_argument("--imitation-rounds", type=int, default=d.imitation.rounds)
     p.add_argument("--episode-time", type=float, default=EnvConfig().episode_time)
     p.add_argument("--blind", action="store_true", help="no heightmap patches")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -464,6 +493,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             batch_size=a.batch_size,
             n_epochs=a.epochs,
             checkpoint_every=a.checkpoint_every,
+            imitation=ImitationConfig(steps=a.imitation_steps, rounds=a.imitation_rounds),
         )
         env_cfg = EnvConfig(obs=ObsConfig(terrain=not a.blind), episode_time=a.episode_time)
         command = shlex.join(["python", "-m", "policies.train", *argv])

@@ -67,17 +67,18 @@ def test_sb3_env_checker_passes(env):
 
 def test_observation_layout_and_blind_variant():
     cfg = ObsConfig()
-    assert cfg.size == 14 + 4 * 25 == 114
+    assert cfg.size == 14 + 8 + 4 * 81 == 346
     assert [(k, s.stop - s.start) for k, s in cfg.layout.items()] == [
         ("vel", 2),
         ("yaw", 2),
         ("goal", 2),
         ("feet", 8),
-        ("patches", 100),
+        ("phase", 8),
+        ("patches", 324),
     ]
     blind = ResidualFootstepEnv(EnvConfig(obs=ObsConfig(terrain=False), episode_time=0.5))
     obs, _ = blind.reset(seed=0, options={"terrain": "stones", "difficulty": 0.5})
-    assert obs.shape == (14,)
+    assert obs.shape == (22,)
     lay = ObsConfig().layout
     assert obs[lay["yaw"]] == pytest.approx([0.0, 1.0], abs=1e-3)  # facing +x
     assert obs[lay["goal"]][0] > 0.9  # commanded mostly forward

@@ -15,6 +15,7 @@ from bench.trial import run_trial
 from planners import make_planner
 from policies.env import EnvConfig, ResidualFootstepEnv
 from policies.features import ObsConfig
+from policies.imitation import ImitationConfig
 from policies.residual import (
     DEFAULT_CHECKPOINT,
     ResidualPlanner,
@@ -26,12 +27,21 @@ from policies.train import TrainConfig, save_policy, train
 from sim.exceptions import ConfigError
 from sim.terrain_families import TerrainConfig
 
-SMOKE = TrainConfig(total_steps=256, n_steps=128, batch_size=64, n_envs=1, checkpoint_every=128)
+TINY_IMITATION = ImitationConfig(steps=32, rounds=2, epochs=2, batch_size=16)
+SMOKE = TrainConfig(
+    total_steps=256,
+    n_steps=128,
+    batch_size=64,
+    n_envs=1,
+    checkpoint_every=128,
+    imitation=TINY_IMITATION,
+)
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """A 256-step PPO run (1 env, n_steps 128, batch 64) into a checkpoint directory."""
+    """A 32-step DAgger warm start, then a 256-step PPO run (1 env, n_steps 128, batch 64)
+    into a checkpoint directory."""
     root = tmp_path_factory.mktemp("train")
     out = train(
         SMOKE,
@@ -49,7 +59,12 @@ def test_ppo_smoke_training_writes_a_complete_checkpoint(trained):
     m = json.loads((out / "manifest.json").read_text())
     assert m["steps"] == 256 and m["command"] == "pytest" and m["seed"] == 0
     assert set(m["files"]) == {"model.zip", "vecnormalize.pkl", "learning_curve.csv"}
-    assert m["observation"]["size"] == 114 and m["action"]["bounds_m"] == [0.12, 0.12, 0.02]
+    assert m["observation"]["size"] == 346 and m["action"]["bounds_m"] == [0.25, 0.25, 0.02]
+    rounds = m["imitation"]["rounds"]
+    assert [r["runs"] for r in rounds] == ["teacher", "student"] and m["imitation"]["steps"] == 32
+    assert all(np.isfinite(r["fit_mse"]) for r in rounds)
+    assert (run / "imitation" / "manifest.json").is_file()  # the warm start alone, loadable
+    load_policy(run / "imitation")
     with open(out / "learning_curve.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [int(r["timesteps"]) for r in rows] == [128, 256]
@@ -64,7 +79,7 @@ def test_resume_continues_from_the_last_checkpoint(trained, tmp_path):
     shutil.copytree(run, run2)
     with pytest.raises(ConfigError, match="--resume"):
         train(SMOKE, EnvConfig(), tmp_path / "x", run_dir=run2, progress_bar=False)
-    cfg = TrainConfig(total_steps=384, n_steps=128, batch_size=64, n_envs=1)
+    cfg = TrainConfig(total_steps=384, n_steps=128, batch_size=64, n_envs=1)  # no re-imitation
     out2 = train(cfg, EnvConfig(), tmp_path / "ckpt2", run2, resume=True, command="again")
     m = json.loads((out2 / "manifest.json").read_text())
     assert m["steps"] == 384 and m["command"] == "pytest" and m["resumed_with"] == ["again"]

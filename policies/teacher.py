@@ -1,0 +1,74 @@
+"""The analytic teacher of the residual policy: Quad-SDK's foothold search around Raibert.
+
+The residual policy starts from imitation (policies.imitation) and is then trained by PPO.
+Its teacher is the smallest terrain-aware correction of the Raibert prior: Quad-SDK's local
+spiral search (planners.quadsdk: traversability threshold, previous-foothold hysteresis,
+guard-aware cells, foothold held over the second half of a swing) run around the RAIBERT
+footholds instead of Quad-SDK's own nominal. Where the Raibert foothold is traversable the
+search returns it, so the teacher's residual is exactly 0 on safe ground; near a hole or a
+step edge it is the shortest move to a valid cell.
+
+``TeacherPlanner`` is that planner; ``teacher_action`` turns its footholds into the policy's
+normalised action (heading frame, divided by the action scale, clipped to [-1, 1]). The
+teacher reads the traversability map, which the policy never sees: the policy observes only
+its heightmap patches.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+
+from planners.base import PlanContext
+from planners.quadsdk import QuadSDKConfig, QuadSDKPlanner
+from planners.raibert import RaibertConfig, RaibertPlanner
+from planners.traversability import TraversabilityMap
+
+
+class TeacherPlanner(QuadSDKPlanner):
+    """Quad-SDK's spiral search around the Raibert footholds (see the module docstring)."""
+
+    name = "teacher"
+    rim_cells: int = 1
+    """Vertices around a hole that count as its rim (the foot sphere's radius is 0.022 m,
+    the grid 0.04 m)."""
+
+    def __init__(
+        self, cfg: QuadSDKConfig | None = None, prior: RaibertConfig | None = None
+    ) -> None:
+        self.prior = RaibertPlanner(prior or RaibertConfig())
+        super().__init__(cfg or QuadSDKConfig())
+
+    def traversability(self, terrain) -> TraversabilityMap:
+        """The map of ``terrain``; the search accepts every cell farther than ``rim_cells``
+        vertices from a hole. Slope, roughness and step edges do not count: Raibert walks
+        20° ramps that Quad-SDK's threshold rejects everywhere, and 13 cm stairs on which
+        moving feet off the step edges made the teacher fall (2/2, seeds 0-1)."""
+        fresh = terrain is not self._terrain or self._map is None
+        tmap = super().traversability(terrain)
+        if fresh:
+            bad = ndimage.binary_dilation(tmap.hole, iterations=self.rim_cells)
+            safe = (~bad).astype(np.float64)
+            self._trav_pad = np.pad(safe, self._pad, mode="constant", constant_values=0.0)
+        return tmap
+
+    def _nominal_xy(self, ctx: PlanContext, tmap: TraversabilityMap) -> np.ndarray:
+        return self.prior.nominal(ctx)[:, 0:2]
+
+
+def teacher_action(
+    footholds: np.ndarray, nominal: np.ndarray, yaw: float, scale_xy: float
+) -> np.ndarray:
+    """Normalised action (12,) in [-1, 1] that moves ``nominal`` (4, 3) onto ``footholds``
+    (4, 3) in x and y (heading frame, ``scale_xy`` [m] per unit); z residual 0."""
+    d = np.asarray(footholds, dtype=float)[:, 0:2] - np.asarray(nominal, dtype=float)[:, 0:2]
+    c, s = math.cos(yaw), math.sin(yaw)
+    hx = c * d[:, 0] + s * d[:, 1]
+    hy = -s * d[:, 0] + c * d[:, 1]
+    a = np.column_stack([hx / scale_xy, hy / scale_xy, np.zeros(4)])
+    return np.clip(a, -1.0, 1.0).ravel()
+
+
+__all__ = ["TeacherPlanner", "teacher_action"]
