@@ -57,6 +57,26 @@ class TeacherPlanner(QuadSDKPlanner):
     def _nominal_xy(self, ctx: PlanContext, tmap: TraversabilityMap) -> np.ndarray:
         return self.prior.nominal(ctx)[:, 0:2]
 
+    def search(
+        self, p_nom: np.ndarray, p_prev: np.ndarray, ctx: PlanContext | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Quad-SDK's search for the legs whose Raibert foothold is in or on the rim of a
+        hole; the others keep it (the guard-aware search would otherwise move footholds the
+        workspace guard clamps, e.g. on 13 cm stairs, where that made the teacher fall 2/2
+        while Raibert through the same guards walks)."""
+        best, found, masked = super().search(p_nom, p_prev, ctx)
+        tmap = self._map
+        assert tmap is not None
+        res, (ox, oy) = tmap.resolution, tmap.origin
+        i = np.rint((p_nom[:, 0] - ox) / res).astype(np.intp) + self._pad
+        j = np.rint((p_nom[:, 1] - oy) / res).astype(np.intp) + self._pad
+        ny, nx = self._trav_pad.shape
+        safe = self._trav_pad[np.clip(j, 0, ny - 1), np.clip(i, 0, nx - 1)] > 0.5
+        best[safe] = p_nom[safe]
+        found[safe] = True
+        masked[safe] = False
+        return best, found, masked
+
 
 def teacher_action(
     footholds: np.ndarray, nominal: np.ndarray, yaw: float, scale_xy: float
