@@ -9,7 +9,9 @@ guards are applied every ``PLAN_EVERY`` ticks (100 Hz, as in the benchmark).
 Action: a in [-1, 1]^12 (FL FR RL RR, (x, y, z) each), scaled to ±``scale_xy`` in heading x
 and y and ±``scale_z`` in z, added to the Raibert footholds (z: terrain height under the
 shifted foothold + foot radius + residual z), then through ``planners.guards.SafetyGuards``
-(the support guard scales the residual down when the COM margin is small).
+(workspace, side and clearance; the support guard is off by default, see
+``EnvConfig.guards``); a swinging leg's foothold is held over the second half of its swing
+(``EnvConfig.freeze_after``, ``SwingHold``).
 
 Reward (seed eq. 5), per policy step, every term in ``info["reward_terms"]`` (weighted):
     r = w_prog Δx_com·ĝ + w_track (−‖Δx_com/Δt − v_d‖) + w_stab r_stab − w_res ‖a‖²
@@ -233,7 +235,16 @@ class EnvConfig:
     curriculum: Curriculum = field(default_factory=Curriculum)
     command: CommandConfig = field(default_factory=CommandConfig)
     prior: RaibertConfig = field(default_factory=RaibertConfig)
-    guards: GuardConfig = field(default_factory=GuardConfig)
+    guards: GuardConfig = field(default_factory=lambda: GuardConfig(support=False))
+    """Guards on the composed footholds. The support guard (which scales the residual down
+    when the COM margin is small) is off: it pulled the teacher's footholds back towards
+    Raibert's, into the gaps between stones (teacher through the guards on stones at
+    difficulty 0.4: 0/2 with it, 2/2 without)."""
+    freeze_after: float = 0.5
+    """Swing progress after which a swinging leg's composed foothold is held until its
+    touchdown (as planners.quadsdk): the Raibert foothold keeps moving with the velocity,
+    and a late move drags the swing foot across a rim. 1.0: never held. The teacher through
+    the guards with and without it: stones 0.6-0.8 2/4 and 1/4, gaps 0.6-0.8 4/4 and 3/4."""
     terrain: TerrainConfig = TRAIN_TERRAIN
     gait: str = "trot"
     policy_dt: float = 0.05
@@ -244,6 +255,8 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if not (self.policy_dt > 0 and self.episode_time > 0):
             raise ConfigError("EnvConfig.policy_dt and episode_time must be > 0")
+        if not 0.0 <= self.freeze_after <= 1.0:
+            raise ConfigError(f"EnvConfig.freeze_after must be in [0, 1], got {self.freeze_after}")
 
 
 def observation_space(cfg: ObsConfig) -> gym.spaces.Box:
@@ -302,6 +315,40 @@ def compose(
     return g.footholds, applied, g
 
 
+class SwingHold:
+    """Holds each swinging leg's foothold from swing progress ``freeze_after`` on until its
+    touchdown (a new touchdown target, more than ``tol`` [s] from the last one, releases it)."""
+
+    def __init__(self, freeze_after: float, tol: float = 0.02) -> None:
+        self.freeze_after = freeze_after
+        self.tol = tol
+        self.reset()
+
+    def reset(self) -> None:
+        self._td = np.full(4, -np.inf)
+        self._out = np.zeros((4, 3))
+
+    def apply(
+        self, ctx: PlanContext, footholds: np.ndarray, nominal: np.ndarray, applied: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(footholds, residual) with the held legs' footholds replaced by the held ones and
+        their residual by the held foothold's planar offset from ``nominal``."""
+        td = float(ctx.state.t) + np.asarray(ctx.time_to_touchdown, dtype=float)
+        out, res = footholds, applied
+        if self.freeze_after < 1.0:
+            progress = 1.0 - ctx.time_to_touchdown / max(ctx.swing_time, 1e-9)
+            swing = ~np.asarray(ctx.contact, dtype=bool)
+            hold = (np.abs(td - self._td) < self.tol) & swing & (progress >= self.freeze_after)
+            if hold.any():
+                out = footholds.copy()
+                out[hold] = self._out[hold]
+                res = np.array(applied, dtype=float, copy=True)
+                res[hold, 0:2] = out[hold, 0:2] - nominal[hold, 0:2]
+        self._out = out.copy()
+        self._td = td
+        return out, res
+
+
 def min_foot_distance(feet_xy: np.ndarray) -> float:
     """Smallest planar distance between two of the feet (n, 2) [m]."""
     d = feet_xy[:, None, :] - feet_xy[None, :, :]
@@ -321,6 +368,7 @@ class ResidualFootstepEnv(gym.Env):
         self.action_space = ACTION_SPACE
         self.prior = RaibertPlanner(cfg.prior)
         self.guards = SafetyGuards(cfg=cfg.guards)
+        self.hold = SwingHold(cfg.freeze_after)
         self.progress = 0.0
         self._world: World | None = None
         self._teacher: TeacherPlanner | None = None
@@ -351,6 +399,7 @@ class ResidualFootstepEnv(gym.Env):
         self.hazard = hazard_map(self.terrain, cfg.reward.hazard_falloff, cfg.reward.hazard_max)
         self.state = self._world.reset()
         self._teacher = None
+        self.hold.reset()
         self.stack = LocomotionStack(self._world.robot, self._world.dt, StackConfig(gait=cfg.gait))
         self.command = cmd
         dt = self._world.dt
@@ -390,6 +439,7 @@ class ResidualFootstepEnv(gym.Env):
             if self._tick % PLAN_EVERY == 0 or footholds is None:
                 ctx, nominal = self._context_nominal()
                 footholds, applied, g = compose(ctx, nominal, residual, self.guards)
+                footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
                 swing = ~np.asarray(ctx.contact, dtype=bool)
                 hazard.append(float(np.sum(self.hazard(footholds[swing, 0], footholds[swing, 1]))))
                 for k, v in g.counters.items():
@@ -519,6 +569,7 @@ __all__ = [
     "ResidualFootstepEnv",
     "RewardConfig",
     "Stage",
+    "SwingHold",
     "TerminationConfig",
     "compose",
     "min_foot_distance",

@@ -33,22 +33,29 @@ from sim.exceptions import ConfigError
 class ImitationConfig:
     """DAgger settings."""
 
-    steps: int = 48_000
+    steps: int = 64_000
     """Environment steps of data collection in all rounds (0: no imitation)."""
-    rounds: int = 3
+    rounds: int = 4
     """DAgger rounds (the first runs the teacher)."""
-    epochs: int = 15
+    epochs: int = 30
     """Passes over the aggregated data per fit."""
     batch_size: int = 512
     learning_rate: float = 1e-3
     explore_std: float = 0.1
     """Std of the Gaussian noise on the teacher's executed actions in round 0."""
+    label_weight: float = 4.0
+    """Each entry's squared error is weighted by 1 + label_weight |label|: most labels are
+    ~0 (the Raibert foothold is safe) and the few large ones are the ones that matter
+    (unweighted, the student's error on entries |label| > 0.2 was 0.10 against a mean
+    |label| of 0.45 there)."""
 
     def __post_init__(self) -> None:
         if self.steps < 0 or self.rounds < 1 or self.epochs < 1 or self.batch_size < 1:
             raise ConfigError("ImitationConfig: steps >= 0, rounds, epochs, batch_size >= 1")
-        if not self.learning_rate > 0.0 or self.explore_std < 0.0:
-            raise ConfigError("ImitationConfig: learning_rate > 0 and explore_std >= 0")
+        if not self.learning_rate > 0.0 or self.explore_std < 0.0 or self.label_weight < 0.0:
+            raise ConfigError(
+                "ImitationConfig: learning_rate > 0, explore_std >= 0 and label_weight >= 0"
+            )
 
 
 @dataclass
@@ -111,7 +118,8 @@ def fit(
     rng: np.random.Generator,
 ) -> float:
     """Fit the Gaussian mean of the SB3 ActorCriticPolicy ``policy`` to ``labels`` on the
-    (normalised) ``obs`` by MSE; returns the final epoch's mean loss."""
+    (normalised) ``obs`` by weighted MSE (``label_weight``); returns the final epoch's mean
+    weighted loss."""
     import torch
 
     params = [
@@ -122,6 +130,7 @@ def fit(
     opt = torch.optim.Adam(params, lr=cfg.learning_rate)
     x = torch.as_tensor(obs, dtype=torch.float32)
     y = torch.as_tensor(labels, dtype=torch.float32)
+    w = 1.0 + cfg.label_weight * torch.abs(y)
     n = x.shape[0]
     loss_mean = float("nan")
     policy.set_training_mode(True)
@@ -131,7 +140,8 @@ def fit(
         for k in range(0, n, cfg.batch_size):
             idx = order[k : k + cfg.batch_size]
             mean = policy.get_distribution(x[idx]).distribution.mean
-            loss = torch.mean((mean - y[idx]) ** 2)
+            wi = w[idx]
+            loss = torch.sum(wi * (mean - y[idx]) ** 2) / torch.sum(wi)
             opt.zero_grad()
             loss.backward()
             opt.step()

@@ -32,7 +32,7 @@ import numpy as np
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext
 from planners.guards import SafetyGuards
 from planners.raibert import RaibertPlanner
-from policies.env import ACTION_SPACE, EnvConfig, compose, observation_space
+from policies.env import ACTION_SPACE, EnvConfig, SwingHold, compose, observation_space
 from policies.features import observe
 from sim.exceptions import ConfigError
 
@@ -245,8 +245,9 @@ def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
 # --------------------------------------------------------------------------- planner
 class ResidualPlanner(FootstepPlanner):
     """Raibert footholds + the policy's residual, held for ``policy_dt`` of sim time, through
-    the guards. Prior, guards, action scaling and policy period come from the checkpoint's
-    EnvConfig, so the planner runs exactly what the policy was trained on."""
+    the guards, a swing's foothold held over its second half (``SwingHold``). Prior, guards,
+    action scaling and policy period come from the checkpoint's EnvConfig, so the planner
+    runs exactly what the policy was trained on."""
 
     name = "residual"
 
@@ -256,11 +257,13 @@ class ResidualPlanner(FootstepPlanner):
         self.cfg = cfg
         self.prior = RaibertPlanner(cfg.prior)
         self.guards = SafetyGuards(cfg=cfg.guards)
+        self.hold = SwingHold(cfg.freeze_after)
         self.reset()
 
     def reset(self, seed: int = 0) -> None:
         self._next_query = -math.inf
         self._residual = np.zeros((4, 3))
+        self.hold.reset()
 
     def plan(self, ctx: PlanContext) -> FootholdPlan:
         nominal = self.prior.nominal(ctx)
@@ -271,6 +274,7 @@ class ResidualPlanner(FootstepPlanner):
             self._residual = self.cfg.action.residual(action, float(ctx.state.rpy[2]))
             self._next_query = t + self.cfg.policy_dt
         footholds, applied, g = compose(ctx, nominal, self._residual, self.guards)
+        footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
         counters = {**g.counters, "policy_queries": int(queried)}
         return FootholdPlan(footholds=footholds, residual=applied, counters=counters)
 

@@ -110,7 +110,9 @@ class TrainConfig:
     a fifth to a quarter of the training episodes ended in the support-area check from
     exploration noise alone."""
     net_arch: tuple[int, ...] = (256, 256)
-    """Hidden layers of the policy and value MLPs (the input has 346 entries)."""
+    """Hidden layers of the policy MLP (the input has 346 entries)."""
+    vf_arch: tuple[int, ...] = (128, 128)
+    """Hidden layers of the value MLP (smaller: the checkpoint stays under 3 MB)."""
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
     """DAgger warm start on the teacher before PPO (policies.imitation; steps 0: none)."""
     checkpoint_every: int = 20_000
@@ -348,7 +350,10 @@ def train(
             ent_coef=cfg.ent_coef,
             vf_coef=cfg.vf_coef,
             max_grad_norm=cfg.max_grad_norm,
-            policy_kwargs={"log_std_init": cfg.log_std_init, "net_arch": list(cfg.net_arch)},
+            policy_kwargs={
+                "log_std_init": cfg.log_std_init,
+                "net_arch": {"pi": list(cfg.net_arch), "vf": list(cfg.vf_arch)},
+            },
             tensorboard_log=str(run_dir / "tb"),
             seed=cfg.seed,
             device="cpu",
