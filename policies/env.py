@@ -500,6 +500,15 @@ class ResidualFootstepEnv(gym.Env):
         yaw = float(self.state.rpy[2])
         return teacher_action(footholds, nominal, yaw, self.cfg.action.scale_xy).astype(np.float32)
 
+    def label_mask(self) -> np.ndarray:
+        """(12,) 1 for the action entries that can still move a foothold, 0 for the legs whose
+        foothold the swing hold keeps from now until touchdown (their action is ignored)."""
+        ctx, _ = self._context_nominal()
+        progress = 1.0 - ctx.time_to_touchdown / max(ctx.swing_time, 1e-9)
+        swing = ~np.asarray(ctx.contact, dtype=bool)
+        held = swing & (progress >= self.cfg.freeze_after) & (self.cfg.freeze_after < 1.0)
+        return np.repeat((~held).astype(np.float32), 3)
+
     # -- internals ----------------------------------------------------------------------------
     def _context_nominal(self) -> tuple[PlanContext, np.ndarray]:
         cache = getattr(self, "_cache", None)

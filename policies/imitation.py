@@ -9,7 +9,8 @@ Raibert footholds), by DAgger (Ross et al. 2011):
 - round 0 runs the teacher's own actions (plus ``explore_std`` Gaussian noise, for states off
   the teacher's path); every later round runs the current student, deterministically;
 - every visited state is labelled with the teacher's action; the policy's Gaussian mean is
-  fitted to all labels so far (mean squared error, Adam), the value network is untouched;
+  fitted to all labels so far (weighted mean squared error, Adam; the legs whose foothold
+  the swing hold already keeps get weight 0), the value network is untouched;
 - the VecNormalize observation statistics are accumulated from the same states, so PPO
   continues with the normalisation the student was fitted under.
 
@@ -75,19 +76,22 @@ def collect(
     explore_std: float = 0.0,
     on_obs: Callable[[np.ndarray], None] | None = None,
     progress: Callable[[int], None] | None = None,
-) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, float]]:
     """Run ``venv`` (an SB3 VecEnv of ResidualFootstepEnv, not normalised) for at least
-    ``n_steps`` steps in all; return raw observations (N, obs), teacher labels (N, 12) and
-    episode statistics. ``act`` maps raw observations (n_envs, obs) to actions; None runs
-    the teacher (with ``explore_std`` noise)."""
+    ``n_steps`` steps in all; return raw observations (N, obs), teacher labels (N, 12), label
+    masks (N, 12, ``ResidualFootstepEnv.label_mask``) and episode statistics. ``act`` maps
+    raw observations (n_envs, obs) to actions; None runs the teacher (``explore_std``
+    noise)."""
     n_envs = venv.num_envs
     obs = venv.reset()
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
+    ms: list[np.ndarray] = []
     ends: dict[str, int] = {}
     done_steps = 0
     while done_steps < n_steps:
         labels = np.asarray(venv.env_method("teacher_action"), dtype=np.float32)
+        ms.append(np.asarray(venv.env_method("label_mask"), dtype=np.float32))
         if on_obs is not None:
             on_obs(obs)
         xs.append(np.asarray(obs, dtype=np.float32).copy())
@@ -107,7 +111,7 @@ def collect(
     n_ep = sum(ends.values())
     stats = {"episodes": float(n_ep)}
     stats.update({f"end_{k}": v / max(n_ep, 1) for k, v in sorted(ends.items())})
-    return np.concatenate(xs), np.concatenate(ys), stats
+    return np.concatenate(xs), np.concatenate(ys), np.concatenate(ms), stats
 
 
 def fit(
@@ -116,10 +120,11 @@ def fit(
     labels: np.ndarray,
     cfg: ImitationConfig,
     rng: np.random.Generator,
+    mask: np.ndarray | None = None,
 ) -> float:
     """Fit the Gaussian mean of the SB3 ActorCriticPolicy ``policy`` to ``labels`` on the
     (normalised) ``obs`` by weighted MSE (``label_weight``); returns the final epoch's mean
-    weighted loss."""
+    weighted loss. ``mask`` (N, 12) multiplies the weights (0: the entry is ignored)."""
     import torch
 
     params = [
@@ -131,6 +136,8 @@ def fit(
     x = torch.as_tensor(obs, dtype=torch.float32)
     y = torch.as_tensor(labels, dtype=torch.float32)
     w = 1.0 + cfg.label_weight * torch.abs(y)
+    if mask is not None:
+        w = w * torch.as_tensor(mask, dtype=torch.float32)
     n = x.shape[0]
     loss_mean = float("nan")
     policy.set_training_mode(True)
@@ -141,7 +148,7 @@ def fit(
             idx = order[k : k + cfg.batch_size]
             mean = policy.get_distribution(x[idx]).distribution.mean
             wi = w[idx]
-            loss = torch.sum(wi * (mean - y[idx]) ** 2) / torch.sum(wi)
+            loss = torch.sum(wi * (mean - y[idx]) ** 2) / torch.clamp(torch.sum(wi), min=1e-6)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -168,6 +175,7 @@ def pretrain(
     per_round = -(-cfg.steps // cfg.rounds)
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
+    ms: list[np.ndarray] = []
     rounds: list[dict[str, Any]] = []
 
     def student(obs: np.ndarray) -> np.ndarray:
@@ -178,7 +186,7 @@ def pretrain(
     for r in range(cfg.rounds):
         t0 = time.perf_counter()
         raw.env_method("set_progress", 1.0)  # every family over the whole difficulty range
-        obs, labels, stats = collect(
+        obs, labels, mask, stats = collect(
             raw,
             per_round,
             None if r == 0 else student,
@@ -187,18 +195,24 @@ def pretrain(
             on_obs=vecnorm.obs_rms.update if r == 0 else None,
         )
         if r > 0:  # how far the student's own actions were from the teacher's labels
-            stats["student_mse"] = float(np.mean((np.clip(student(obs), -1, 1) - labels) ** 2))
+            err = mask * (np.clip(student(obs), -1, 1) - labels) ** 2
+            stats["student_mse"] = float(err.sum() / max(mask.sum(), 1.0))
+            big = (mask > 0) & (np.abs(labels) > 0.2)
+            if big.any():
+                stats["student_mse_big"] = float(np.mean(err[big]))
         xs.append(obs)
         ys.append(labels)
+        ms.append(mask)
         X = np.concatenate(xs)
         Y = np.concatenate(ys)
-        loss = fit(model.policy, vecnorm.normalize_obs(X), Y, cfg, rng)
+        loss = fit(model.policy, vecnorm.normalize_obs(X), Y, cfg, rng, np.concatenate(ms))
         row = {
             "round": r,
             "runs": "teacher" if r == 0 else "student",
             "steps": int(obs.shape[0]),
             "data": int(X.shape[0]),
-            "label_nonzero": float(np.mean(np.any(np.abs(labels) > 1e-6, axis=1))),
+            "label_nonzero": round(float(np.mean(np.any(np.abs(labels) > 1e-6, axis=1))), 4),
+            "label_big": round(float(np.mean((mask > 0) & (np.abs(labels) > 0.2))), 4),
             "fit_mse": round(loss, 6),
             "wall_s": round(time.perf_counter() - t0, 1),
             **{k: round(v, 4) for k, v in stats.items()},

@@ -1,8 +1,12 @@
-"""Train the residual footstep policy with SB3 PPO.
+"""Train the residual footstep policy: a DAgger warm start on the analytic teacher, then SB3 PPO.
 
     python -m policies.train [--total-steps 1250000] [--seed 0] \
-        [--out policies/checkpoints/residual_v3] [--n-envs N] [--resume] [--blind]
+        [--out policies/checkpoints/residual_v3] [--n-envs N] [--resume] [--blind] \
+        [--imitation-steps 64000] [--imitation-rounds 4]
 
+A fresh run first imitates policies.teacher by DAgger (policies.imitation, ``--imitation-steps``
+environment steps in ``--imitation-rounds`` rounds; 0: PPO from scratch); the warm-started
+policy alone is saved to <run-dir>/imitation. ``--total-steps`` counts the PPO steps after it.
 Parallel environments (SubprocVecEnv, n_envs = os.cpu_count() by default) under VecMonitor
 and VecNormalize; the PPO hyperparameters default to seed 000's (rollout 2048 steps in all,
 i.e. 2048 // n_envs per env, minibatch 256, 8 epochs, gamma 0.985, lambda 0.95, clip 0.2,
@@ -82,6 +86,26 @@ CURVE_FIELDS = (
 )
 
 
+POLICIES = ("per_leg", "mlp")
+"""Actor architectures (TrainConfig.policy)."""
+
+
+def policy_spec(cfg: TrainConfig, env_cfg: EnvConfig) -> tuple[Any, dict[str, Any]]:
+    """(SB3 policy class or name, policy_kwargs) of ``cfg.policy``."""
+    kwargs: dict[str, Any] = {
+        "log_std_init": cfg.log_std_init,
+        "net_arch": {"pi": list(cfg.net_arch), "vf": list(cfg.vf_arch)},
+    }
+    if cfg.policy == "mlp":
+        return "MlpPolicy", kwargs
+    from policies.legnet import PerLegPolicy
+
+    obs = env_cfg.obs
+    patch = obs.patch_n**2 if obs.terrain else 0
+    kwargs.update(n_common=obs.size - 4 * patch, patch_size=patch)
+    return PerLegPolicy, kwargs
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """PPO and run settings (hyperparameter defaults: seed 000 §3.6)."""
@@ -113,6 +137,8 @@ class TrainConfig:
     """Hidden layers of the policy MLP (the input has 346 entries)."""
     vf_arch: tuple[int, ...] = (128, 128)
     """Hidden layers of the value MLP (smaller: the checkpoint stays under 3 MB)."""
+    policy: str = "per_leg"
+    """Actor: "per_leg" (policies.legnet, one MLP shared by the legs) or "mlp" (SB3's)."""
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
     """DAgger warm start on the teacher before PPO (policies.imitation; steps 0: none)."""
     checkpoint_every: int = 20_000
@@ -123,6 +149,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.total_steps < 1 or self.n_envs < 1 or self.batch_size < 2:
             raise ConfigError("TrainConfig: total_steps, n_envs >= 1 and batch_size >= 2")
+        if self.policy not in POLICIES:
+            raise ConfigError(
+                f"unknown policy {self.policy!r}; valid policies: {', '.join(POLICIES)}"
+            )
         if self.n_steps < self.n_envs or self.n_steps // self.n_envs < 2:
             raise ConfigError(
                 f"TrainConfig: n_steps {self.n_steps} must give >= 2 steps per env "
@@ -337,8 +367,9 @@ def train(
             (run_dir / CURVE_FILE).unlink(missing_ok=True)
         venv = make_vec_env(env_cfg, cfg.n_envs)
         vecnorm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma)
+        policy_cls, policy_kwargs = policy_spec(cfg, env_cfg)
         model = PPO(
-            "MlpPolicy",
+            policy_cls,
             vecnorm,
             learning_rate=cfg.learning_rate,
             n_steps=cfg.steps_per_env,
@@ -350,10 +381,7 @@ def train(
             ent_coef=cfg.ent_coef,
             vf_coef=cfg.vf_coef,
             max_grad_norm=cfg.max_grad_norm,
-            policy_kwargs={
-                "log_std_init": cfg.log_std_init,
-                "net_arch": {"pi": list(cfg.net_arch), "vf": list(cfg.vf_arch)},
-            },
+            policy_kwargs=policy_kwargs,
             tensorboard_log=str(run_dir / "tb"),
             seed=cfg.seed,
             device="cpu",
@@ -480,6 +508,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="DAgger env steps before PPO (0: none)",
     )
     p.add_argument("--imitation-rounds", type=int, default=d.imitation.rounds)
+    p.add_argument("--policy", default=d.policy, help=f"actor: {', '.join(POLICIES)}")
     p.add_argument("--episode-time", type=float, default=EnvConfig().episode_time)
     p.add_argument("--blind", action="store_true", help="no heightmap patches")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -499,6 +528,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             n_epochs=a.epochs,
             checkpoint_every=a.checkpoint_every,
             imitation=ImitationConfig(steps=a.imitation_steps, rounds=a.imitation_rounds),
+            policy=a.policy,
         )
         env_cfg = EnvConfig(obs=ObsConfig(terrain=not a.blind), episode_time=a.episode_time)
         command = shlex.join(["python", "-m", "policies.train", *argv])

@@ -142,7 +142,9 @@ def test_benchmark_trial_runs_exactly_the_training_environment(trained):
     assert seen["queries"] == n * 5  # one query per 25 ticks, seen on its 5 ticks
     res = np.array(residuals)
     assert np.all(np.abs(res[..., 2]) <= 0.02 + 1e-12)
-    assert np.all(np.hypot(res[..., 0], res[..., 1]) <= 0.12 * np.sqrt(2) + 1e-12)
+    # the box, plus for a held swing foothold the Raibert foothold's drift since the hold
+    bound = policy.env_cfg.action.scale_xy * np.sqrt(2) + 0.05
+    assert np.all(np.hypot(res[..., 0], res[..., 1]) <= bound)
 
 
 def test_registry_builds_the_residual_planner_with_a_checkpoint(trained):

@@ -72,8 +72,9 @@ def test_teacher_action_needs_a_reset():
 
 def test_collect_labels_every_state_with_the_teacher():
     venv = DummyVecEnv([lambda: ResidualFootstepEnv(EnvConfig(episode_time=0.3))])
-    obs, labels, stats = collect(venv, 10, None, np.random.default_rng(0), explore_std=0.1)
-    assert obs.shape == (10, 346) and labels.shape == (10, 12)
+    obs, labels, mask, stats = collect(venv, 10, None, np.random.default_rng(0), explore_std=0.1)
+    assert obs.shape == (10, 346) and labels.shape == mask.shape == (10, 12)
+    assert set(np.unique(mask)) <= {0.0, 1.0} and mask.reshape(10, 4, 3).std(axis=2).max() == 0
     assert np.all(np.isfinite(obs)) and np.all(np.abs(labels) <= 1.0)
     assert stats["episodes"] >= 1  # 0.3 s episodes: 6 steps each
 
