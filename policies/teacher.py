@@ -2,11 +2,13 @@
 
 The residual policy starts from imitation (policies.imitation) and is then trained by PPO.
 Its teacher is the smallest terrain-aware correction of the Raibert prior: Quad-SDK's local
-spiral search (planners.quadsdk: traversability threshold, previous-foothold hysteresis,
-guard-aware cells, foothold held over the second half of a swing) run around the RAIBERT
-footholds instead of Quad-SDK's own nominal. Where the Raibert foothold is traversable the
-search returns it, so the teacher's residual is exactly 0 on safe ground; near a hole or a
-step edge it is the shortest move to a valid cell.
+spiral search (planners.quadsdk: guard-aware cells, the foothold held over the second half
+of a swing) run around the RAIBERT footholds instead of Quad-SDK's own nominal, for the
+legs whose Raibert foothold is in or on the rim of a hole; the other legs keep it, so the
+teacher's residual is 0 on safe ground. No previous-foothold hysteresis by default
+(prev_weight 0): the label is then a function of what the policy observes (with hysteresis
+the DAgger student's squared error on the large labels was 0.12 against their mean square of
+about 0.2), and the teacher crosses gaps at difficulty 0.6-0.8 either way (4/4).
 
 ``TeacherPlanner`` is that planner; ``teacher_action`` turns its footholds into the policy's
 normalised action (heading frame, divided by the action scale, clipped to [-1, 1]). The
@@ -39,7 +41,7 @@ class TeacherPlanner(QuadSDKPlanner):
         self, cfg: QuadSDKConfig | None = None, prior: RaibertConfig | None = None
     ) -> None:
         self.prior = RaibertPlanner(prior or RaibertConfig())
-        super().__init__(cfg or QuadSDKConfig())
+        super().__init__(cfg or QuadSDKConfig(prev_weight=0.0))
 
     def traversability(self, terrain) -> TraversabilityMap:
         """The map of ``terrain``; the search accepts every cell farther than ``rim_cells``
