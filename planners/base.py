@@ -112,6 +112,12 @@ def yaw_rotation(yaw: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def late_swing(ctx: PlanContext, after: float) -> np.ndarray:
+    """(4,) legs in swing whose swing progress (0 at lift-off, 1 at touchdown) is >= after."""
+    progress = 1.0 - ctx.time_to_touchdown / max(ctx.swing_time, 1e-9)
+    return ~np.asarray(ctx.contact, dtype=bool) & (progress >= after)
+
+
 def predicted_hips(ctx: PlanContext) -> np.ndarray:
     """World xy (4, 2) of each leg's nominal foot point under its hip at touchdown time,
     predicting the base motion with the commanded velocity and yaw rate."""

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planners.base import FootholdPlan, FootstepPlanner, PlanContext
+from planners.base import FootholdPlan, FootstepPlanner, PlanContext, late_swing
 from planners.guards import GuardConfig, SafetyGuards
 from planners.traversability import TraversabilityConfig, TraversabilityMap, traversability_map
 from sim.exceptions import ConfigError
@@ -338,9 +338,7 @@ class QuadSDKPlanner(FootstepPlanner):
         tmap = self.traversability(ctx.terrain)
         p_nom = self._nominal_xy(ctx, tmap)
         p_prev = np.where(same[:, None], self._prev, p_nom)
-        swing = ~np.asarray(ctx.contact, dtype=bool)
-        progress = 1.0 - ctx.time_to_touchdown / max(ctx.swing_time, 1e-9)
-        hold = same & swing & (progress >= self.cfg.freeze_after)
+        hold = same & late_swing(ctx, self.cfg.freeze_after)
         xy, found, masked = self.search(p_nom, p_prev, ctx)
         xy[hold] = self._prev[hold]
         found |= hold

@@ -43,7 +43,7 @@ import gymnasium as gym
 import numpy as np
 
 from controllers.stack import LocomotionStack, StackConfig
-from planners.base import PlanContext, make_context
+from planners.base import PlanContext, late_swing, make_context
 from planners.guards import GuardConfig, GuardResult, SafetyGuards, support_geometry
 from planners.raibert import RaibertConfig, RaibertPlanner
 from policies.features import OBS_BOUND, ObsConfig, goal_direction, observe
@@ -328,6 +328,12 @@ class SwingHold:
         self._td = np.full(4, -np.inf)
         self._out = np.zeros((4, 3))
 
+    def late(self, ctx: PlanContext) -> np.ndarray:
+        """(4,) legs past ``freeze_after`` of their swing (none when freeze_after is 1)."""
+        if self.freeze_after >= 1.0:
+            return np.zeros(4, dtype=bool)
+        return late_swing(ctx, self.freeze_after)
+
     def apply(
         self, ctx: PlanContext, footholds: np.ndarray, nominal: np.ndarray, applied: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -335,15 +341,12 @@ class SwingHold:
         their residual by the held foothold's planar offset from ``nominal``."""
         td = float(ctx.state.t) + np.asarray(ctx.time_to_touchdown, dtype=float)
         out, res = footholds, applied
-        if self.freeze_after < 1.0:
-            progress = 1.0 - ctx.time_to_touchdown / max(ctx.swing_time, 1e-9)
-            swing = ~np.asarray(ctx.contact, dtype=bool)
-            hold = (np.abs(td - self._td) < self.tol) & swing & (progress >= self.freeze_after)
-            if hold.any():
-                out = footholds.copy()
-                out[hold] = self._out[hold]
-                res = np.array(applied, dtype=float, copy=True)
-                res[hold, 0:2] = out[hold, 0:2] - nominal[hold, 0:2]
+        hold = (np.abs(td - self._td) < self.tol) & self.late(ctx)
+        if hold.any():
+            out = footholds.copy()
+            out[hold] = self._out[hold]
+            res = np.array(applied, dtype=float, copy=True)
+            res[hold, 0:2] = out[hold, 0:2] - nominal[hold, 0:2]
         self._out = out.copy()
         self._td = td
         return out, res
@@ -504,10 +507,7 @@ class ResidualFootstepEnv(gym.Env):
         """(12,) 1 for the action entries that can still move a foothold, 0 for the legs whose
         foothold the swing hold keeps from now until touchdown (their action is ignored)."""
         ctx, _ = self._context_nominal()
-        progress = 1.0 - ctx.time_to_touchdown / max(ctx.swing_time, 1e-9)
-        swing = ~np.asarray(ctx.contact, dtype=bool)
-        held = swing & (progress >= self.cfg.freeze_after) & (self.cfg.freeze_after < 1.0)
-        return np.repeat((~held).astype(np.float32), 3)
+        return np.repeat((~self.hold.late(ctx)).astype(np.float32), 3)
 
     # -- internals ----------------------------------------------------------------------------
     def _context_nominal(self) -> tuple[PlanContext, np.ndarray]:

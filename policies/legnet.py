@@ -49,9 +49,8 @@ class PerLegExtractor(nn.Module):
         self.n_common = n_common
         self.patch_size = patch_size
         leg_in = n_common + N_LEGS + patch_size
-        self.policy_net = nn.Sequential(
-            *_mlp([leg_in, *pi_arch], activation_fn), nn.Linear(([leg_in, *pi_arch])[-1], 3)
-        )
+        sizes = [leg_in, *pi_arch]
+        self.policy_net = nn.Sequential(*_mlp(sizes, activation_fn), nn.Linear(sizes[-1], 3))
         self.value_net = nn.Sequential(*_mlp([feature_dim, *vf_arch], activation_fn))
         self.latent_dim_pi = 3 * N_LEGS
         self.latent_dim_vf = vf_arch[-1] if vf_arch else feature_dim
