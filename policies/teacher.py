@@ -6,9 +6,10 @@ spiral search (planners.quadsdk: guard-aware cells, the foothold held over the s
 of a swing) run around the RAIBERT footholds instead of Quad-SDK's own nominal, for the
 legs whose Raibert foothold is in or on the rim of a hole; the other legs keep it, so the
 teacher's residual is 0 on safe ground. No previous-foothold hysteresis by default
-(prev_weight 0): the label is then a function of what the policy observes (with hysteresis
-the DAgger student's squared error on the large labels was 0.12 against their mean square of
-about 0.2), and the teacher crosses gaps at difficulty 0.6-0.8 either way (4/4).
+(prev_weight 0): the label is then a function of what the policy observes (after one DAgger
+round the student's squared error on the labels above 0.2 in magnitude, mean magnitude about
+0.45, was 0.116 with hysteresis and 0.073 without), and the teacher as the residual crosses
+gaps at difficulty 0.6-0.8 either way (4/4).
 
 ``TeacherPlanner`` is that planner; ``teacher_action`` turns its footholds into the policy's
 normalised action (heading frame, divided by the action scale, clipped to [-1, 1]). The
