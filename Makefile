@@ -33,5 +33,5 @@ bench-smoke: ## Smoke benchmark: small grid, invariants checked (<= 5 min)
 bench: ## Full reference benchmark: every planner x 6 families x 4 difficulties x 10 seeds
 	$(PY) -m bench.compare --terrain all --difficulties 0.2,0.4,0.6,0.8 --seeds 10 --duration 15 --out results/reference --resume
 
-train: ## DAgger warm start + PPO into policies/checkpoints/residual_v3 (resumable)
-	$(PY) -m policies.train --total-steps 150000 --seed 0
+train: ## DAgger warm start + PPO into policies/checkpoints/residual_v4 (resumable)
+	$(PY) -m policies.train --total-steps 60000 --seed 0

@@ -73,13 +73,39 @@ class ActionConfig:
     the teacher's zero residual on safe ground keep the mean small."""
     scale_z: float = 0.02
     """Largest residual along z [m]."""
+    deadband: float = 0.0
+    """Dead zone of the action: each entry's |a| up to ``deadband`` gives no residual, and
+    [deadband, 1] maps linearly onto [0, scale]. An imitated policy's output is never
+    exactly 0 where the teacher's is (residual_v3 moved flat-ground footholds by 1.2 cm per
+    entry on average, 4.0 cm in 12-D, all of it imitation error); the dead zone keeps that
+    error out of the footholds. 0 for checkpoints trained without it; new trainings use
+    ``EnvConfig``'s default."""
+
+    def __post_init__(self) -> None:
+        if not (self.scale_xy > 0.0 and self.scale_z >= 0.0 and 0.0 <= self.deadband < 1.0):
+            raise ConfigError("ActionConfig: scale_xy > 0, scale_z >= 0, 0 <= deadband < 1")
+
+    def _shrink(self, a: np.ndarray) -> np.ndarray:
+        if self.deadband <= 0.0:
+            return a
+        return np.sign(a) * np.maximum(np.abs(a) - self.deadband, 0.0) / (1.0 - self.deadband)
 
     def residual(self, action: np.ndarray, yaw: float) -> np.ndarray:
         """World-frame residual (4, 3) [m] of ``action`` (12,) given in the heading frame."""
-        a = np.clip(np.asarray(action, dtype=float).reshape(4, 3), -1.0, 1.0)
+        a = self._shrink(np.clip(np.asarray(action, dtype=float).reshape(4, 3), -1.0, 1.0))
         c, s = math.cos(yaw), math.sin(yaw)
         hx, hy = a[:, 0] * self.scale_xy, a[:, 1] * self.scale_xy
         return np.column_stack([c * hx - s * hy, s * hx + c * hy, a[:, 2] * self.scale_z])
+
+    def action(self, heading_xy: np.ndarray) -> np.ndarray:
+        """Action (12,) whose residual is ``heading_xy`` (4, 2) [m, heading frame] with z 0,
+        clipped to the box; with a dead zone, shifts below ``deadband * scale_xy`` give 0
+        (the inverse of ``residual`` elsewhere)."""
+        u = np.clip(np.asarray(heading_xy, dtype=float) / self.scale_xy, -1.0, 1.0)
+        if self.deadband > 0.0:
+            big = np.abs(u) >= self.deadband
+            u = np.where(big, np.sign(u) * (self.deadband + (1.0 - self.deadband) * np.abs(u)), 0.0)
+        return np.column_stack([u, np.zeros(len(u))]).ravel()
 
 
 @dataclass(frozen=True)
@@ -156,7 +182,7 @@ class Curriculum:
         Stage(
             1.0,
             ("flat", "rough", "slopes", "stairs", "stones", "gaps"),
-            (0.05, 0.15, 0.1, 0.1, 0.25, 0.35),
+            (0.05, 0.15, 0.1, 0.15, 0.25, 0.3),
             (0.0, 1.0),
         ),
     )
@@ -229,7 +255,8 @@ class EnvConfig:
     """Everything that defines the environment (stored in the checkpoint manifest)."""
 
     obs: ObsConfig = field(default_factory=ObsConfig)
-    action: ActionConfig = field(default_factory=ActionConfig)
+    action: ActionConfig = field(default_factory=lambda: ActionConfig(deadband=0.08))
+    """The action box and its dead zone (0.08: 2 cm at the 0.25 m box)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
     curriculum: Curriculum = field(default_factory=Curriculum)
@@ -501,7 +528,7 @@ class ResidualFootstepEnv(gym.Env):
         ctx, nominal = self._context_nominal()
         footholds = self._teacher.plan(ctx).footholds
         yaw = float(self.state.rpy[2])
-        return teacher_action(footholds, nominal, yaw, self.cfg.action.scale_xy).astype(np.float32)
+        return teacher_action(footholds, nominal, yaw, self.cfg.action).astype(np.float32)
 
     def label_mask(self) -> np.ndarray:
         """(12,) 1 for the action entries that can still move a foothold, 0 for the legs whose

@@ -34,9 +34,9 @@ from sim.exceptions import ConfigError
 class ImitationConfig:
     """DAgger settings."""
 
-    steps: int = 80_000
+    steps: int = 120_000
     """Environment steps of data collection in all rounds (0: no imitation)."""
-    rounds: int = 5
+    rounds: int = 6
     """DAgger rounds (the first runs the teacher)."""
     epochs: int = 30
     """Passes over the aggregated data per fit."""

@@ -4,8 +4,8 @@ The residual policy starts from imitation (policies.imitation) and is then train
 Its teacher is the smallest terrain-aware correction of the Raibert prior: Quad-SDK's local
 spiral search (planners.quadsdk: guard-aware cells, the foothold held over the second half
 of a swing) run around the RAIBERT footholds instead of Quad-SDK's own nominal, for the
-legs whose Raibert foothold is in or on the rim of a hole; the other legs keep it, so the
-teacher's residual is 0 on safe ground. No previous-foothold hysteresis by default
+legs whose Raibert foothold is in or on the rim of a hole or on a step edge; the other legs
+keep it, so the teacher's residual is 0 on safe ground. No previous-foothold hysteresis by default
 (prev_weight 0): the label is then a function of what the policy observes (after one DAgger
 round the student's squared error on the labels above 0.2 in magnitude, mean magnitude about
 0.45, was 0.116 with hysteresis and 0.073 without), and the teacher as the residual crosses
@@ -20,6 +20,7 @@ its heightmap patches.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage
@@ -28,6 +29,9 @@ from planners.base import PlanContext
 from planners.quadsdk import QuadSDKConfig, QuadSDKPlanner
 from planners.raibert import RaibertConfig, RaibertPlanner
 from planners.traversability import TraversabilityMap
+
+if TYPE_CHECKING:
+    from policies.env import ActionConfig
 
 
 class TeacherPlanner(QuadSDKPlanner):
@@ -44,15 +48,27 @@ class TeacherPlanner(QuadSDKPlanner):
         self.prior = RaibertPlanner(prior or RaibertConfig())
         super().__init__(cfg or QuadSDKConfig(prev_weight=0.0))
 
+    step_edges: bool = True
+    """Step vertices (the map's edge layer: a 3 x 3 height span above 5 cm) farther than
+    ``hole_clear`` vertices from a hole are invalid too: the last vertex before a stair
+    riser, top or bottom. With seeded stair positions Raibert fell on 3/6 stairs trials at
+    difficulty 0.6-0.8 (seeds 0-2) and this teacher as the residual on 0/6 (without the
+    step edges: the teacher of residual_v3, which made no correction on stairs)."""
+    hole_clear: int = 3
+    """Step vertices this close to a hole belong to its rim (``rim_cells`` handles them)."""
+
     def traversability(self, terrain) -> TraversabilityMap:
         """The map of ``terrain``; the search accepts every cell farther than ``rim_cells``
-        vertices from a hole. Slope, roughness and step edges do not count: Raibert walks
-        20° ramps that Quad-SDK's threshold rejects everywhere, and 13 cm stairs on which
-        moving feet off the step edges made the teacher fall (2/2, seeds 0-1)."""
+        vertices from a hole and, with ``step_edges``, off the step vertices. Slope and
+        roughness do not count: Raibert walks 20° ramps that Quad-SDK's threshold rejects
+        everywhere."""
         fresh = terrain is not self._terrain or self._map is None
         tmap = super().traversability(terrain)
         if fresh:
             bad = ndimage.binary_dilation(tmap.hole, iterations=self.rim_cells)
+            if self.step_edges:
+                near_hole = ndimage.binary_dilation(tmap.hole, iterations=self.hole_clear)
+                bad |= tmap.edge & ~near_hole
             safe = (~bad).astype(np.float64)
             self._trav_pad = np.pad(safe, self._pad, mode="constant", constant_values=0.0)
         return tmap
@@ -63,10 +79,10 @@ class TeacherPlanner(QuadSDKPlanner):
     def search(
         self, p_nom: np.ndarray, p_prev: np.ndarray, ctx: PlanContext | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Quad-SDK's search for the legs whose Raibert foothold is in or on the rim of a
-        hole; the others keep it (the guard-aware search would otherwise move footholds the
-        workspace guard clamps, e.g. on 13 cm stairs, where that made the teacher fall 2/2
-        while Raibert through the same guards walks)."""
+        """Quad-SDK's search for the legs whose Raibert foothold is on an invalid cell (in or
+        on the rim of a hole, on a step edge); the others keep it (the guard-aware search
+        would otherwise move footholds the workspace guard clamps, e.g. on 13 cm stairs,
+        where that made the teacher fall 2/2 while Raibert through the same guards walks)."""
         best, found, masked = super().search(p_nom, p_prev, ctx)
         tmap = self._map
         assert tmap is not None
@@ -82,16 +98,14 @@ class TeacherPlanner(QuadSDKPlanner):
 
 
 def teacher_action(
-    footholds: np.ndarray, nominal: np.ndarray, yaw: float, scale_xy: float
+    footholds: np.ndarray, nominal: np.ndarray, yaw: float, action: ActionConfig
 ) -> np.ndarray:
     """Normalised action (12,) in [-1, 1] that moves ``nominal`` (4, 3) onto ``footholds``
-    (4, 3) in x and y (heading frame, ``scale_xy`` [m] per unit); z residual 0."""
+    (4, 3) in x and y (heading frame, through ``action``'s scale and dead zone); z residual 0."""
     d = np.asarray(footholds, dtype=float)[:, 0:2] - np.asarray(nominal, dtype=float)[:, 0:2]
     c, s = math.cos(yaw), math.sin(yaw)
-    hx = c * d[:, 0] + s * d[:, 1]
-    hy = -s * d[:, 0] + c * d[:, 1]
-    a = np.column_stack([hx / scale_xy, hy / scale_xy, np.zeros(4)])
-    return np.clip(a, -1.0, 1.0).ravel()
+    heading = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+    return action.action(heading)
 
 
 __all__ = ["TeacherPlanner", "teacher_action"]

@@ -1,7 +1,7 @@
 """Train the residual footstep policy: a DAgger warm start on the analytic teacher, then SB3 PPO.
 
     python -m policies.train [--total-steps 1250000] [--seed 0] \
-        [--out policies/checkpoints/residual_v3] [--n-envs N] [--resume] [--blind] \
+        [--out policies/checkpoints/residual_v4] [--n-envs N] [--resume] [--blind] \
         [--imitation-steps 64000] [--imitation-rounds 4]
 
 A fresh run first imitates policies.teacher by DAgger (policies.imitation, ``--imitation-steps``
@@ -492,7 +492,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m policies.train", description=__doc__.split("\n")[0])
     p.add_argument("--total-steps", type=int, default=d.total_steps)
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v3"))
+    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v4"))
     p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<out name>")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
     p.add_argument("--overwrite", action="store_true", help="restart from scratch")

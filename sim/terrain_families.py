@@ -65,6 +65,10 @@ class TerrainConfig:
     """Risers per flight (the flight up, then as many down)."""
     stair_landing: float = 1.0
     """Length of the top landing and of the flat after each flight down in [m]."""
+    feature_offset: float = 0.35
+    """Slopes and stairs start at ``pad_end`` + U(0, feature_offset) [m], drawn from the
+    seed: where the footholds meet the edges changes from seed to seed (without it, every
+    seed of these families is the same trial)."""
     stone_size: Range = (0.5, 0.2)
     """Side of the square stones in [m], (easy, hard)."""
     stone_gap: Range = (0.05, 0.25)
@@ -83,6 +87,10 @@ class TerrainConfig:
             if not all(math.isfinite(float(v)) for v in values):
                 raise ConfigError(f"TerrainConfig.{f.name} must be finite, got {value}")
         positive = ("resolution", "width", "length", "blend", "gap_depth", "slope_ramp")
+        if self.feature_offset < 0.0:
+            raise ConfigError(
+                f"TerrainConfig.feature_offset must be >= 0, got {self.feature_offset}"
+            )
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"TerrainConfig.{name} must be > 0, got {getattr(self, name)}")
@@ -161,12 +169,18 @@ def rough(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> He
     return Heightfield(field * scale + 0.0, cfg.resolution, origin)  # + 0.0: no -0.0
 
 
+def _start_offset(rng: np.random.Generator, cfg: TerrainConfig) -> float:
+    """Seeded distance from ``pad_end`` to the first feature of a periodic course [m]."""
+    return float(rng.uniform(0.0, cfg.feature_offset)) if cfg.feature_offset > 0.0 else 0.0
+
+
 def slopes(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
-    """Ramps of slope_deg: up over slope_ramp, plateau, down, flat at 0, repeated (no rng)."""
+    """Ramps of slope_deg: up over slope_ramp, plateau, down, flat at 0, repeated; the first
+    ramp starts at pad_end + U(0, feature_offset)."""
     xs, ys, origin = _grid(cfg)
     rise = cfg.slope_ramp * math.tan(math.radians(_lerp(cfg.slope_deg, difficulty)))
-    kx, kh = [xs[0], cfg.pad_end], [0.0, 0.0]
-    x = cfg.pad_end
+    x = cfg.pad_end + _start_offset(rng, cfg)
+    kx, kh = [xs[0], x], [0.0, 0.0]
     while x < cfg.x_end:
         for dx, h in (
             (cfg.slope_ramp, rise),
@@ -181,16 +195,17 @@ def slopes(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> H
 
 
 def stairs(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
-    """A flight of stair_steps up, a landing, a flight down, a flat; repeated (no rng).
+    """A flight of stair_steps up, a landing, a flight down, a flat; repeated.
 
-    The first riser is at ``pad_end``; each riser is a vertical step between two vertices.
+    The first riser is at pad_end + U(0, feature_offset); each riser is a vertical step
+    between two vertices.
     """
     xs, ys, origin = _grid(cfg)
     rise = _lerp(cfg.stair_height, difficulty)
     tread = _lerp(cfg.stair_tread, difficulty)
     risers: list[float] = []
     deltas: list[float] = []
-    x = cfg.pad_end
+    x = cfg.pad_end + _start_offset(rng, cfg)
     while x < cfg.x_end:
         for sign in (1.0, -1.0):
             for k in range(cfg.stair_steps):

@@ -12,8 +12,8 @@ from policies.teacher import teacher_action
 from sim.exceptions import ConfigError
 
 
-def _env(terrain: str, difficulty: float, **opts) -> ResidualFootstepEnv:
-    env = ResidualFootstepEnv(EnvConfig(episode_time=1.0))
+def _env(terrain: str, difficulty: float, time: float = 1.0, **opts) -> ResidualFootstepEnv:
+    env = ResidualFootstepEnv(EnvConfig(episode_time=time))
     env.reset(seed=0, options={"terrain": terrain, "difficulty": difficulty, **opts})
     return env
 
@@ -26,12 +26,30 @@ def test_teacher_action_round_trips_through_the_action_scaling():
     target[:, 0:2] += shift
     yaw = 0.7
     ac = ActionConfig(scale_xy=0.25)
-    a = teacher_action(target, nominal, yaw, ac.scale_xy)
+    a = teacher_action(target, nominal, yaw, ac)
     assert a.shape == (12,) and np.all(a.reshape(4, 3)[:, 2] == 0.0)
     np.testing.assert_allclose(ac.residual(a, yaw)[:, 0:2], shift, atol=1e-12)
     far = nominal.copy()
     far[:, 0] += 1.0  # beyond the box: clipped
-    assert np.all(np.abs(teacher_action(far, nominal, 0.0, 0.25)) <= 1.0)
+    assert np.all(np.abs(teacher_action(far, nominal, 0.0, ac)) <= 1.0)
+    # with a dead zone, the moves of at least deadband * scale_xy still round-trip
+    dz = ActionConfig(scale_xy=0.25, deadband=0.08)
+    target[:, 0:2] = nominal[:, 0:2] + np.where(np.abs(shift) < 0.03, 0.03, shift)
+    a = teacher_action(target, nominal, 0.0, dz)
+    np.testing.assert_allclose(dz.residual(a, 0.0)[:, 0:2], target[:, 0:2] - nominal[:, 0:2])
+
+
+def test_dead_zone_drops_small_moves_and_inverts_the_rest():
+    ac = ActionConfig(scale_xy=0.25, deadband=0.08)
+    heading = np.array([[0.01, -0.015], [0.05, -0.2], [0.0, 0.3], [-0.019, 0.021]])
+    a = ac.action(heading)
+    r = ac.residual(a, 0.0)[:, 0:2]
+    expect = np.where(np.abs(heading) >= 0.02, np.clip(heading, -0.25, 0.25), 0.0)
+    np.testing.assert_allclose(r, expect, atol=1e-12)
+    assert np.all(ac.residual(np.full(12, 0.079), 0.3) == 0.0)  # inside the dead zone
+    assert ac.residual(np.ones(12), 0.0)[0, 0] == pytest.approx(0.25)  # the box is kept
+    with pytest.raises(ConfigError):
+        ActionConfig(deadband=1.0)
 
 
 def test_teacher_keeps_raibert_on_flat_ground():
@@ -43,9 +61,11 @@ def test_teacher_keeps_raibert_on_flat_ground():
         env.step(np.zeros(12))
 
 
-def test_teacher_moves_footholds_out_of_trenches():
-    """Walking into gaps terrain, the teacher moves some footholds, never onto a hazard."""
-    env = _env("gaps", 0.6, command=(0.5, 0.0, 0.0))
+@pytest.mark.parametrize(("terrain", "difficulty"), [("gaps", 0.6), ("stairs", 0.8)])
+def test_teacher_moves_footholds_off_holes_and_step_edges(terrain: str, difficulty: float):
+    """Walking into gaps or up stairs, the teacher moves some footholds (by at least the
+    dead zone's 2 cm), never onto a hazard."""
+    env = _env(terrain, difficulty, time=3.0, command=(0.5, 0.0, 0.0))
     moved = 0
     for _ in range(60):
         a = env.teacher_action()

@@ -252,3 +252,15 @@ def test_from_array_places_start_and_pad() -> None:
     far = hf.xs() > 0.75
     shift = user[:, far] - hf.heights[:, far]
     np.testing.assert_allclose(shift, shift[0, 0])
+
+
+@pytest.mark.parametrize("name", ["slopes", "stairs"])
+def test_periodic_courses_vary_with_the_seed(name: str) -> None:
+    a, b = make_terrain(name, 0.6, 0).heights, make_terrain(name, 0.6, 1).heights
+    assert np.array_equal(a, make_terrain(name, 0.6, 0).heights)
+    assert not np.array_equal(a, b)
+    # the start offset is bounded: the pad is flat up to pad_end, a feature starts within
+    # feature_offset of it
+    row = _course(make_terrain(name, 0.6, 3))[0]
+    first = int(np.argmax(np.abs(row) > 1e-9)) * RES
+    assert 0.0 <= first <= CFG.feature_offset + RES
