@@ -402,11 +402,17 @@ class ResidualFootstepEnv(gym.Env):
         self.progress = 0.0
         self._world: World | None = None
         self._teacher: TeacherPlanner | None = None
+        self._labels = False
 
     # -- curriculum ---------------------------------------------------------------------------
     def set_progress(self, progress: float) -> None:
         """Training progress in [0, 1] (selects the curriculum stage of the next resets)."""
         self.progress = float(min(1.0, max(0.0, progress)))
+
+    def set_labels(self, on: bool) -> None:
+        """With ``on``, every ``step`` adds the teacher's label of the state it returns
+        (``info["teacher_label"]``, ``info["label_mask"]``; policies.guided)."""
+        self._labels = bool(on)
 
     # -- gym API ------------------------------------------------------------------------------
     def reset(
@@ -515,6 +521,9 @@ class ResidualFootstepEnv(gym.Env):
             "counters": counters,
             **self.episode,
         }
+        if self._labels and not (terminated or truncated):
+            info["teacher_label"] = self.teacher_action()
+            info["label_mask"] = self.label_mask()
         return self._observe(), reward, terminated, truncated, info
 
     def teacher_action(self) -> np.ndarray:

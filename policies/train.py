@@ -47,6 +47,7 @@ import numpy as np
 
 from policies.env import REWARD_TERMS, EnvConfig, ResidualFootstepEnv
 from policies.features import ObsConfig
+from policies.guided import GuidanceConfig, make_guidance
 from policies.imitation import ImitationConfig, pretrain
 from policies.residual import (
     CURVE_FILE,
@@ -54,6 +55,7 @@ from policies.residual import (
     VECNORM_FILE,
     config_from_dict,
     config_to_dict,
+    read_manifest,
     write_manifest,
 )
 from sim.exceptions import ConfigError, StepbenchError
@@ -141,6 +143,8 @@ class TrainConfig:
     """Actor: "per_leg" (policies.legnet, one MLP shared by the legs) or "mlp" (SB3's)."""
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
     """DAgger warm start on the teacher before PPO (policies.imitation; steps 0: none)."""
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    """Teacher guidance during PPO (policies.guided: critic warm-up, DAgger loss kept on)."""
     checkpoint_every: int = 20_000
     """Environment steps between periodic checkpoints."""
     torch_threads: int = 1
@@ -180,7 +184,14 @@ def make_vec_env(env_cfg: EnvConfig, n_envs: int):
 
 # --------------------------------------------------------------------------- callbacks
 def _callbacks(
-    total: int, run_dir: Path, every: int, wall0: float, progress_bar: bool, rollout: int
+    total: int,
+    run_dir: Path,
+    every: int,
+    wall0: float,
+    progress_bar: bool,
+    rollout: int,
+    guidance: GuidanceConfig | None = None,
+    seed: int = 0,
 ):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -278,6 +289,8 @@ def _callbacks(
             self.bar.close()
 
     cbs = [Curriculum(), Terms(), Checkpoints()]
+    if guidance is not None and guidance.active:
+        cbs.append(make_guidance(guidance, seed))
     return cbs + [Progress()] if progress_bar else cbs
 
 
@@ -330,10 +343,14 @@ def train(
     command: str = "",
     progress_bar: bool = True,
     overwrite: bool = False,
+    warm_start: Path | None = None,
 ) -> Path:
     """Train (or resume) and write the checkpoint directory ``out``; returns it.
 
-    A fresh run refuses a ``run_dir`` that holds checkpoints unless ``overwrite``."""
+    A fresh run refuses a ``run_dir`` that holds checkpoints unless ``overwrite``.
+    ``warm_start``: a checkpoint directory (e.g. runs/<name>/imitation) whose policy and
+    normalisation PPO starts from instead of running the imitation phase; its environment
+    configuration must be ``env_cfg``."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -365,8 +382,18 @@ def train(
         if (run_dir / STATE_FILE).exists():
             shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
             (run_dir / CURVE_FILE).unlink(missing_ok=True)
+        start = read_manifest(warm_start) if warm_start is not None else None
+        if start is not None and start["env_config"] != config_to_dict(env_cfg):
+            raise ConfigError(
+                f"--warm-start {warm_start} was trained with another environment configuration"
+            )
         venv = make_vec_env(env_cfg, cfg.n_envs)
-        vecnorm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma)
+        if start is not None:
+            assert warm_start is not None
+            vecnorm = VecNormalize.load(str(warm_start / VECNORM_FILE), venv)
+            vecnorm.training, vecnorm.norm_reward = True, True
+        else:
+            vecnorm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma)
         policy_cls, policy_kwargs = policy_spec(cfg, env_cfg)
         model = PPO(
             policy_cls,
@@ -388,7 +415,17 @@ def train(
             verbose=0,
         )
         state = {"wall_s_before": 0.0, "commands": [command]}
-        if cfg.imitation.steps > 0:
+        if start is not None:
+            assert warm_start is not None
+            model.policy.load_state_dict(PPO.load(warm_start / MODEL_FILE).policy.state_dict())
+            state["warm_start"] = {
+                "path": str(warm_start),
+                "command": start.get("command"),
+                "git": start.get("git"),
+                "imitation": start.get("imitation"),
+                "files": start.get("files"),
+            }
+        elif cfg.imitation.steps > 0:
             imitation = pretrain(model, vecnorm, cfg.imitation, cfg.seed, log=_log)
             state["imitation"] = dataclasses.asdict(imitation)
             im_manifest = {"command": command, "steps": 0, "imitation": state["imitation"]}
@@ -402,7 +439,14 @@ def train(
         model.learn(
             total_timesteps=remaining,
             callback=_callbacks(
-                cfg.total_steps, run_dir, cfg.checkpoint_every, wall0, progress_bar, rollout
+                cfg.total_steps,
+                run_dir,
+                cfg.checkpoint_every,
+                wall0,
+                progress_bar,
+                rollout,
+                cfg.guidance,
+                cfg.seed,
             ),
             tb_log_name="ppo",
             reset_num_timesteps=not resume,
@@ -415,7 +459,8 @@ def train(
         "command": state["commands"][0],
         "resumed_with": state["commands"][1:],
         "steps": int(model.num_timesteps),
-        "imitation": state.get("imitation"),
+        "imitation": state.get("imitation") or (state.get("warm_start") or {}).get("imitation"),
+        "warm_start": state.get("warm_start"),
         "wall_time_s": round(wall, 1),
         "env_steps_per_s": round(_ppo_steps_per_s(model.num_timesteps, wall, state), 2),
         "seed": cfg.seed,
@@ -508,6 +553,24 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="DAgger env steps before PPO (0: none)",
     )
     p.add_argument("--imitation-rounds", type=int, default=d.imitation.rounds)
+    p.add_argument(
+        "--warm-start",
+        type=Path,
+        default=None,
+        help="start PPO from this checkpoint (e.g. runs/NAME/imitation) instead of DAgger",
+    )
+    p.add_argument(
+        "--guidance-epochs",
+        type=int,
+        default=d.guidance.epochs,
+        help="teacher-label passes after each PPO rollout (0: plain PPO)",
+    )
+    p.add_argument(
+        "--critic-warmup",
+        type=int,
+        default=d.guidance.critic_warmup,
+        help="first rollouts that train only the value network",
+    )
     p.add_argument("--policy", default=d.policy, help=f"actor: {', '.join(POLICIES)}")
     p.add_argument("--episode-time", type=float, default=EnvConfig().episode_time)
     p.add_argument("--blind", action="store_true", help="no heightmap patches")
@@ -528,6 +591,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             n_epochs=a.epochs,
             checkpoint_every=a.checkpoint_every,
             imitation=ImitationConfig(steps=a.imitation_steps, rounds=a.imitation_rounds),
+            guidance=GuidanceConfig(epochs=a.guidance_epochs, critic_warmup=a.critic_warmup),
             policy=a.policy,
         )
         env_cfg = EnvConfig(obs=ObsConfig(terrain=not a.blind), episode_time=a.episode_time)
@@ -541,6 +605,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             command=command,
             progress_bar=not a.no_progress,
             overwrite=a.overwrite,
+            warm_start=a.warm_start,
         )
     except StepbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
