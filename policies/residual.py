@@ -42,7 +42,7 @@ MODEL_FILE = "model.zip"
 VECNORM_FILE = "vecnormalize.pkl"
 CURVE_FILE = "learning_curve.csv"
 MANIFEST_FILE = "manifest.json"
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v3"
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v4"
 """The committed policy."""
 _TIME_TOL = 1e-6
 
