@@ -2,11 +2,16 @@
 
     python -m policies.train [--total-steps 1250000] [--seed 0] \
         [--out policies/checkpoints/residual_v4] [--n-envs N] [--resume] [--blind] \
-        [--imitation-steps 64000] [--imitation-rounds 4]
+        [--imitation-steps 120000] [--imitation-rounds 6] [--warm-start DIR] \
+        [--guidance-epochs 2] [--critic-warmup 3]
 
 A fresh run first imitates policies.teacher by DAgger (policies.imitation, ``--imitation-steps``
 environment steps in ``--imitation-rounds`` rounds; 0: PPO from scratch); the warm-started
-policy alone is saved to <run-dir>/imitation. ``--total-steps`` counts the PPO steps after it.
+policy alone is saved to <run-dir>/imitation. ``--warm-start DIR`` starts PPO from such a
+saved policy instead. ``--total-steps`` counts the PPO steps after it. PPO is teacher-guided
+(policies.guided): the actor is frozen for the first ``--critic-warmup`` rollouts, and the
+DAgger loss on the teacher's labels of recent rollouts runs ``--guidance-epochs`` passes after
+each later one (both 0: plain PPO).
 Parallel environments (SubprocVecEnv, n_envs = os.cpu_count() by default) under VecMonitor
 and VecNormalize; the PPO hyperparameters default to seed 000's (rollout 2048 steps in all,
 i.e. 2048 // n_envs per env, minibatch 256, 8 epochs, gamma 0.985, lambda 0.95, clip 0.2,
@@ -355,6 +360,13 @@ def train(
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
+    if resume and warm_start is not None:
+        raise ConfigError("--resume continues a run; --warm-start starts one: pass one of them")
+    start = read_manifest(Path(warm_start)) if warm_start is not None else None
+    if start is not None and start["env_config"] != config_to_dict(env_cfg):
+        raise ConfigError(
+            f"--warm-start {warm_start} was trained with another environment configuration"
+        )
     run_dir = run_dir or REPO / "runs" / out.name
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)
@@ -382,11 +394,6 @@ def train(
         if (run_dir / STATE_FILE).exists():
             shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
             (run_dir / CURVE_FILE).unlink(missing_ok=True)
-        start = read_manifest(warm_start) if warm_start is not None else None
-        if start is not None and start["env_config"] != config_to_dict(env_cfg):
-            raise ConfigError(
-                f"--warm-start {warm_start} was trained with another environment configuration"
-            )
         venv = make_vec_env(env_cfg, cfg.n_envs)
         if start is not None:
             assert warm_start is not None
@@ -428,7 +435,12 @@ def train(
         elif cfg.imitation.steps > 0:
             imitation = pretrain(model, vecnorm, cfg.imitation, cfg.seed, log=_log)
             state["imitation"] = dataclasses.asdict(imitation)
-            im_manifest = {"command": command, "steps": 0, "imitation": state["imitation"]}
+            im_manifest = {
+                "command": command,
+                "steps": 0,
+                "imitation": state["imitation"],
+                "git": git,  # the code that ran, not the tree when it was saved
+            }
             save_policy(model, vecnorm, run_dir / "imitation", env_cfg, im_manifest)
     state["train_config"] = config_to_dict(cfg)
     state["env_config"] = config_to_dict(env_cfg)

@@ -94,3 +94,13 @@ def test_actor_parameters_exclude_the_critic():
         if n.startswith(("value_net", "mlp_extractor.value_net"))
     ]
     assert critic and not any(id(p) in names for p in critic)
+
+
+def test_missing_warm_start_is_a_clear_error_before_anything_is_written(tmp_path):
+    with pytest.raises(ConfigError, match="manifest"):
+        train(
+            TrainConfig(total_steps=64, n_steps=64, batch_size=32, n_envs=1),
+            EnvConfig(), tmp_path / "out", tmp_path / "run", progress_bar=False,
+            warm_start=tmp_path / "nothing",
+        )  # fmt: skip
+    assert not (tmp_path / "run").exists() and not (tmp_path / "out").exists()
