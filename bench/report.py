@@ -114,6 +114,12 @@ def _paired_section(df: pd.DataFrame, planners: list[str]) -> str:
         rows += [_pair_row("all", r) for _, r in pooled[pooled.terrain == terrain].iterrows()]
         header = ["difficulty", "pair", "pairs", "both", "a_only", "b_only", "neither", "diff", "p"]
         out.append(f"### {terrain}\n\n" + md_table(header, rows))
+    if df.terrain.nunique() > 1:
+        whole = stats.paired_success(df, by=())
+        rows = [_pair_row("all", r) for _, r in whole.iterrows()]
+        out.append(
+            "### whole grid (every terrain and difficulty pooled)\n\n" + md_table(header, rows)
+        )
     return "\n".join(out)
 
 

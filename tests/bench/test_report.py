@@ -81,6 +81,9 @@ def test_report_from_the_csv_alone(results, capsys):
     # missing row); pairs: both 1, raibert only 1 (the crash), quadsdk only 3, neither 1
     assert "| 1 | 2/6 = 0.33 [0.10, 0.70] | 4/6 = 0.67 [0.30, 0.90] |" in text
     assert "| 1 | raibert vs quadsdk | 6 | 1 | 1 | 3 | 1 | -0.33 [-0.83, 0.33] | 0.625 |" in text
+    # the whole grid pooled: the 12 flat and 6 easy rough pairs add to "both" only
+    whole = text.split("### whole grid")[1]
+    assert "| all | raibert vs quadsdk | 24 | 19 | 1 | 3 | 1 | -0.08 [" in whole
     for name in PLOTS:
         assert (results / "plots" / f"{name}.png").is_file()
     assert report.render(read_csv(results / "trials.csv")) == report.render(
