@@ -26,11 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from policies.imitation import ImitationConfig, fit
+from policies.imitation import ImitationConfig, actor_parameters, fit
 from sim.exceptions import ConfigError
-
-ACTOR_PREFIXES = ("mlp_extractor.policy_net", "action_net", "features_extractor", "log_std")
-"""Parameter names of the actor in an SB3 ActorCriticPolicy (policies.legnet included)."""
 
 
 @dataclass(frozen=True)
@@ -67,11 +64,7 @@ class GuidanceConfig:
         )
 
 
-def actor_parameters(policy: Any) -> list[Any]:
-    return [p for n, p in policy.named_parameters() if n.startswith(ACTOR_PREFIXES)]
-
-
-def make_guidance(cfg: GuidanceConfig, seed: int, log: Any = None) -> Any:
+def make_guidance(cfg: GuidanceConfig, seed: int) -> Any:
     """The SB3 callback of ``cfg`` (imported lazily: SB3 loads torch)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -138,4 +131,4 @@ def make_guidance(cfg: GuidanceConfig, seed: int, log: Any = None) -> Any:
     return TeacherGuidance()
 
 
-__all__ = ["ACTOR_PREFIXES", "GuidanceConfig", "actor_parameters", "make_guidance"]
+__all__ = ["GuidanceConfig", "actor_parameters", "make_guidance"]

@@ -29,6 +29,14 @@ import numpy as np
 
 from sim.exceptions import ConfigError
 
+ACTOR_PREFIXES = ("mlp_extractor.policy_net", "action_net", "features_extractor", "log_std")
+"""Parameter names of the actor in an SB3 ActorCriticPolicy (policies.legnet included)."""
+
+
+def actor_parameters(policy: Any) -> list[Any]:
+    """The actor's parameters of an SB3 ActorCriticPolicy (not the value network's)."""
+    return [p for n, p in policy.named_parameters() if n.startswith(ACTOR_PREFIXES)]
+
 
 @dataclass(frozen=True)
 class ImitationConfig:
@@ -127,11 +135,7 @@ def fit(
     weighted loss. ``mask`` (N, 12) multiplies the weights (0: the entry is ignored)."""
     import torch
 
-    params = [
-        p
-        for name, p in policy.named_parameters()
-        if name.startswith(("mlp_extractor.policy_net", "action_net", "features_extractor"))
-    ]
+    params = actor_parameters(policy)  # log_std gets no gradient from the mean's loss
     opt = torch.optim.Adam(params, lr=cfg.learning_rate)
     x = torch.as_tensor(obs, dtype=torch.float32)
     y = torch.as_tensor(labels, dtype=torch.float32)
@@ -223,4 +227,12 @@ def pretrain(
     return ImitationLog(rounds=rounds, wall_s=time.perf_counter() - wall0, steps=steps)
 
 
-__all__ = ["ImitationConfig", "ImitationLog", "collect", "fit", "pretrain"]
+__all__ = [
+    "ACTOR_PREFIXES",
+    "ImitationConfig",
+    "actor_parameters",
+    "ImitationLog",
+    "collect",
+    "fit",
+    "pretrain",
+]
