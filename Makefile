@@ -1,5 +1,6 @@
 .DEFAULT_GOAL := help
-.PHONY: help setup test test-slow lint perf bench bench-smoke train
+# constraints.txt is the lock: every installed package at an exact version (`make lock` rewrites it).
+.PHONY: lock help setup test test-slow lint perf bench bench-smoke train
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PYTHON ?= python3
@@ -8,11 +9,14 @@ WORKERS ?= 2
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  %-14s %s\n", $$1, $$2}'
 
-setup: ## Create .venv and install everything (torch CPU wheel first)
+setup: ## Create .venv and install the pinned versions of constraints.txt (torch CPU wheel first)
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -c constraints.txt torch==2.13.0
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
+
+lock: ## Rewrite constraints.txt from the current .venv (after a deliberate upgrade)
+	$(PY) -m pip freeze --exclude-editable | grep -v -i '^stepbench' | sed 's/+cpu//' > constraints.txt
 
 test: ## Run the default (fast) test suite
 	$(PY) -m pytest

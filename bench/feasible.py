@@ -20,7 +20,8 @@ feasibility is a linear programme (`scipy.optimize.linprog`, HiGHS), and so are:
   every vertex u_k (one LP with a force set per vertex; the region is convex, so the polygon
   is then inside it). Outside: minus the smallest Σλ_k with c + Σ λ_k u_k feasible, λ ≥ 0.
 
-The observer checks every `period` of a trial; feet not in contact are projected vertically
+The observer checks feasibility every `FeasibleConfig.every` ticks (50 Hz) and the margin at
+every `margin_every`-th check (10 Hz); feet not in contact are projected vertically
 onto the ground, as FT-Net does (seed 002, §III-A-2), so a trot's two stance feet do not make
 every check infeasible; a fault's lost torque enters through the joint limits
 (`sim.faults.FaultInjector.capacity`: a joint with zero torque carries no moment, a locked
@@ -296,8 +297,10 @@ class ProblemBuilder:
 class FeasibleConfig:
     """How often and how the feasible region is checked during a trial."""
 
-    every: int = 50
-    """Ticks between checks (50 × 2 ms = 0.1 s); 0 disables the observer."""
+    every: int = 10
+    """Ticks between feasibility checks (10 × 2 ms = 50 Hz); 0 disables the observer."""
+    margin_every: int = 5
+    """Checks between two margin evaluations (a margin costs ~2.4× a feasibility LP); 1: all."""
     directions: int = 8
     """Vertices of the polygonal norm of the margin."""
     project_swing: bool = True
@@ -319,9 +322,12 @@ class FeasibleRegionObserver:
         self._stand_time = float(ctx.stack.cfg.stand_time)
         self._settled = False
         self._k = 0
+        self._checks = 0
         self.times: list[float] = []
         self.feasible: list[bool] = []
+        self.margin_times: list[float] = []
         self.margins: list[float] = []
+        self.first_infeasible = float("nan")
         self.failures = 0
 
     def on_step(
@@ -351,27 +357,40 @@ class FeasibleRegionObserver:
         problem = self._builder.build(
             state, np.ones(4, dtype=bool), mu, capacity, self.cfg.project_swing
         )
-        check = feasible_margin(problem, state.com[0:2], self.cfg.directions)
-        if not check.ok:
+        with_margin = self._checks % max(1, self.cfg.margin_every) == 0
+        self._checks += 1
+        if with_margin:
+            check = feasible_margin(problem, state.com[0:2], self.cfg.directions)
+            ok, feasible = check.ok, check.feasible
+        else:
+            result = is_feasible(problem, state.com[0:2])
+            ok, feasible = result is not None, bool(result)
+        if not ok:
             self.failures += 1
             return
         self.times.append(state.t)
-        self.feasible.append(check.feasible)
-        self.margins.append(check.margin)
+        self.feasible.append(feasible)
+        if not feasible and not np.isfinite(self.first_infeasible):
+            self.first_infeasible = float(state.t)
+        if with_margin:
+            self.margin_times.append(state.t)
+            self.margins.append(check.margin)
 
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
-        n = len(self.margins)
+        n, nm = len(self.feasible), len(self.margins)
         ctx.extras.setdefault("trace", {}).update(
             feasible_t=np.asarray(self.times, dtype=np.float32),
             feasible=np.asarray(self.feasible, dtype=bool),
+            feasible_margin_t=np.asarray(self.margin_times, dtype=np.float32),
             feasible_margin=np.asarray(self.margins, dtype=np.float32),
         )
         return {
             "feasible_checks": n,
             "feasible_fraction": float(np.mean(self.feasible)) if n else float("nan"),
-            "feasible_margin_min": float(np.min(self.margins)) if n else float("nan"),
-            "feasible_margin_mean": float(np.mean(self.margins)) if n else float("nan"),
+            "feasible_margin_min": float(np.min(self.margins)) if nm else float("nan"),
+            "feasible_margin_mean": float(np.mean(self.margins)) if nm else float("nan"),
             "feasible_lp_fail": self.failures,
+            "feasible_first_fail_s": self.first_infeasible,
         }
 
 

@@ -37,7 +37,7 @@ class GridConfig:
     terrains: tuple[str, ...] = ("rough",)
     """Terrain families; ("file",) with `terrain_file`."""
     difficulties: tuple[float, ...] = DEFAULT_DIFFICULTIES
-    """Difficulties in [0, 1]."""
+    """Difficulties in [0, 1]; ignored (collapsed to 0) with `terrain_file`."""
     seeds: int = DEFAULT_SEEDS
     """How many seeds per (terrain, difficulty)."""
     first_seed: int = 0
@@ -78,7 +78,10 @@ class GridConfig:
                 raise ConfigError("--terrain-file needs --terrain-resolution > 0 [m]")
             terrain_file = str(Path(terrain_file).resolve())
             terrains = ("file",)
+            # a user heightfield has no difficulty: one trial per seed, not one per difficulty
+            difficulties: tuple[float, ...] = (0.0,)
         else:
+            difficulties = tuple(float(d) for d in self.difficulties)
             if not terrains:
                 raise ConfigError(f"no terrain given; valid terrains: {', '.join(TERRAINS)}")
             for t in terrains:
@@ -111,7 +114,7 @@ class GridConfig:
         cfg = GridConfig(
             planners=tuple(planners),
             terrains=tuple(terrains),
-            difficulties=tuple(float(d) for d in self.difficulties),
+            difficulties=difficulties,
             seeds=int(self.seeds),
             first_seed=int(self.first_seed),
             duration=float(self.duration),

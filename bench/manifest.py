@@ -45,15 +45,17 @@ PACKAGES = (
 REPO = Path(__file__).resolve().parent.parent
 
 
+def installed_version(name: str) -> str | None:
+    """Installed version of distribution `name` (None: not installed)."""
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return None
+
+
 def package_versions() -> dict[str, str | None]:
     """Installed version of each package that can change a result (None: not installed)."""
-    out: dict[str, str | None] = {}
-    for name in PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
+    return {name: installed_version(name) for name in PACKAGES}
 
 
 def git_info(repo: Path = REPO) -> dict[str, Any]:
@@ -176,6 +178,33 @@ def read_manifest(directory: Path) -> dict[str, Any] | None:
         raise ConfigError(f"{path}: unreadable manifest ({exc})") from None
 
 
+def version_mismatches(manifest: dict[str, Any]) -> list[str]:
+    """One line per package whose version in `manifest["packages"]` differs from the one
+    installed now (e.g. "mujoco: results made with 4.0.1, running 4.1.0"); [] when all
+    agree or the manifest records none."""
+    recorded = manifest.get("packages") or {}
+    out = []
+    for name in sorted(recorded):
+        then, now = recorded[name], installed_version(name)
+        if then == now:
+            continue
+        made = f"made with {then}" if then is not None else "made without it"
+        running = f"running {now}" if now is not None else "not installed now"
+        out.append(f"{name}: results {made}, {running}")
+    return out
+
+
+def warn_version_mismatches(directory: Path) -> list[str]:
+    """Print `warning: ...` on stderr for each version_mismatches line of DIR/manifest.json
+    (nothing when there is no manifest); return the lines. Raises ConfigError if the
+    manifest is unreadable."""
+    manifest = read_manifest(Path(directory))
+    lines = version_mismatches(manifest) if manifest else []
+    for line in lines:
+        print(f"warning: {line}", file=sys.stderr)
+    return lines
+
+
 def check_same_config(directory: Path, manifest: dict[str, Any]) -> None:
     """Raise ConfigError (naming what differs) unless `directory` holds the same config."""
     old = read_manifest(directory)
@@ -202,6 +231,9 @@ __all__ = [
     "build_manifest",
     "check_same_config",
     "config_key",
+    "package_versions",
     "read_manifest",
+    "version_mismatches",
+    "warn_version_mismatches",
     "write_manifest",
 ]

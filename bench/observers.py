@@ -6,6 +6,7 @@ stability margins, residual size, guards and faults without touching the trial l
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -39,7 +40,12 @@ def _pct(values: list[float], q: float) -> float:
 
 
 class CoreMetrics:
-    """Distance, progress, tracking errors and solver statistics."""
+    """Progress along the commanded course, tracking errors and solver statistics.
+
+    Velocity mode: progress is the arc length along the commanded course (bench.course) over
+    the commanded distance so far; cross-track is the distance from that course. Path mode:
+    the path follower's arc length and cross-track error along the reference path.
+    """
 
     def start(self, ctx: TrialContext, state: RobotState) -> None:
         n = int(round(ctx.spec.duration / ctx.world.dt)) + 1
@@ -48,8 +54,8 @@ class CoreMetrics:
         self._xtrack = np.zeros(n)
         self._k = 0
         self._k0 = int(round(TRANSIENT_S / ctx.world.dt))
-        self._start = state.pos[0:2].copy()
         self._expected = 0.0
+        self._ref_yaw = float(state.rpy[2])
 
     def on_step(self, ctx, state, cmd, plan, tau) -> None:
         k = self._k
@@ -61,39 +67,50 @@ class CoreMetrics:
         self._yaw_err[k] = state.omega[2] - cmd.yaw_rate
         if ctx.follower is not None:
             self._xtrack[k] = ctx.follower.cross_track
+        elif k % 5 == 0 and ctx.course is not None:
+            self._xtrack[k] = ctx.course.measure(float(state.pos[0]), float(state.pos[1]))[1]
+        else:
+            self._xtrack[k] = self._xtrack[k - 1] if k else 0.0
         if state.t >= ctx.stack.cfg.stand_time:
             self._expected += np.hypot(cmd.vx, cmd.vy) * ctx.world.dt
+            self._ref_yaw += cmd.yaw_rate * ctx.world.dt
         self._k = k + 1
 
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
         k, k0 = self._k, self._k0
         c = ctx.stack.counters
+        x, y = float(state.pos[0]), float(state.pos[1])
         if ctx.follower is not None:
+            ctx.follower.command(state.pos[0:2], state.rpy[2])
             distance = ctx.follower.progress_m
-            progress = ctx.follower.progress
+            expected = min(self._expected, ctx.follower.length)
+            final_cross = ctx.follower.cross_track
         else:
-            distance = float(np.hypot(*(state.pos[0:2] - self._start)))
-            xmin, xmax, ymin, ymax = ctx.world.terrain.extent
-            m = 0.6  # bench.trial.COURSE_EDGE
-            x, y = state.pos[0], state.pos[1]
-            inside = xmin + m < x < xmax - m and ymin + m < y < ymax - m
-            reached_end = not inside and distance > 1.0
-            progress = 1.0 if self._expected < 1e-9 or reached_end else distance / self._expected
+            assert ctx.course is not None
+            distance, final_cross = ctx.course.measure(x, y)
+            expected = ctx.course.expected_m
+        progress = 1.0 if expected < 1e-9 else distance / expected
         if k > k0:
-            vel_err = float(np.linalg.norm(self._err[k0:k].mean(axis=0)))
+            err = self._err[k0:k]
+            vel_err = float(np.linalg.norm(err.mean(axis=0)))
+            vel_rms = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
             yaw_err = float(abs(self._yaw_err[k0:k].mean()))
         else:
-            vel_err = yaw_err = float("nan")
-        xt = self._xtrack[:k]
+            vel_err = vel_rms = yaw_err = float("nan")
+        xt = np.append(self._xtrack[:k], final_cross)
+        heading = math.atan2(
+            math.sin(state.rpy[2] - self._ref_yaw), math.cos(state.rpy[2] - self._ref_yaw)
+        )
         return {
             "duration_s": float(state.t),
             "distance_m": float(distance),
             "progress": float(min(1.0, progress)),
+            "cross_track_max": float(np.abs(xt).max()),
             "vel_err_mean": vel_err,
+            "vel_err_rms": vel_rms,
             "yaw_rate_err_mean": yaw_err,
-            "cross_track_rms": float(np.sqrt(np.mean(xt**2)))
-            if ctx.follower and k
-            else float("nan"),
+            "heading_drift_rad": float(heading),
+            "cross_track_rms": float(np.sqrt(np.mean(xt**2))),
             "mpc_ms_p50": _pct(c.mpc_ms, 50),
             "mpc_ms_p99": _pct(c.mpc_ms, 99),
             "wbc_us_p50": _pct(c.wbc_us, 50),

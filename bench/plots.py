@@ -244,9 +244,9 @@ def fault_traces(rows: pd.DataFrame, traces_dir: str | Path, path: str | Path) -
         t = tr["t"]
         for key, label, ls, colour in TRACE_LINES:
             ax.plot(t, tr[key], ls=ls, lw=1.0, color=colour, label=label)
-        if len(tr.get("feasible_t", ())):
+        if len(tr.get("feasible_margin_t", ())):
             ax.plot(
-                tr["feasible_t"],
+                tr["feasible_margin_t"],
                 tr["feasible_margin"],
                 "o",
                 ms=2.5,

@@ -23,7 +23,7 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 from bench.executors import TrialTask, execute  # noqa: E402
-from bench.manifest import read_manifest  # noqa: E402
+from bench.manifest import read_manifest, warn_version_mismatches  # noqa: E402
 from bench.schema import NAMES, TIMING_COLUMNS, read_csv, spec_from_row  # noqa: E402
 from bench.stability import MetricsConfig  # noqa: E402
 from sim.exceptions import ConfigError, StepbenchError  # noqa: E402
@@ -153,6 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         video = VideoConfig(Path(a.video), a.fps, a.width, a.height)
     try:
+        warn_version_mismatches(Path(a.directory))
         recorded, replayed = replay(a.directory, a.trial_id, video)
     except StepbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)

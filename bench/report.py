@@ -392,7 +392,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.report", description=__doc__.split("\n")[0])
     p.add_argument("directory", help="results directory holding trials.csv")
     a = p.parse_args(argv)
+    from bench.manifest import warn_version_mismatches
+
     try:
+        warn_version_mismatches(Path(a.directory))
         path = generate(a.directory)
     except StepbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)

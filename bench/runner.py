@@ -111,6 +111,26 @@ def _make_dir(out: Path) -> None:
         raise ConfigError(f"--out {out}: not writable ({exc.strerror})") from None
 
 
+def check_learned_planners(grid: GridConfig) -> None:
+    """Build each learned planner of `grid` once, as a trial does (bench.trial), so a bad
+    checkpoint (missing, unreadable, hashes or observation / action spaces that do not
+    match) raises a one-line ConfigError before anything runs instead of making every trial
+    a `crashed` row."""
+    from planners import LEARNED_PLANNERS, make_planner
+
+    opts = {"checkpoint": grid.checkpoint} if grid.checkpoint else {}
+    for name in grid.planners:
+        if name not in LEARNED_PLANNERS:
+            continue
+        try:
+            make_planner(name, **opts)
+        except ConfigError as exc:
+            raise ConfigError(" ".join(str(exc).split())) from None
+        except Exception as exc:  # noqa: BLE001 - what a trial would crash on
+            why = " ".join(f"{type(exc).__name__}: {exc}".split())
+            raise ConfigError(f"planner {name}: cannot be built ({why})") from None
+
+
 def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
     """Run every trial of `grid_cfg` not yet in `run.out`; return what was done."""
     grid = grid_cfg.resolved()
@@ -129,6 +149,7 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
     out = Path(run.out)
     csv_path = out / CSV_NAME
     _check_writable(out)
+    check_learned_planners(grid)  # loads the checkpoint: after the cheap checks
     run_info = {
         "workers": run.workers,
         "executor": run.executor,
@@ -219,4 +240,4 @@ def _execute(specs, tasks, done, executor, timeout, csv_path, manifest, run) -> 
     return RunResult(csv_path, len(specs), sum(outcomes.values()), dict(outcomes))
 
 
-__all__ = ["CSV_NAME", "RunConfig", "RunResult", "run_grid"]
+__all__ = ["CSV_NAME", "RunConfig", "RunResult", "check_learned_planners", "run_grid"]

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from sim.exceptions import ConfigError
+from sim.start import stream_rng
 from sim.terrain_families import TERRAINS
 
 GAIT_NAMES = ("trot", "walk", "pace", "bound", "stand")
@@ -89,8 +90,7 @@ class TrialSpec:
 
     def rng(self, stream: str) -> np.random.Generator:
         """Generator for one named random stream of this trial (same for every planner)."""
-        digest = hashlib.sha256(stream.encode()).digest()
-        return np.random.default_rng([self.seed, int.from_bytes(digest[:4], "little")])
+        return stream_rng(self.seed, stream)
 
     def with_planner(self, planner: str) -> TrialSpec:
         return replace(self, planner=planner)

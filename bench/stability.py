@@ -1,25 +1,36 @@
-"""Per-trial stability and planner observers: support margins, COP, ZMP, residuals, guards, slip.
+"""Per-trial stability and planner observers: support margins, COP, ZMP, COP-IP, slip.
 
-Definitions (seed 002, FT-Net; REFERENCE.md §5), all in the horizontal (xy) plane:
+Definitions (seed 002, FT-Net; REFERENCE.md §5), in the horizontal (xy) plane unless said:
 
-- Support polygon: convex hull of the feet in MEASURED contact. Evaluated only in stance
-  phases, i.e. samples with at least two feet in contact; with two feet it is a segment.
-  Sampling starts once the robot has landed from its spawn pose (all four feet in contact,
-  or the end of the stand phase), so the drop onto the ground is not scored.
-- Signed distance of a point to the polygon: distance to its boundary, > 0 inside, < 0
-  outside. For a segment every point is "outside" (0 on the segment itself).
-- margin_*: signed distance of the COM ground projection; cop_margin_min: of the COP, the
-  vertical-force-weighted mean of the contact points; zmp_margin_min: of the ZMP computed
-  from the finite-differenced total momentum (see `zmp`).
-- support_edge_min: shortest edge of the polygon (the segment length with two feet);
-  support_area_ratio_min: polygon area / nominal four-foot area, over 3–4-foot phases.
-- foot_slip_m: horizontal displacement of each foot between consecutive samples at which it
-  is in contact, summed.
+- Support region: convex hull of all four feet, the swing feet projected vertically onto the
+  ground, as seed 002 does for its feasible region. It is a quadrilateral in a trot (the stance
+  polygon alone is a segment there, which every COM lies "outside" of). The stance polygon
+  (feet in measured contact) still gives `support_edge_min` and `support_area_ratio_min`.
+- margin_*: signed distance of the COM ground projection to the support region (> 0 inside).
+- COP: centre of pressure of the MEASURED contact forces at the real contact points, every
+  MuJoCo contact of the robot with the terrain (feet, knees, trunk): the vertical-force
+  weighted mean of the contact positions. cop_margin_min: its signed distance to the support
+  region (a COP at the region's edge means the robot is about to rotate about that edge).
+- ZMP: from the centroidal momentum rate (P, L about the COM from mj_subtreeVel), by a
+  central difference over `MetricsConfig.zmp_window` samples (40 ms at 100 Hz: impacts are
+  averaged out, which a one-tick difference does not do), and only where the normal load is
+  at least `MetricsConfig.load_gate` × m g (both the momentum's m g + Ṗ_z and the measured
+  contact force): in low-load instants the ZMP is undefined. zmp_margin_min: its signed
+  distance to the support region; zmp_cop_dist_*: its distance to the COP at the same instant
+  (seed 002, Fig. S2: they coincide in a normal trot and separate in a faulty gait).
+- COP-IP (seed 002, §I): the inverted pendulum from the COP to the COM. cop_ip_tilt_max: its
+  largest angle from the vertical [rad]; cop_ip_angacc_max: the largest angular acceleration
+  of the COM about the COP, |a_⊥| / ℓ with a the COM acceleration (the same filtered momentum
+  rate / m) and a_⊥ its component normal to the pendulum [rad/s²] (what FT-Net penalises).
+- foot_slip_m: sliding distance of the feet: the horizontal speed of each foot's contact point
+  (the point of the foot sphere touching the ground, as a point of the calf body, from its
+  Jacobian), integrated over the samples at which the foot is in contact, summed over the
+  feet. A foot that rolls without sliding adds nothing (its contact point is at rest).
+- stability_violations: JSON {criterion: time [s] of its first violation}, the thresholds in
+  `VIOLATION` (the report's "what predicts a fall" table measures their lead time).
 
-Everything is sampled every `MetricsConfig.every` ticks (pure-Python geometry on the 2-4
-stance feet keeps the cost to ~1-2 % of a trial); momentum is read one tick before each
-sample so the ZMP uses a one-tick (2 ms) finite difference, which makes it the COP of the
-contact impulse of that step (checked in tests).
+Everything is sampled every `MetricsConfig.every` ticks once the robot has landed from its
+spawn pose (all four feet in contact, or the end of the stand phase).
 
 Traces: every `MetricsConfig.trace_every` ticks the observer also keeps the time, the three
 margins and the COM / COP / ZMP ground points (NaN where undefined); with `trace_dir` set,
@@ -31,6 +42,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -38,13 +50,39 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
+from bench.support import (
+    GRAVITY,
+    _area,
+    _hull,
+    _points,
+    _shortest_edge,
+    _signed_distance,
+    _zmp,
+    convex_hull,
+    cop,
+    polygon_area,
+    shortest_edge,
+    signed_distance,
+    zmp,
+)
+
 if TYPE_CHECKING:
     from bench.trial import TrialContext
     from planners.base import FootholdPlan
     from sim.state import Command, RobotState
 
-GRAVITY = 9.81
-"""[m/s^2]."""
+VIOLATION: dict[str, tuple[str, float]] = {
+    "margin": ("<", 0.0),
+    "cop_margin": ("<", 0.02),
+    "zmp_margin": ("<", 0.0),
+    "zmp_cop_dist": (">", 0.2),
+    "cop_ip_tilt": (">", 0.6),
+    "cop_ip_angacc": (">", 20.0),
+}
+"""Criterion -> (direction, threshold) of a violation: COM outside the support region, COP
+within 2 cm of its edge, ZMP outside it, ZMP more than 5 cm from the COP, COP-IP tilted more
+than 0.35 rad (20°), COM angular acceleration about the COP above 40 rad/s² (normal trotting
+stays below about a third of it, measured on flat ground)."""
 
 
 @dataclass(frozen=True)
@@ -54,173 +92,19 @@ class MetricsConfig:
     every: int = 5
     """Ticks between stability evaluations (5 × 2 ms = 100 Hz)."""
     min_force: float = 1.0
-    """Vertical contact force below which a foot carries no load for the COP [N]."""
-    feasible_every: int = 50
-    """Ticks between feasible-region checks (bench.feasible; 50 × 2 ms = 0.1 s); 0: none."""
+    """Total vertical contact force below which the COP is undefined [N]."""
+    zmp_window: int = 4
+    """Samples spanned by the central difference of the momentum (4 × 10 ms = 40 ms)."""
+    load_gate: float = 0.5
+    """Normal load, as a fraction of m g, below which the ZMP is undefined."""
+    feasible_every: int = 10
+    """Ticks between feasibility checks (bench.feasible; 10 × 2 ms = 50 Hz); 0: none."""
+    feasible_margin_every: int = 5
+    """Feasibility checks between two feasible-margin evaluations (5 × 20 ms = 10 Hz)."""
     trace_every: int = 25
     """Ticks between the points of a margin trace (25 × 2 ms = 50 ms)."""
     trace_dir: str | None = None
     """Directory to write each trial's traces to (<trial_id>.npz); None: keep none."""
-
-
-# -- planar geometry -------------------------------------------------------------------------
-# Pure Python on lists of (x, y): for the 2-4 points of a support polygon this is several
-# times faster than numpy, which matters at 100 Hz inside a 500 Hz loop.
-Point = tuple[float, float]
-
-
-def _cross(o: Point, a: Point, b: Point) -> float:
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-
-def _hull(points: list[Point]) -> list[Point]:
-    pts = sorted(set(points))
-    if len(pts) <= 2:
-        return pts
-    lower: list[Point] = []
-    for p in pts:
-        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= 1e-12:
-            lower.pop()
-        lower.append(p)
-    upper: list[Point] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= 1e-12:
-            upper.pop()
-        upper.append(p)
-    return lower[:-1] + upper[:-1]
-
-
-def _segment_distance(px: float, py: float, a: Point, b: Point) -> float:
-    abx, aby = b[0] - a[0], b[1] - a[1]
-    denom = abx * abx + aby * aby
-    t = (
-        0.0
-        if denom < 1e-18
-        else min(1.0, max(0.0, ((px - a[0]) * abx + (py - a[1]) * aby) / denom))
-    )
-    return math.hypot(px - a[0] - t * abx, py - a[1] - t * aby)
-
-
-def _signed_distance(px: float, py: float, hull: list[Point]) -> float:
-    m = len(hull)
-    if m == 0:
-        return float("nan")
-    if m == 1:
-        return -math.hypot(px - hull[0][0], py - hull[0][1])
-    if m == 2:
-        return -_segment_distance(px, py, hull[0], hull[1])
-    inside = math.inf
-    for i in range(m):
-        a, b = hull[i], hull[(i + 1) % m]
-        ex, ey = b[0] - a[0], b[1] - a[1]
-        d = (ex * (py - a[1]) - ey * (px - a[0])) / math.hypot(ex, ey)
-        if d < 0.0:
-            return -min(_segment_distance(px, py, hull[j], hull[(j + 1) % m]) for j in range(m))
-        inside = min(inside, d)
-    return inside
-
-
-def _area(hull: list[Point]) -> float:
-    m = len(hull)
-    if m < 3:
-        return 0.0
-    return 0.5 * sum(
-        hull[i][0] * hull[(i + 1) % m][1] - hull[(i + 1) % m][0] * hull[i][1] for i in range(m)
-    )
-
-
-def _shortest_edge(hull: list[Point]) -> float:
-    m = len(hull)
-    if m < 2:
-        return float("nan")
-    if m == 2:
-        return math.hypot(hull[1][0] - hull[0][0], hull[1][1] - hull[0][1])
-    return min(
-        math.hypot(hull[(i + 1) % m][0] - hull[i][0], hull[(i + 1) % m][1] - hull[i][1])
-        for i in range(m)
-    )
-
-
-def _points(a) -> list[Point]:
-    return [(float(p[0]), float(p[1])) for p in np.asarray(a, dtype=float).reshape(-1, 2)]
-
-
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (m, 2) of a few points (n, 2) (Andrew's monotone chain).
-
-    Collinear and duplicate points are dropped, so a degenerate set gives 1 or 2 vertices.
-    """
-    return np.array(_hull(_points(points)), dtype=float).reshape(-1, 2)
-
-
-def signed_distance(point: np.ndarray, hull: np.ndarray) -> float:
-    """Signed distance [m] of `point` (2,) to the convex polygon `hull` (m, 2), CCW.
-
-    > 0 inside (distance to the nearest edge), < 0 outside; a segment or a point has no
-    inside, so the result is minus the distance to it.
-    """
-    return _signed_distance(float(point[0]), float(point[1]), _points(hull))
-
-
-def polygon_area(hull: np.ndarray) -> float:
-    """Area [m^2] of a CCW polygon (0 for fewer than three vertices)."""
-    return _area(_points(hull))
-
-
-def shortest_edge(hull: np.ndarray) -> float:
-    """Shortest edge [m] of a polygon; a segment's length; NaN for a point."""
-    return _shortest_edge(_points(hull))
-
-
-def cop(foot_pos: np.ndarray, foot_force: np.ndarray, min_force: float = 1.0) -> np.ndarray:
-    """Centre of pressure (2,): contact points weighted by their vertical force (NaN if none)."""
-    fz = foot_force[:, 2]
-    w = np.where(fz > min_force, fz, 0.0)
-    total = float(w.sum())
-    if total <= 0.0:
-        return np.full(2, np.nan)
-    return (w @ foot_pos[:, 0:2]) / total
-
-
-def _zmp(
-    cx: float, cy: float, cz: float, p_dot, l_dot, mass: float, ground_z: float, g: float
-) -> tuple[float, float] | None:
-    fz = mass * g + p_dot[2]
-    if not fz > 1e-9:
-        return None
-    h = cz - ground_z
-    x = cx - (l_dot[1] + h * p_dot[0]) / fz
-    y = cy + (l_dot[0] - h * p_dot[1]) / fz
-    return (x, y) if math.isfinite(x) and math.isfinite(y) else None
-
-
-def zmp(
-    com: np.ndarray,
-    p_dot: np.ndarray,
-    l_dot: np.ndarray,
-    mass: float,
-    ground_z: float,
-    g: float = GRAVITY,
-) -> np.ndarray:
-    """Zero-moment point (2,) on the plane z = ground_z (NaN when the robot is in free fall).
-
-    `p_dot`: rate of total linear momentum [N]; `l_dot`: rate of angular momentum about the
-    COM [N m], world frame. With L_O = L_c + c × P about a ground point this is REFERENCE
-    §5's p_x = (M g x − L̇_y)/(M g + Ṗ_z), p_y = (M g y + L̇_x)/(M g + Ṗ_z); nothing moving
-    gives the COM projection (the static check).
-    """
-    c = [float(v) for v in com]
-    z = _zmp(
-        c[0],
-        c[1],
-        c[2],
-        [float(v) for v in p_dot],
-        [float(v) for v in l_dot],
-        float(mass),
-        float(ground_z),
-        float(g),
-    )
-    return np.full(2, np.nan) if z is None else np.array(z)
 
 
 def _stat(values: list[float], how: str) -> float:
@@ -229,14 +113,38 @@ def _stat(values: list[float], how: str) -> float:
     a = np.asarray(values)
     if how == "min":
         return float(a.min())
+    if how == "max":
+        return float(a.max())
     if how == "mean":
         return float(a.mean())
     return float(np.percentile(a, 5))
 
 
+def cop_ip(com: np.ndarray, cop3: np.ndarray, com_acc: np.ndarray) -> tuple[float, float]:
+    """(tilt [rad], angular acceleration [rad/s²]) of the pendulum from `cop3` to `com`.
+
+    tilt: angle of COM − COP from the vertical; angular acceleration: the part of the COM
+    acceleration `com_acc` normal to the pendulum over its length (pivot held at the COP).
+    """
+    u = np.asarray(com, dtype=float) - np.asarray(cop3, dtype=float)
+    length = float(np.linalg.norm(u))
+    if length < 1e-6:
+        return float("nan"), float("nan")
+    tilt = math.atan2(math.hypot(u[0], u[1]), u[2])
+    a = np.asarray(com_acc, dtype=float)
+    n = u / length
+    perp = a - (a @ n) * n
+    return tilt, float(np.linalg.norm(perp)) / length
+
+
+def _violated(name: str, value: float) -> bool:
+    how, limit = VIOLATION[name]
+    return value < limit if how == "<" else value > limit
+
+
 # -- observers -------------------------------------------------------------------------------
 class StabilityObserver:
-    """Support-polygon, COP and ZMP margins, support geometry and foot slip of one trial."""
+    """Support-region, COP, ZMP and COP-IP criteria, support geometry and foot slip."""
 
     def __init__(self, cfg: MetricsConfig = MetricsConfig()) -> None:
         self.cfg = cfg
@@ -245,26 +153,52 @@ class StabilityObserver:
         world = ctx.world
         self._model, self._data = world.model, world.data
         self._body = world.index.base_body
+        self._terrain_geom = int(world.terrain_geom)
+        self._foot_body = [int(world.model.geom_bodyid[g]) for g in world.index.foot_geoms]
         self._mass = float(world.model.body_subtreemass[self._body])
         self._radius = float(ctx.stack.foot_radius)
-        self._dt = world.dt
+        self._dt = world.dt * self.cfg.every
         self._nominal_area = _area(_hull(_points(ctx.stack.hips_body[:, 0:2])))
         self._stand_time = float(ctx.stack.cfg.stand_time)
         self._settled = False
         self._k = 0
-        self._prev_momentum: tuple[list[float], list[float]] | None = None
-        self._prev_feet: list[list[float]] | None = None
-        self._prev_contact: list[bool] = [False] * 4
-        self._margin: list[float] = []
-        self._edge: list[float] = []
-        self._area: list[float] = []
-        self._cop: list[float] = []
-        self._zmp: list[float] = []
+        self._f6 = np.zeros(6)
+        self._jacp = np.zeros((3, world.model.nv))
+        self._window: deque[tuple] = deque(maxlen=self.cfg.zmp_window + 1)
+        self._values: dict[str, list[float]] = {
+            k: [] for k in ("margin", "edge", "area", "cop_margin", "zmp_margin", "zmp_cop_dist")
+        }
+        self._values.update(cop_ip_tilt=[], cop_ip_angacc=[])
+        self._first: dict[str, float] = {}
         self._slip = 0.0
         self._stride = max(1, self.cfg.trace_every // max(1, self.cfg.every))
         self._samples = 0
         self.trace: list[tuple[float, ...]] = []
         """(t, margin, cop margin, zmp margin, com x, y, cop x, y, zmp x, y) per trace point."""
+
+    # -- measurements ------------------------------------------------------------------------
+    def _contacts(self) -> tuple[float, float, float, float]:
+        """(Σ f_z, Σ f_z x, Σ f_z y, Σ f_z z) over the robot's contacts with the terrain."""
+        m, d, f6, tg = self._model, self._data, self._f6, self._terrain_geom
+        fz = sx = sy = sz = 0.0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 != tg and c.geom2 != tg:
+                continue
+            mujoco.mj_contactForce(m, d, i, f6)
+            # contact frame rows: normal, tangent 1, tangent 2 (world); force on geom2
+            fr = c.frame
+            z = fr[2] * f6[0] + fr[5] * f6[1] + fr[8] * f6[2]
+            if c.geom1 != tg:  # the robot geom is geom1: the force on it is minus that
+                z = -z
+            if z <= 0.0:
+                continue
+            p = c.pos
+            fz += z
+            sx += z * p[0]
+            sy += z * p[1]
+            sz += z * p[2]
+        return fz, sx, sy, sz
 
     def _momentum(self) -> tuple[list[float], list[float]]:
         mujoco.mj_subtreeVel(self._model, self._data)
@@ -272,6 +206,19 @@ class StabilityObserver:
         v = d.subtree_linvel[b].tolist()
         return [m * v[0], m * v[1], m * v[2]], d.subtree_angmom[b].tolist()
 
+    def _slip_speed(self, leg: int, foot: list[float]) -> float:
+        """Horizontal speed of the contact point of foot `leg` (a point of its body) [m/s]."""
+        point = np.array([foot[0], foot[1], foot[2] - self._radius])
+        mujoco.mj_jac(self._model, self._data, self._jacp, None, point, self._foot_body[leg])
+        v = self._jacp[0:2] @ self._data.qvel
+        return math.hypot(float(v[0]), float(v[1]))
+
+    def _record(self, name: str, value: float, t: float) -> None:
+        self._values[name].append(value)
+        if name in VIOLATION and name not in self._first and _violated(name, value):
+            self._first[name] = t
+
+    # -- the sample --------------------------------------------------------------------------
     def on_step(
         self,
         ctx: TrialContext,
@@ -280,66 +227,75 @@ class StabilityObserver:
         plan: FootholdPlan,
         tau: np.ndarray,
     ) -> None:
-        k, every = self._k, self.cfg.every
+        k = self._k
         self._k = k + 1
-        phase = k % every
-        if phase == every - 1 and self._settled:
-            self._prev_momentum = self._momentum()
-            return
-        if phase != 0:
+        if k % self.cfg.every:
             return
         contact = state.foot_contact.tolist()
         if not self._settled:
             if not (all(contact) or state.t >= self._stand_time):
                 return
             self._settled = True
+        t = float(state.t)
         feet = state.foot_pos.tolist()
-        prev_feet, prev_contact = self._prev_feet, self._prev_contact
-        if prev_feet is not None:
-            for i in range(4):
-                if contact[i] and prev_contact[i]:
-                    self._slip += math.hypot(
-                        feet[i][0] - prev_feet[i][0], feet[i][1] - prev_feet[i][1]
-                    )
-        self._prev_feet, self._prev_contact = feet, contact
-        prev, self._prev_momentum = self._prev_momentum, None
-        record = self._samples % self._stride == 0
-        self._samples += 1
-        stance = [i for i in range(4) if contact[i]]
+        for i in range(4):
+            if contact[i]:
+                self._slip += self._slip_speed(i, feet[i]) * self._dt
         cx, cy, cz = state.com.tolist()
-        if len(stance) < 2:
-            if record:
-                self.trace.append((state.t, *([math.nan] * 3), cx, cy, *([math.nan] * 4)))
-            return
+        region = _hull([(f[0], f[1]) for f in feet])
+        margin = _signed_distance(cx, cy, region)
+        self._record("margin", margin, t)
+        stance = [i for i in range(4) if contact[i]]
+        if len(stance) >= 2:
+            hull = _hull([(feet[i][0], feet[i][1]) for i in stance])
+            self._values["edge"].append(_shortest_edge(hull))
+            if len(stance) >= 3:
+                self._values["area"].append(_area(hull) / self._nominal_area)
+        p, l_c = self._momentum()
+        self._window.append((t, p, l_c, (cx, cy, cz), self._contacts(), region, margin))
+        if len(self._window) == self._window.maxlen:
+            self._mid_window()
+
+    def _mid_window(self) -> None:
+        """COP, ZMP and COP-IP of the window's mean contact wrench, at its middle sample."""
+        w = self._window
+        first, mid, last = w[0], w[len(w) // 2], w[-1]
+        span = last[0] - first[0]
+        t, _, _, com, _, region, margin = mid
+        # trapezoid over the samples: the same integral of the contact force as the
+        # momentum difference over the window
+        sums = [0.0, 0.0, 0.0, 0.0]
+        for j, sample in enumerate(w):
+            wt = 0.5 if j in (0, len(w) - 1) else 1.0
+            for c in range(4):
+                sums[c] += wt * sample[4][c]
+        fz = sums[0] / (len(w) - 1)
         nan = math.nan
-        margin = cop_margin = zmp_margin = px = py = zx = zy = nan
-        hull = _hull([(feet[i][0], feet[i][1]) for i in stance])
-        margin = _signed_distance(cx, cy, hull)
-        self._margin.append(margin)
-        self._edge.append(_shortest_edge(hull))
-        if len(stance) >= 3:
-            self._area.append(_area(hull) / self._nominal_area)
-        forces = state.foot_force.tolist()
-        w = [forces[i][2] if forces[i][2] > self.cfg.min_force else 0.0 for i in stance]
-        total = sum(w)
-        if total > 0.0:
-            px = sum(wi * feet[i][0] for wi, i in zip(w, stance, strict=True)) / total
-            py = sum(wi * feet[i][1] for wi, i in zip(w, stance, strict=True)) / total
-            cop_margin = _signed_distance(px, py, hull)
-            self._cop.append(cop_margin)
-        if prev is not None:
-            p1, l1 = self._momentum()
-            inv = 1.0 / self._dt
-            p_dot = [(a - b) * inv for a, b in zip(p1, prev[0], strict=True)]
-            l_dot = [(a - b) * inv for a, b in zip(l1, prev[1], strict=True)]
-            ground = sum(feet[i][2] for i in stance) / len(stance) - self._radius
-            z = _zmp(cx, cy, cz, p_dot, l_dot, self._mass, ground, GRAVITY)
+        cop_margin = zx = zy = zmp_margin = px = py = nan
+        if fz > self.cfg.min_force and span > 0.0:
+            cop3 = (sums[1] / sums[0], sums[2] / sums[0], sums[3] / sums[0])
+            px, py = cop3[0], cop3[1]
+            cop_margin = _signed_distance(px, py, region)
+            self._record("cop_margin", cop_margin, t)
+            p_dot = [(a - b) / span for a, b in zip(last[1], first[1], strict=True)]
+            l_dot = [(a - b) / span for a, b in zip(last[2], first[2], strict=True)]
+            tilt, angacc = cop_ip(np.array(com), np.array(cop3), np.array(p_dot) / self._mass)
+            if math.isfinite(tilt):
+                self._record("cop_ip_tilt", tilt, t)
+                self._record("cop_ip_angacc", angacc, t)
+            weight = self._mass * GRAVITY
+            gate = self.cfg.load_gate * weight
+            z = None
+            if weight + p_dot[2] > gate and fz > gate:
+                z = _zmp(com[0], com[1], com[2], p_dot, l_dot, self._mass, cop3[2], GRAVITY)
             if z is not None:
                 zx, zy = z
-                zmp_margin = _signed_distance(zx, zy, hull)
-                self._zmp.append(zmp_margin)
-        if record:
-            self.trace.append((state.t, margin, cop_margin, zmp_margin, cx, cy, px, py, zx, zy))
+                zmp_margin = _signed_distance(zx, zy, region)
+                self._record("zmp_margin", zmp_margin, t)
+                self._record("zmp_cop_dist", math.hypot(zx - px, zy - py), t)
+        if self._samples % self._stride == 0:
+            self.trace.append((t, margin, cop_margin, zmp_margin, com[0], com[1], px, py, zx, zy))
+        self._samples += 1
 
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
         tr = np.asarray(self.trace, dtype=np.float32).reshape(-1, 10)
@@ -352,16 +308,25 @@ class StabilityObserver:
             cop_xy=tr[:, 6:8],
             zmp_xy=tr[:, 8:10],
         )
+        v = self._values
         return {
-            "margin_min": _stat(self._margin, "min"),
-            "margin_mean": _stat(self._margin, "mean"),
-            "margin_p05": _stat(self._margin, "p05"),
-            "support_edge_min": _stat(self._edge, "min"),
-            "support_area_ratio_min": _stat(self._area, "min"),
-            "cop_margin_min": _stat(self._cop, "min"),
-            "zmp_margin_min": _stat(self._zmp, "min"),
-            "stability_samples": len(self._margin),
+            "margin_min": _stat(v["margin"], "min"),
+            "margin_mean": _stat(v["margin"], "mean"),
+            "margin_p05": _stat(v["margin"], "p05"),
+            "support_edge_min": _stat(v["edge"], "min"),
+            "support_area_ratio_min": _stat(v["area"], "min"),
+            "cop_margin_min": _stat(v["cop_margin"], "min"),
+            "zmp_margin_min": _stat(v["zmp_margin"], "min"),
+            "zmp_cop_dist_max": _stat(v["zmp_cop_dist"], "max"),
+            "zmp_cop_dist_mean": _stat(v["zmp_cop_dist"], "mean"),
+            "cop_ip_tilt_max": _stat(v["cop_ip_tilt"], "max"),
+            "cop_ip_angacc_max": _stat(v["cop_ip_angacc"], "max"),
+            "stability_samples": len(v["margin"]),
+            "zmp_samples": len(v["zmp_margin"]),
             "foot_slip_m": self._slip,
+            "stability_violations": json.dumps(
+                {k: round(t, 3) for k, t in sorted(self._first.items())}, separators=(",", ":")
+            ),
         }
 
 
@@ -429,7 +394,9 @@ def suite_observers(cfg: MetricsConfig = MetricsConfig()) -> list[Any]:
 
     obs: list[Any] = [
         StabilityObserver(cfg),
-        FeasibleRegionObserver(FeasibleConfig(every=cfg.feasible_every)),
+        FeasibleRegionObserver(
+            FeasibleConfig(every=cfg.feasible_every, margin_every=cfg.feasible_margin_every)
+        ),
         PlanMetrics(),
     ]
     if cfg.trace_dir is not None:
@@ -438,12 +405,15 @@ def suite_observers(cfg: MetricsConfig = MetricsConfig()) -> list[Any]:
 
 
 __all__ = [
+    "GRAVITY",
+    "VIOLATION",
     "MetricsConfig",
     "PlanMetrics",
     "StabilityObserver",
     "TraceSaver",
     "convex_hull",
     "cop",
+    "cop_ip",
     "polygon_area",
     "shortest_edge",
     "signed_distance",

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.course import CommandCourse
 from bench.observers import CoreMetrics, Observer
 from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
 from controllers.path import PathFollower, make_path
@@ -28,20 +29,45 @@ from planners import LEARNED_PLANNERS, PLANNERS, make_planner
 from planners.base import PlanContext, make_context
 from sim.exceptions import ConfigError, StepbenchError
 from sim.faults import FAULTS, Course, FaultInjector
+from sim.start import start_pose as seeded_start_pose
 from sim.state import Command
 from sim.terrain import Heightfield, load_npy
 from sim.terrain_families import TerrainConfig, make_terrain
 from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig, has_fallen
 
-OUTCOMES = ("success", "fall", "diverged", "solver_failure", "no_progress", "crashed", "timeout")
+OUTCOMES = (
+    "success",
+    "fall",
+    "diverged",
+    "solver_failure",
+    "off_course",
+    "no_progress",
+    "crashed",
+    "timeout",
+)
 SOLVER_FAILURE_TICKS = 50
 """Consecutive WBC failures (fallback to damping) that end a trial as solver_failure."""
 COURSE_EDGE = 0.6
-"""A robot this close to the field's edge, 1 m or more from its start, completed the course."""
+"""A robot this close to the field's edge has reached the end of the course [m]: the trial
+ends there and is scored on the commanded distance up to that moment."""
 PLAN_EVERY = 5
 """Simulation ticks between planner calls (100 Hz; Quad-SDK's local planner runs slower)."""
-NO_PROGRESS_FRACTION = 0.25
-"""A trial that covers less than this fraction of the commanded distance made no progress."""
+SUCCESS_PROGRESS = 0.8
+"""Fraction of the commanded distance, measured along the commanded motion, that a success
+must cover (less is `no_progress`)."""
+MAX_CROSS_TRACK = 0.5
+"""Largest lateral (cross-track) deviation from the commanded course, and largest distance
+behind the start, before the trial ends as `off_course` [m]."""
+COURSE_EVERY = 5
+"""Simulation ticks between two course measurements (progress, cross-track) [ticks]."""
+
+
+def start_pose(spec: TrialSpec) -> tuple[tuple[float, float], float]:
+    """Seeded start (xy, yaw) of a trial (sim.start.start_pose of its seed: every seed of
+    every family, flat included, is a different trial); path trials start on the path."""
+    if spec.path is not None:
+        return (0.0, 0.0), 0.0
+    return seeded_start_pose(spec.seed)
 
 
 @dataclass
@@ -52,6 +78,8 @@ class TrialContext:
     world: World
     stack: LocomotionStack
     follower: PathFollower | None
+    course: CommandCourse | None = None
+    """The commanded course of a velocity-mode trial (None for path trials)."""
     extras: dict[str, Any] = field(default_factory=dict)
 
 
@@ -74,6 +102,15 @@ def terrain_for(spec: TrialSpec) -> Heightfield:
     return make_terrain(spec.terrain, spec.difficulty, spec.seed, cfg)
 
 
+def _off_course(ctx: TrialContext, state) -> bool:
+    """Farther than MAX_CROSS_TRACK from the commanded course, sideways or behind the start."""
+    if ctx.follower is not None:
+        return abs(ctx.follower.cross_track) > MAX_CROSS_TRACK
+    assert ctx.course is not None
+    along, cross = ctx.course.measure(float(state.pos[0]), float(state.pos[1]))
+    return abs(cross) > MAX_CROSS_TRACK or along < -MAX_CROSS_TRACK
+
+
 def _plan_context(
     state, terrain: Heightfield, cmd: Command, stack: LocomotionStack, body_h: float
 ) -> PlanContext:
@@ -89,17 +126,22 @@ def run_trial(
     observers: Sequence[Observer] = (),
     planner_factory: Callable[[TrialSpec], Any] | None = None,
     setup: Callable[[TrialContext], None] | None = None,
+    drive: Callable[[Command], Command] | None = None,
 ) -> dict[str, Any]:
     """Simulate one trial; return its row (outcome + metrics). Never raises on a fall.
 
     setup: called with the trial context once the world, stack and planner exist (tools use
     it to instrument a trial, e.g. bench.perf records the controllers' inputs).
+    drive: maps the trial's command to the one given to the planner and the stack (tests
+    use it to make the robot do something other than what it is scored against); the
+    scoring always uses the spec's command.
     """
     spec.validate(tuple(PLANNERS))
     wall0 = time.perf_counter()
     terrain = terrain_for(spec)
     world = World(terrain, WorldConfig())
-    state = world.reset()
+    xy0, yaw0 = start_pose(spec)
+    state = world.reset(world.stand_configuration(xy0, yaw0))
     faults = FaultInjector.for_trial(
         spec.faults, spec.rng, Course(tuple(state.pos[0:2]), terrain.extent), world.dt
     )
@@ -116,7 +158,12 @@ def run_trial(
     follower = PathFollower(make_path(spec.path)) if spec.path else None
     if follower is not None:
         follower.cfg = follower.cfg.__class__(speed=spec.path_speed)
-    ctx = TrialContext(spec, world, stack, follower, extras={"faults": faults})
+    course = None
+    if follower is None:
+        course = CommandCourse(
+            state.pos[0:2], yaw0, spec.vx, spec.vy, spec.yaw_rate, cfg.stand_time
+        )
+    ctx = TrialContext(spec, world, stack, follower, course, extras={"faults": faults})
     if setup is not None:
         setup(ctx)
     core = CoreMetrics()
@@ -127,23 +174,26 @@ def run_trial(
     n_ticks = int(round(spec.duration / world.dt))
     xmin, xmax, ymin, ymax = terrain.extent
     edge = COURSE_EDGE
-    start_xy = state.pos[0:2].copy()
     outcome = "success"
     body_h = cfg.reference.com_height
     plan = None
     cmd = fixed_cmd
+    driven = fixed_cmd if drive is None else drive(fixed_cmd)
     for tick in range(n_ticks):
         replan = tick % PLAN_EVERY == 0
         if follower is not None and replan:
             cmd = follower.command(state.pos[0:2], state.rpy[2])
+            driven = cmd if drive is None else drive(cmd)
         if replan:
-            plan = planner.plan(_plan_context(state, terrain, cmd, stack, body_h))
+            plan = planner.plan(_plan_context(state, terrain, driven, stack, body_h))
         assert plan is not None
-        tau = stack.step(state, plan.footholds, cmd)
+        tau = stack.step(state, plan.footholds, driven)
         tau = faults.apply(world, state, tau)
         for o in obs:
             o.on_step(ctx, state, cmd, plan, tau)
         world.step(tau)
+        if course is not None:
+            course.advance(state.t, world.dt)
         state = world.state()
         if world.diverged:
             outcome = "diverged"
@@ -156,13 +206,17 @@ def run_trial(
             break
         if follower is not None and follower.done:
             break
-        px, py = state.pos[0], state.pos[1]
-        near_edge = not (xmin + edge < px < xmax - edge and ymin + edge < py < ymax - edge)
-        if near_edge and np.hypot(px - start_xy[0], py - start_xy[1]) > 1.0:
+        if tick % COURSE_EVERY == 0 and _off_course(ctx, state):
+            outcome = "off_course"
             break
+        px, py = state.pos[0], state.pos[1]
+        if not (xmin + edge < px < xmax - edge and ymin + edge < py < ymax - edge):
+            break
+    if outcome == "success" and _off_course(ctx, state):
+        outcome = "off_course"
     row: dict[str, Any] = {"trial_id": spec.trial_id, **spec.to_dict()}
     row.update(core.summary(ctx, state))
-    if outcome == "success" and row["progress"] < NO_PROGRESS_FRACTION:
+    if outcome == "success" and row["progress"] < SUCCESS_PROGRESS:
         outcome = "no_progress"
     for o in obs[1:]:
         row.update(o.summary(ctx, state))
@@ -246,9 +300,11 @@ __all__ = [
     "MAX_TILT",
     "MIN_BASE_CLEARANCE",
     "OUTCOMES",
+    "SUCCESS_PROGRESS",
     "ConfigError",
     "TrialContext",
     "main",
     "run_trial",
+    "start_pose",
     "terrain_for",
 ]

@@ -50,6 +50,8 @@ from policies.features import OBS_BOUND, ObsConfig, goal_direction, observe
 from policies.hazard import hazard_map
 from policies.teacher import TeacherPlanner, teacher_action
 from sim.exceptions import ConfigError
+from sim.seeds import TRAINING, check_training_seeds
+from sim.start import start_pose
 from sim.state import Command, RobotState
 from sim.terrain import Heightfield
 from sim.terrain_families import TERRAINS, TerrainConfig, make_terrain
@@ -57,8 +59,8 @@ from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig, has_fall
 
 PLAN_EVERY = 5
 """Sim ticks between prior / guard updates (= bench.trial.PLAN_EVERY, 100 Hz)."""
-EVAL_SEED_LIMIT = 100_000
-"""Training terrain seeds are >= this; the benchmark evaluates on smaller seeds."""
+EVAL_SEED_LIMIT = TRAINING.start
+"""Training terrain seeds are >= this; the benchmark evaluates on smaller seeds (sim.seeds)."""
 
 
 # --------------------------------------------------------------------------- configuration
@@ -188,7 +190,7 @@ class Curriculum:
     )
     seed_low: int = EVAL_SEED_LIMIT
     """Smallest terrain seed drawn (disjoint from the benchmark's evaluation seeds)."""
-    seed_high: int = 2**31 - 1
+    seed_high: int = TRAINING.stop
     """Largest terrain seed drawn (exclusive)."""
 
     def __post_init__(self) -> None:
@@ -203,8 +205,7 @@ class Curriculum:
                 )
             if not 0.0 <= s.difficulty[0] <= s.difficulty[1] <= 1.0:
                 raise ConfigError(f"curriculum stage {s}: difficulty range must be in [0, 1]")
-        if self.seed_low < EVAL_SEED_LIMIT or self.seed_high <= self.seed_low:
-            raise ConfigError(f"Curriculum seeds must be >= {EVAL_SEED_LIMIT} (evaluation seeds)")
+        check_training_seeds(self.seed_low, self.seed_high)
 
     def stage(self, progress: float) -> Stage:
         """Stage at training ``progress`` in [0, 1]."""
@@ -433,7 +434,8 @@ class ResidualFootstepEnv(gym.Env):
         self.terrain = make_terrain(family, difficulty, tseed, cfg.terrain)
         self._world = World(self.terrain, WorldConfig())
         self.hazard = hazard_map(self.terrain, cfg.reward.hazard_falloff, cfg.reward.hazard_max)
-        self.state = self._world.reset()
+        xy0, yaw0 = start_pose(tseed)  # the same start as bench.trial's trial of this seed
+        self.state = self._world.reset(self._world.stand_configuration(xy0, yaw0))
         self._teacher = None
         self.hold.reset()
         self.stack = LocomotionStack(self._world.robot, self._world.dt, StackConfig(gait=cfg.gait))

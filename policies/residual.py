@@ -112,7 +112,7 @@ def read_manifest(directory: Path) -> dict[str, Any]:
         raise ConfigError(f"residual checkpoint {directory}: no {MANIFEST_FILE}")
     try:
         manifest = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # ValueError: bad JSON or not UTF-8
         raise ConfigError(f"residual checkpoint {path}: unreadable manifest ({exc})") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise ConfigError(f"residual checkpoint {path}: not a {FORMAT} manifest")

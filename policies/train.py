@@ -18,7 +18,8 @@ i.e. 2048 // n_envs per env, minibatch 256, 8 epochs, gamma 0.985, lambda 0.95, 
 entropy 0.01). TensorBoard logs, periodic checkpoints and the learning curve go to
 ``--run-dir`` (default runs/<out name>, git-ignored); ``--resume`` continues from its latest
 checkpoint. The final policy, its VecNormalize statistics, the learning curve and a manifest
-(command, steps, wall time, seed, git commit, sha256 of every file) are written to ``--out``.
+(command, steps, wall time, seed, the seed ranges of sim.seeds, git commit, sha256 of every
+file) are written to ``--out``.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ from policies.residual import (
     read_manifest,
     write_manifest,
 )
+from sim import seeds
 from sim.exceptions import ConfigError, StepbenchError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -332,6 +334,20 @@ def git_info() -> dict[str, Any]:
     return {"commit": run("rev-parse", "HEAD") or None, "dirty": bool(run("status", "--porcelain"))}
 
 
+def seed_ranges(env_cfg: EnvConfig) -> dict[str, Any]:
+    """The manifest's "seed_ranges": the terrain seeds this run trained on and the protocol's
+    other ranges (sim.seeds), each [start, stop)."""
+    cur = env_cfg.curriculum
+    seeds.check_training_seeds(cur.seed_low, cur.seed_high)
+    return {
+        "training": [cur.seed_low, cur.seed_high],
+        "validation": seeds.VALIDATION.as_list(),
+        "reference": seeds.REFERENCE.as_list(),
+        "held_out": seeds.HELD_OUT.as_list(),
+        "note": "terrain seeds, [start, stop); select checkpoints on validation only",
+    }
+
+
 def _versions() -> dict[str, str]:
     from importlib.metadata import version
 
@@ -367,6 +383,7 @@ def train(
         raise ConfigError(
             f"--warm-start {warm_start} was trained with another environment configuration"
         )
+    seed_ranges(env_cfg)  # training seeds never in the reference / held-out ones
     run_dir = run_dir or REPO / "runs" / out.name
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)
@@ -440,6 +457,7 @@ def train(
                 "steps": 0,
                 "imitation": state["imitation"],
                 "git": git,  # the code that ran, not the tree when it was saved
+                "seed_ranges": seed_ranges(env_cfg),
             }
             save_policy(model, vecnorm, run_dir / "imitation", env_cfg, im_manifest)
     state["train_config"] = config_to_dict(cfg)
@@ -480,6 +498,7 @@ def train(
         "cpu_count": os.cpu_count(),
         "git": git,
         "train_config": config_to_dict(cfg),
+        "seed_ranges": seed_ranges(env_cfg),
     }
     save_policy(model, vecnorm, out, env_cfg, manifest, curve=run_dir / CURVE_FILE)
     return out
@@ -638,5 +657,6 @@ __all__ = [
     "make_vec_env",
     "save_checkpoint",
     "save_policy",
+    "seed_ranges",
     "train",
 ]

@@ -5,12 +5,11 @@ from __future__ import annotations
 import csv
 
 import pytest
+import ray  # a dev dependency: missing, this test fails (it does not skip)
 
 from bench.grid import GridConfig
 from bench.runner import RunConfig, run_grid
 from bench.schema import TIMING_COLUMNS
-
-ray = pytest.importorskip("ray")
 
 GRID = GridConfig(
     planners=("raibert",), terrains=("flat",), difficulties=(0.5,), seeds=3, duration=0.5

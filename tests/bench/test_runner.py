@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from bench import compare
+from bench.executors import HOOK_ENV
 from bench.grid import GridConfig, build_grid
 from bench.manifest import build_manifest, write_manifest
 from bench.runner import RunConfig, run_grid
@@ -104,9 +105,11 @@ def test_crashing_and_hanging_workers_are_rows(tmp_path):
 
 
 def test_ctrl_c_then_resume_equals_an_uninterrupted_run(baseline, tmp_path):
+    """Ctrl-C once the seed-0 rows are on disk, while a seed-1 trial is still running (the
+    test hook holds it, so a fast machine cannot finish first), then --resume."""
     out = tmp_path / "interrupted"
     args = [*TINY, "--seeds", "2", "--workers", "1", "--out", str(out)]
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env = {**os.environ, "PYTHONPATH": str(REPO), HOOK_ENV: "hang@seed=1"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "bench.compare", *args],
         cwd=REPO,
@@ -116,20 +119,27 @@ def test_ctrl_c_then_resume_equals_an_uninterrupted_run(baseline, tmp_path):
         start_new_session=True,
     )
     csv_path = out / "trials.csv"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None:
-        if csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2:
-            break
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
-    _, err = proc.communicate(timeout=60)
-    if proc.returncode == 0:
-        pytest.skip("the run finished before it could be interrupted")
+    deadline = time.monotonic() + 120
+    try:
+        while not (csv_path.exists() and len(csv_path.read_text().splitlines()) >= 3):
+            assert proc.poll() is None, proc.communicate()[1]  # the hang keeps it running
+            assert time.monotonic() < deadline, "no seed-0 rows within 120 s"
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     assert proc.returncode == 130, err
     assert "--resume" in err
     kept = read_csv(csv_path)
-    assert 1 <= len(kept) < 4
-    assert compare.main([*args, "--resume"]) == 0
+    assert kept.seed.tolist() == [0, 0]  # the finished rows, not the interrupted trial
+    assert not kept.outcome.isin(("crashed", "timeout")).any()
+    assert compare.main([*args, "--resume"]) == 0  # no hook: seed 1 now runs
+    ids = read_csv(csv_path).trial_id.tolist()
+    assert ids == read_csv(baseline / "trials.csv").trial_id.tolist()  # each trial once
+    assert len(set(ids)) == len(ids) == 4
     assert rows_without_timing(csv_path) == rows_without_timing(baseline / "trials.csv")
     runs = json.loads((out / "manifest.json").read_text())["runs"]
     assert runs[0]["interrupted"] and not runs[1]["interrupted"]

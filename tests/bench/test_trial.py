@@ -1,6 +1,7 @@
 """One trial end to end: a short trot on flat ground, a stand, and bad input."""
 
 import json
+import math
 
 import pytest
 
@@ -41,16 +42,20 @@ def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys):
 
 
 def test_cli_prints_one_json_object(capsys):
-    assert main(["--duration", "0.5", "--vx", "0.2"]) == 0
-    row = json.loads(capsys.readouterr().out)
+    # a short flat trot that succeeds (as test_short_trot_on_flat_walks_without_falling)
+    assert main(["--duration", "3", "--vx", "0.4"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1  # one JSON object on one line
+    row = json.loads(out)
+    assert row["planner"] == "raibert" and row["terrain"] == "flat" and row["vx"] == 0.4
+    assert row["outcome"] == "success", row
+    assert row["success"] is (row["outcome"] == "success")
+    assert row["duration_s"] == pytest.approx(3.0, abs=1e-6)  # ran the whole duration
     for key in (
-        "outcome",
-        "success",
         "duration_s",
         "distance_m",
         "vel_err_mean",
         "yaw_rate_err_mean",
-        "cross_track_rms",
         "mpc_ms_p50",
         "mpc_ms_p99",
         "wbc_us_p50",
@@ -61,4 +66,13 @@ def test_cli_prints_one_json_object(capsys):
         "rtf",
         "wall_s",
     ):
-        assert key in row
+        v = row[key]
+        assert isinstance(v, int | float) and not isinstance(v, bool), (key, v)
+        assert math.isfinite(v) and v >= 0, (key, v)
+    # velocity mode: the path cross-track column may be empty (null), never NaN
+    assert row["cross_track_rms"] is None or math.isfinite(row["cross_track_rms"])
+    assert 0.7 < row["distance_m"] < 1.1
+    assert row["mpc_fail"] == row["wbc_fail"] == row["fallback_ticks"] == 0
+    assert 0 < row["mpc_ms_p50"] <= row["mpc_ms_p99"]
+    assert 0 < row["wbc_us_p50"] <= row["wbc_us_p99"]
+    assert row["rtf"] == pytest.approx(row["duration_s"] / row["wall_s"])

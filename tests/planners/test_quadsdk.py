@@ -118,22 +118,40 @@ def test_flat_returns_the_nominal_foothold():
     np.testing.assert_allclose(nominal[:, 2], FOOT_R)
 
 
-def test_yaw_rate_nominal_is_centre_of_min_enclosing_circle():
+def _rot(a: float) -> np.ndarray:
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+@pytest.mark.parametrize("yaw_rate", [1.5, -2.0, 25.0])
+def test_yaw_rate_nominal_is_centre_of_min_enclosing_circle(yaw_rate):
+    """Under a constant twist (vx, vy, w) every hip turns about the instantaneous centre of
+    rotation c = p + R(yaw) [-vy, vx] / w, by w t. Over a stance of T s a hip sweeps an arc of
+    angle |w| T about c: up to a half turn the smallest circle around that arc has its chord
+    as diameter (centre: the chord's midpoint); beyond a half turn it is the arc's own circle
+    (centre: c). The nominal foothold is that centre plus the centrifugal and velocity terms."""
     hf = _field(_flat())
-    cmd = Command(0.4, 0.1, 1.5)
-    ctx = _ctx(hf, vel=(0.4, 0.1, 0.0), cmd=cmd, yaw=0.3)
-    planner = QuadSDKPlanner(QuadSDKConfig(guards=False))
-    nominal = planner.nominal(ctx)
-    v = ctx.state.vel
-    v_ref = cmd.world_velocity(0.3)
-    h = 0.29
-    offset = (h / 9.81) * np.cross(v, [0.0, 0.0, cmd.yaw_rate])[0:2] + math.sqrt(h / 9.81) * (
-        v - v_ref
-    )[0:2]
+    cmd = Command(0.4, 0.1, yaw_rate)
+    yaw = 0.3
+    ctx = _ctx(hf, vel=(0.4, 0.1, 0.0), cmd=cmd, yaw=yaw)
+    nominal = QuadSDKPlanner(QuadSDKConfig(guards=False)).nominal(ctx)
+    p0 = ctx.state.pos[0:2]
+    c = p0 + _rot(yaw) @ np.array([-cmd.vy, cmd.vx]) / yaw_rate
+    T = ctx.stance_time
     for leg in range(4):
-        pts = planner._stance_hips(ctx, leg, n=64)
-        centre, _ = min_enclosing_circle(pts)
-        np.testing.assert_allclose(nominal[leg, 0:2] - offset, centre, atol=1e-6)
+        hip0 = p0 + _rot(yaw) @ ctx.hips_body[leg, 0:2]  # where the hip is now
+        t0 = float(ctx.time_to_touchdown[leg])
+        start = c + _rot(yaw_rate * t0) @ (hip0 - c)
+        end = c + _rot(yaw_rate * (t0 + T)) @ (hip0 - c)
+        centre = 0.5 * (start + end) if abs(yaw_rate) * T <= math.pi else c
+        # the arc itself lies in the circle about `centre` through its ends
+        arc = [c + _rot(yaw_rate * t) @ (hip0 - c) for t in np.linspace(t0, t0 + T, 50)]
+        radius = np.linalg.norm(start - centre)
+        assert max(np.linalg.norm(q - centre) for q in arc) <= radius + 1e-9
+        v, h, g = ctx.state.vel, 0.29, 9.81
+        v_ref = _rot(yaw) @ np.array([cmd.vx, cmd.vy])
+        centrifugal = (h / g) * yaw_rate * np.array([v[1], -v[0]])  # (h/g) v x w
+        expected = centre + centrifugal + math.sqrt(h / g) * (v[0:2] - v_ref)
+        np.testing.assert_allclose(nominal[leg, 0:2], expected, atol=1e-6)
 
 
 def test_gap_under_nominal_picks_the_nearest_traversable_cell():
@@ -250,8 +268,12 @@ def test_registry_and_trial_cli(capsys):
     assert isinstance(make_planner("quadsdk"), QuadSDKPlanner)
     from bench.trial import main
 
-    args = "--planner quadsdk --terrain stones --difficulty 0.5 --seed 0 --duration 1 --vx 0.4"
+    # flat ground, 3 s at 0.4 m/s: measured 1.00 m along +x, 4 mm sideways, no solver failure
+    args = "--planner quadsdk --terrain flat --seed 0 --duration 3 --vx 0.4"
     assert main(args.split()) == 0
     row = json.loads(capsys.readouterr().out)
-    assert row["planner"] == "quadsdk" and row["outcome"] in ("success", "fall", "no_progress")
-    assert row["duration_s"] > 0.5
+    assert row["planner"] == "quadsdk" and row["terrain"] == "flat"
+    assert row["outcome"] == "success" and row["success"] is True, row
+    assert row["duration_s"] == pytest.approx(3.0, abs=1e-6)
+    assert 0.85 < row["distance_m"] < 1.15 and row["progress"] > 0.85
+    assert row["mpc_fail"] == 0 and row["wbc_fail"] == 0 and row["fallback_ticks"] == 0

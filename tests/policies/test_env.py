@@ -80,7 +80,10 @@ def test_observation_layout_and_blind_variant():
     obs, _ = blind.reset(seed=0, options={"terrain": "stones", "difficulty": 0.5})
     assert obs.shape == (22,)
     lay = ObsConfig().layout
-    assert obs[lay["yaw"]] == pytest.approx([0.0, 1.0], abs=1e-3)  # facing +x
+    yaw = blind.state.rpy[2]  # the seeded start heading, within sim.start.START_YAW of +x
+    assert abs(yaw) <= 0.1 and obs[lay["yaw"]] == pytest.approx(
+        [np.sin(yaw), np.cos(yaw)], abs=1e-3
+    )
     assert obs[lay["goal"]][0] > 0.9  # commanded mostly forward
 
 

@@ -64,6 +64,9 @@ def test_ppo_smoke_training_writes_a_complete_checkpoint(trained):
     assert [r["runs"] for r in rounds] == ["teacher", "student"] and m["imitation"]["steps"] == 32
     assert all(np.isfinite(r["fit_mse"]) for r in rounds)
     assert (run / "imitation" / "manifest.json").is_file()  # the warm start alone, loadable
+    ranges = {"training": [100_000, 2**31 - 1], "validation": [500, 600]}
+    for manifest in (m, json.loads((run / "imitation" / "manifest.json").read_text())):
+        assert ranges.items() <= manifest["seed_ranges"].items()
     load_policy(run / "imitation")
     with open(out / "learning_curve.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -137,7 +140,8 @@ def test_benchmark_trial_runs_exactly_the_training_environment(trained):
             return {}
 
     row = run_trial(spec, observers=[Last()], planner_factory=lambda s: ResidualPlanner(out))
-    assert row["outcome"] == "success"
+    # no fall, the whole duration (0.8 s is too short to cover 80 % of the commanded distance)
+    assert row["outcome"] == "no_progress" and row["duration_s"] == pytest.approx(n * 0.05)
     np.testing.assert_allclose(seen["pos"], env.state.pos, atol=1e-9)
     assert seen["queries"] == n * 5  # one query per 25 ticks, seen on its 5 ticks
     res = np.array(residuals)
