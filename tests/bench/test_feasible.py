@@ -132,3 +132,31 @@ def test_zmp_and_cop_equal_the_com_projection_when_standing_still():
     assert np.abs(cop - com).max() < 0.003
     assert row["feasible_checks"] >= 8 and row["feasible_fraction"] == 1.0
     assert row["feasible_margin_min"] > 0.1 and row["feasible_lp_fail"] == 0
+
+
+def test_the_qp_feasibility_check_agrees_with_the_lp():
+    """is_feasible (min-norm QP, quadprog) and is_feasible_lp (HiGHS) on the states of a real
+    trot with the COM moved around: the same answer everywhere, both answers present."""
+    from bench.feasible import FeasibleRegionObserver, is_feasible_lp
+
+    problems = []
+
+    class Keep(FeasibleRegionObserver):
+        def on_step(self, ctx, state, cmd, plan, tau):
+            super().on_step(ctx, state, cmd, plan, tau)
+            if self._k % 50 == 1 and self._settled:
+                legs = np.ones(4, dtype=bool)
+                problems.append(
+                    (self._builder.build(state, legs, np.full(4, 0.8), np.ones(12)), state.com)
+                )
+
+    run_trial(TrialSpec(terrain="rough", difficulty=0.5, duration=1.5), observers=[Keep()])
+    rng = np.random.default_rng(0)
+    answers = []
+    for p, com in problems:
+        for shift in rng.normal(0.0, 0.15, size=(6, 2)):
+            c = com[0:2] + shift
+            qp, lp = is_feasible(p, c), is_feasible_lp(p, c)
+            assert qp == lp
+            answers.append(qp)
+    assert True in answers and False in answers
