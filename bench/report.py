@@ -5,7 +5,8 @@
 Sections: outcomes, success rate per terrain and difficulty (95 % Wilson intervals), paired
 comparisons of planners on the same trials (exact McNemar, paired bootstrap), interquartile
 means of the stability margins (stratified bootstrap intervals), probability of improvement,
-failure modes and solver-failure totals; with faults, a faults section (success and time to
+what predicts a fall (bench.predict: ROC AUC and lead time of every stability column), failure
+modes and solver-failure totals; with faults, a faults section (success and time to
 failure after the fault per planner and fault set, the drawn faults of each seed, and the
 margin traces of a representative trial per planner from traces/<trial_id>.npz).
 manifest.json, when present, only adds provenance.
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench import stats
+from bench import predict, stats
 from bench.manifest import read_manifest
 from bench.plots import FAULT_PLOTS, PLOTS, fault_sets, fault_traces, plot_all
 from bench.schema import OUTCOMES, PAIR_COLUMNS, SchemaError, read_csv
@@ -36,7 +37,15 @@ TRACES_DIR = "traces"
 FAULT_TRACES = "fault_traces"
 MAX_FAULT_ROWS = 24
 """Pairings listed in the drawn-faults table."""
-MARGINS = ("margin_min", "margin_mean", "margin_p05", "zmp_margin_min", "cop_margin_min")
+MARGINS = (
+    "margin_min",
+    "margin_mean",
+    "margin_p05",
+    "zmp_margin_min",
+    "cop_margin_min",
+    "zmp_cop_dist_max",
+    "cop_ip_tilt_max",
+)
 
 
 def _f(x: float, digits: int = 3) -> str:
@@ -125,9 +134,12 @@ def _paired_section(df: pd.DataFrame, planners: list[str]) -> str:
 
 def _margin_section(df: pd.DataFrame, planners: list[str]) -> str:
     out = [
-        "## Stability margins: interquartile mean [95% stratified bootstrap]\n",
-        "Signed distances to the support polygon [m] (> 0 inside; a two-foot stance is a "
-        "segment, so ≤ 0). Strata: the difficulties of each terrain. n: trials with a value.\n",
+        "## Stability criteria: interquartile mean [95% stratified bootstrap]\n",
+        "Margins: signed distances [m] to the support region (all four feet, swing feet "
+        "projected to the ground; > 0 inside) of the COM, the filtered ZMP and the COP; "
+        "zmp_cop_dist_max: largest ZMP-COP distance [m]; cop_ip_tilt_max: largest tilt of the "
+        "COP-COM pendulum [rad] (bench.stability). Strata: the difficulties of each terrain. "
+        "n: trials with a value.\n",
     ]
     table = stats.margin_table(df, metrics=MARGINS)
     rows = []
@@ -358,6 +370,7 @@ def render(
             _success_section(df, planners),
             _paired_section(df, planners),
             _margin_section(df, planners),
+            predict.section(df, md_table),
             _failure_section(df),
             *([_faults_section(df, planners, traced)] if fault_sets(df) else []),
             "## Plots\n",

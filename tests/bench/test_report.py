@@ -174,7 +174,7 @@ def test_report_from_the_csv_alone(results, capsys):
     for heading in (
         "## Success rate",
         "## Paired comparison",
-        "## Stability margins",
+        "## Stability criteria",
         "## Failure modes",
         "## Solver failures",
         "Crashed and timed-out",
