@@ -8,7 +8,14 @@
 2. Replays the recorded MPC problems through every MPC backend (build + solve) and the
    recorded WBC inputs through every WBC backend, and times bare mj_step on the recorded
    states.
-Medians and p99 are printed; compare figures only within one run (machines are noisy).
+3. Runs the trial again with the benchmark suite's observers and a clock around every part of
+   the tick (`Breakdown`): physics (mj_step1 + mj_step2), state readout (contact forces,
+   checks, `World.state`), planner, reference, MPC, swing, WBC terms, WBC QP, the stack's and
+   the trial loop's bookkeeping, the observers; per tick, in µs (the clocks add ~0.2 µs per
+   timed call).
+`loop_cost_over_mj_step` is the closed loop's wall time per tick over the bare mj_step median
+(a ratio that carries across machines). Medians and p99 are printed; compare figures only
+within one run (machines are noisy).
 """
 
 from __future__ import annotations
@@ -19,17 +26,23 @@ import json
 import os
 import sys
 import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from typing import Any
 
 import mujoco
 import numpy as np
 
+import bench.trial
+from bench.observers import CoreMetrics
 from bench.spec import TrialSpec
+from bench.stability import suite_observers
 from bench.trial import run_trial, terrain_for
 from controllers.mpc import ConvexMPC
 from controllers.stack import LocomotionStack, StackConfig
 from controllers.wbc import WholeBodyController
+from planners import make_planner
 from sim.robot import body_inertia
 from sim.world import World
 
@@ -39,7 +52,15 @@ WBC_BACKENDS = ("daqp", "proxsuite", "qpsolvers:quadprog", "osqp")
 WBC_REPLAY_TICKS = 600
 """Consecutive recorded ticks replayed per WBC backend (warm starts see a real sequence)."""
 
-TARGETS = {"mpc_tick_ms_median": 0.5, "wbc_tick_us_median": 150.0, "loop_rtf": 5.0}
+TARGETS = {
+    "mpc_tick_ms_median": 0.5,
+    "wbc_tick_us_median": 150.0,
+    "loop_rtf": 15.0,
+    "loop_cost_over_mj_step": 8.0,
+}
+"""Issue 15's targets (loop_rtf and loop_cost_over_mj_step; the first two are the old ones)."""
+AT_LEAST = ("loop_rtf",)
+"""Targets that are floors (the others are ceilings)."""
 
 
 @contextlib.contextmanager
@@ -54,6 +75,124 @@ def _stdout_to_stderr():
         sys.stdout.flush()
         os.dup2(saved, 1)
         os.close(saved)
+
+
+BREAKDOWN_ROWS = (
+    ("physics", "mj_step1 + mj_step2"),
+    ("state_readout", "contact forces, checks, World.state"),
+    ("planner", "plan context + planner.plan (every 5th tick)"),
+    ("reference", "BodyReference.update"),
+    ("mpc", "MPC build + solve (every 15th tick)"),
+    ("swing", "swing references + WBC reference"),
+    ("wbc_terms", "WBC: Pinocchio terms + QP assembly"),
+    ("wbc_qp", "WBC: QP solve"),
+    ("stack_bookkeeping", "rest of LocomotionStack.step"),
+    ("observers_core", "CoreMetrics.on_step"),
+    ("observers_suite", "suite observers' on_step"),
+    ("loop_bookkeeping", "rest of the trial loop (faults, course, fall checks)"),
+)
+"""(key, what it covers) of the per-tick breakdown, in the order of the tick."""
+
+
+class _Clock:
+    """Accumulated wall time of wrapped callables, per key [s]."""
+
+    def __init__(self) -> None:
+        self.s: defaultdict[str, float] = defaultdict(float)
+
+    def wrap(self, key: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        acc, clock = self.s, time.perf_counter
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = clock()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[key] += clock() - t0
+
+        return timed
+
+
+class _TimedObserver:
+    """An observer whose on_step is clocked under `key`."""
+
+    def __init__(self, inner: Any, clock: _Clock, key: str) -> None:
+        self._inner = inner
+        self.start, self.summary = inner.start, inner.summary
+        self.on_step = clock.wrap(key, inner.on_step)
+
+
+@contextlib.contextmanager
+def _patched(obj: Any, name: str, value: Any) -> Iterator[None]:
+    saved = getattr(obj, name)
+    setattr(obj, name, value)
+    try:
+        yield
+    finally:
+        setattr(obj, name, saved)
+
+
+def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
+    """Per-tick cost of every part of the closed loop, suite observers included [µs/tick]."""
+    clock = _Clock()
+    marks: dict[str, float] = {}
+
+    def planner_factory(s: TrialSpec) -> Any:
+        planner = make_planner(s.planner)
+        planner.plan = clock.wrap("planner", planner.plan)
+        return planner
+
+    def setup(ctx) -> None:
+        stack, world = ctx.stack, ctx.world
+        world.step = clock.wrap("world_step", world.step)
+        world.state = clock.wrap("state", world.state)
+        stack.step = clock.wrap("stack", stack.step)
+        stack.reference.update = clock.wrap("reference", stack.reference.update)
+        stack._run_mpc = clock.wrap("mpc", stack._run_mpc)
+        stack._wbc_reference = clock.wrap("swing", stack._wbc_reference)
+        stack.wbc.compute = clock.wrap("wbc", stack.wbc.compute)
+        qp = stack.wbc._hot if stack.wbc._hot is not None else stack.wbc.backend
+        qp.solve = clock.wrap("wbc_qp", qp.solve)
+        marks["dt"] = world.dt
+        marks["start"] = time.perf_counter()
+
+    def core_metrics() -> _TimedObserver:
+        return _TimedObserver(CoreMetrics(), clock, "observers_core")
+
+    suite = [_TimedObserver(o, clock, "observers_suite") for o in suite_observers()]
+    with contextlib.ExitStack() as es:
+        es.enter_context(_patched(mujoco, "mj_step1", clock.wrap("physics", mujoco.mj_step1)))
+        es.enter_context(_patched(mujoco, "mj_step2", clock.wrap("physics", mujoco.mj_step2)))
+        es.enter_context(_patched(bench.trial, "CoreMetrics", core_metrics))
+        ctx_fn = bench.trial._plan_context
+        es.enter_context(_patched(bench.trial, "_plan_context", clock.wrap("planner", ctx_fn)))
+        row = run_trial(
+            spec,
+            stack_cfg=stack_cfg,
+            observers=suite,
+            planner_factory=planner_factory,
+            setup=setup,
+        )
+        wall = time.perf_counter() - marks["start"]
+    s = clock.s
+    ticks = max(1, int(round(row["duration_s"] / marks["dt"])))
+    us = {
+        "physics": s["physics"],
+        "state_readout": s["state"] + s["world_step"] - s["physics"],
+        "planner": s["planner"],
+        "reference": s["reference"],
+        "mpc": s["mpc"],
+        "swing": s["swing"],
+        "wbc_terms": s["wbc"] - s["wbc_qp"],
+        "wbc_qp": s["wbc_qp"],
+        "stack_bookkeeping": s["stack"] - s["reference"] - s["mpc"] - s["swing"] - s["wbc"],
+        "observers_core": s["observers_core"],
+        "observers_suite": s["observers_suite"],
+    }
+    us["loop_bookkeeping"] = wall - sum(us.values())
+    out = {k: v * 1e6 / ticks for k, v in us.items()}
+    out["total"] = wall * 1e6 / ticks
+    return {"us_per_tick": out, "ticks": ticks, "outcome": row["outcome"]}
 
 
 def _stats(samples: list[float]) -> dict[str, float]:
@@ -166,6 +305,10 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
     # The clean closed loop: no recording; the clock starts once world, stack and planner exist.
     row_clean = run_trial(spec, stack_cfg=stack_cfg, setup=mark_start)
     loop_wall = time.perf_counter() - marks["loop_start"]
+    # The same with the benchmark suite's observers (what every grid trial runs).
+    row_suite = run_trial(spec, stack_cfg=stack_cfg, observers=suite_observers(), setup=mark_start)
+    suite_wall = time.perf_counter() - marks["loop_start"]
+    parts = breakdown(spec, stack_cfg)
     holder: dict[str, Any] = {}
 
     def instrument(ctx) -> None:
@@ -179,6 +322,7 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
     wbc = _time_wbc(stack.robot, stack_cfg, rec)
     mj = _time_mj_step(spec, rec)
     default_mpc, default_wbc = stack_cfg.mpc.backend, stack_cfg.wbc.backend
+    ticks = parts["ticks"]
     return {
         "trial": {"outcome": row_clean["outcome"], "duration_s": row_clean["duration_s"]},
         "mj_step_us_median": mj["median"],
@@ -191,8 +335,13 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
         "wbc": wbc,
         "control_step_us": _stats(rec.step_us),
         "loop_rtf": row_clean["duration_s"] / loop_wall,
+        "loop_us_per_tick": loop_wall * 1e6 / ticks,
+        "loop_cost_over_mj_step": loop_wall * 1e6 / ticks / mj["median"],
+        "loop_rtf_suite_observers": row_suite["duration_s"] / suite_wall,
+        "loop_suite_cost_over_mj_step": suite_wall * 1e6 / ticks / mj["median"],
         "trial_rtf_incl_setup": row_clean["rtf"],
         "recorded_run_outcome": row["outcome"],
+        "breakdown": parts,
     }
 
 
@@ -223,10 +372,19 @@ def _print_table(res: dict[str, Any]) -> None:
     print(f"{'whole control step (stack)':<34}{c['median']:>10.1f} us {c['p99']:>10.1f} us (p99)")
     print(f"{'closed-loop real-time factor':<34}{res['loop_rtf']:>10.2f} x")
     print(f"{'  incl. terrain + world + stack build':<34}{res['trial_rtf_incl_setup']:>10.2f} x")
-    print("targets: MPC <= 0.5 ms, WBC <= 150 us, loop >= 5x   (* = default backend)")
+    print(f"{'  with the suite observers':<34}{res['loop_rtf_suite_observers']:>10.2f} x")
+    print(f"{'closed loop per tick':<34}{res['loop_us_per_tick']:>10.1f} us")
+    print(f"{'loop_cost_over_mj_step':<34}{res['loop_cost_over_mj_step']:>10.2f}")
+    print(f"{'  with the suite observers':<34}{res['loop_suite_cost_over_mj_step']:>10.2f}")
+    b = res["breakdown"]["us_per_tick"]
+    print("per-tick breakdown, suite observers on (us per tick, clocked run):")
+    for key, what in BREAKDOWN_ROWS:
+        print(f"  {key:<22}{b[key]:>8.1f} us {100 * b[key] / b['total']:>5.1f} %   {what}")
+    print(f"  {'total':<22}{b['total']:>8.1f} us")
+    print("targets (* = default backend):")
     for key, target in TARGETS.items():
         val = res[key]
-        ok = val >= target if key == "loop_rtf" else val <= target
+        ok = val >= target if key in AT_LEAST else val <= target
         print(f"  {key:<24}{val:>10.3f}  {'meets' if ok else 'MISSES'} target {target}")
 
 
