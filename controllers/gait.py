@@ -7,6 +7,7 @@ stance while its phase ((t / T + offset_i) mod 1) is below the duty factor.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -39,9 +40,22 @@ class Gait:
         """Swing duration [s]."""
         return (1.0 - self.duty) * self.period
 
+    @cached_property
+    def _offsets(self) -> np.ndarray:
+        """The offsets as an array (read-only; built once, phase() runs every tick)."""
+        a = np.asarray(self.offsets, dtype=float)
+        a.flags.writeable = False
+        return a
+
     def phase(self, t: float) -> np.ndarray:
         """Phase of each leg in [0, 1): stance on [0, duty), swing on [duty, 1)."""
-        return np.mod(t / self.period + np.asarray(self.offsets), 1.0)
+        return np.mod(t / self.period + self._offsets, 1.0)
+
+    def swing_progress_of(self, ph: np.ndarray) -> np.ndarray:
+        """`swing_progress` from a phase already computed (`phase(t)`)."""
+        if self.duty >= 1.0:
+            return np.zeros(4)
+        return np.where(ph >= self.duty, (ph - self.duty) / (1.0 - self.duty), 0.0)
 
     def contact(self, t: float) -> np.ndarray:
         """Scheduled contact of each leg (4,) bool."""
@@ -49,10 +63,7 @@ class Gait:
 
     def swing_progress(self, t: float) -> np.ndarray:
         """Fraction of the swing done per leg, in [0, 1); 0 for stance legs."""
-        ph = self.phase(t)
-        if self.duty >= 1.0:
-            return np.zeros(4)
-        return np.where(ph >= self.duty, (ph - self.duty) / (1.0 - self.duty), 0.0)
+        return self.swing_progress_of(self.phase(t))
 
     def stance_progress(self, t: float) -> np.ndarray:
         """Fraction of the stance done per leg, in [0, 1); 0 for swing legs."""

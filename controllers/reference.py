@@ -92,26 +92,33 @@ class BodyReference:
         if self._pos is None:
             self.reset(com, yaw, float(np.mean(footholds[:, 2]) - foot_radius))
         assert self._pos is not None
+        # Scalar arithmetic on Python floats (math.cos / math.sin give numpy's values bit for
+        # bit here; np.hypot and np.arctan do not, so they stay): ~3x cheaper than numpy
+        # scalars, with the same results.
         a = cfg.max_accel * dt
         v_now = self._v
-        v_now[0] += min(a, max(-a, command.vx - v_now[0]))
-        v_now[1] += min(a, max(-a, command.vy - v_now[1]))
+        v0, v1 = v_now.tolist()
+        v0 += min(a, max(-a, command.vx - v0))
+        v1 += min(a, max(-a, command.vy - v1))
+        v_now[0], v_now[1] = v0, v1
         aw = cfg.max_yaw_accel * dt
         self._yaw_rate += min(aw, max(-aw, command.yaw_rate - self._yaw_rate))
         self._yaw += self._yaw_rate * dt
         lead_yaw = _wrap(self._yaw - yaw)
         if abs(lead_yaw) > cfg.max_yaw_lead:
-            self._yaw = yaw + np.copysign(cfg.max_yaw_lead, lead_yaw)
-        c, s = np.cos(self._yaw), np.sin(self._yaw)
-        v = np.array([c * v_now[0] - s * v_now[1], s * v_now[0] + c * v_now[1], 0.0])
+            self._yaw = yaw + math.copysign(cfg.max_yaw_lead, lead_yaw)
+        c, s = math.cos(self._yaw), math.sin(self._yaw)
+        vx, vy = c * v0 - s * v1, s * v0 + c * v1
         p = self._pos
-        p[0] += v[0] * dt
-        p[1] += v[1] * dt
-        lx, ly = p[0] - com[0], p[1] - com[1]
+        px, py, _ = p.tolist()
+        cx, cy, _ = com.tolist()
+        px += vx * dt
+        py += vy * dt
+        lx, ly = px - cx, py - cy
         dist = np.hypot(lx, ly)
         if dist > cfg.max_lead:
-            p[0] = com[0] + lx * (cfg.max_lead / dist)
-            p[1] = com[1] + ly * (cfg.max_lead / dist)
+            px = cx + lx * (cfg.max_lead / dist)
+            py = cy + ly * (cfg.max_lead / dist)
         # Ground slope along the heading: least-squares line of foothold z over the foothold
         # positions projected on the heading.
         z = footholds[:, 2]
@@ -125,10 +132,11 @@ class BodyReference:
         alpha = min(1.0, dt / cfg.terrain_filter)
         self._ground += alpha * (ground - self._ground)
         self._pitch += alpha * (pitch - self._pitch)
-        p[2] = self._ground + cfg.com_height
+        pz = self._ground + cfg.com_height
+        p[0], p[1], p[2] = px, py, pz
         return BodyTarget(
-            pos=p.copy(),
-            vel=v,
+            pos=np.array([px, py, pz]),
+            vel=np.array([vx, vy, 0.0]),
             rpy=np.array([0.0, self._pitch, self._yaw]),
             omega=np.array([0.0, 0.0, self._yaw_rate]),
         )

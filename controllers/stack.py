@@ -145,7 +145,8 @@ class LocomotionStack:
         cfg = self.cfg
         t = state.t
         gait, tau_g = self._gait_at(t)
-        contact = gait.contact(tau_g)
+        phase = gait.phase(tau_g)
+        contact = phase < gait.duty
         lifted = self._prev_contact & ~contact
         if lifted.any():
             self._liftoff[lifted] = state.foot_pos[lifted]
@@ -159,7 +160,7 @@ class LocomotionStack:
         if self._tick % cfg.mpc_every == 0 or self._plan is None:
             self._run_mpc(state, target, footholds, t)
         forces = self._current_forces(contact)
-        ref = self._wbc_reference(state, target, contact, forces, footholds, gait, tau_g)
+        ref = self._wbc_reference(state, target, contact, forces, footholds, gait, phase)
         t0 = time.perf_counter()
         out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos, state.R)
         self.counters.wbc_us.append((time.perf_counter() - t0) * 1e6)
@@ -226,13 +227,13 @@ class LocomotionStack:
         forces: np.ndarray,
         footholds: np.ndarray,
         gait: Gait,
-        tau_g: float,
+        phase: np.ndarray,
     ) -> WBCReference:
         # Swing references for all four legs (stance legs' rows are ignored by the WBC).
         if contact.all():
             pos = vel = acc = self._zero43
         else:
-            s = gait.swing_progress(tau_g)
+            s = gait.swing_progress_of(phase)
             p0 = self._liftoff
             apex = swing_apex(p0[:, 2], footholds[:, 2], self.cfg.swing, state.pos[2])
             pos, vel, acc = swing_reference(p0, footholds, apex, s, gait.swing_time)

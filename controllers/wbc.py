@@ -160,13 +160,26 @@ class WholeBodyController:
         self._kd_com = np.asarray(cfg.kd_com)
         self._kp_ori = np.asarray(cfg.kp_ori)
         self._kd_ori = np.asarray(cfg.kd_ori)
-        self._Jc = np.zeros((12, nv))
+        # The foot Jacobians are written straight into the task rows they fill.
+        self._Jc = self._Jt[6:18]
+        self._Jc3 = self._Jc.reshape(4, 3, nv)
         self._dJv = np.zeros(12)
+        self._dJv3 = self._dJv.reshape(4, 3)
         self._fz_rows = 12 + 5 * np.arange(4) + 4
         self._patterns: dict[bytes, tuple[np.ndarray, ...]] = {}
+        self._pattern_key: bytes | None = None
+        # Persistent buffers of the per-tick products (same arithmetic, no allocations).
+        self._H = self._H_const.copy()
+        self._Hc_qq = self._H_const[0:nv, 0:nv].copy()
+        self._Jw = np.zeros((18, nv))
+        self._JtJw = np.zeros((nv, nv))
+        self._neg_tau_max = -self._tau_max
+        self._feet = tuple(enumerate(robot.foot_frames))
+        self._mass = float(sum(inertia.mass for inertia in self.model.inertias))
 
-    def _stance_pattern(self, stance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Cached per stance mask: row mask (12,), swing force-identity block, fz lower/upper."""
+    def _stance_pattern(self, stance: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Cached per stance mask: row mask (12, 1), swing force-identity block, fz lower /
+        upper, swing task weights."""
         key = stance.tobytes()
         pat = self._patterns.get(key)
         if pat is None:
@@ -175,7 +188,7 @@ class WholeBodyController:
             fz_lo = np.where(stance, self.cfg.fz_min, 0.0)
             fz_hi = np.where(stance, self.cfg.fz_max, 0.0)
             w_sw = np.where(rows > 0, 0.0, self.cfg.w_swing)
-            pat = (rows, swing_eye, np.concatenate([fz_lo, fz_hi]), w_sw)
+            pat = (rows[:, None].copy(), swing_eye, np.concatenate([fz_lo, fz_hi]), w_sw)
             self._patterns[key] = pat
         return pat
 
@@ -196,32 +209,39 @@ class WholeBodyController:
         pin.centerOfMass(m, d, q, v, self._a0)
         M, h = d.M, d.nle
         jv = self._jv
-        Jc, dJv = self._Jc, self._dJv
-        for i, fid in enumerate(self.robot.foot_frames):
-            Jc[3 * i : 3 * i + 3] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
-            dJv[3 * i : 3 * i + 3] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
+        Jc, dJv, Jc3, dJv3 = self._Jc, self._dJv, self._Jc3, self._dJv3
+        for i, fid in self._feet:
+            Jc3[i] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
+            dJv3[i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
+        key = ref.stance.tobytes()
         rows, swing_eye, fz_bounds, w_sw = self._stance_pattern(ref.stance)
-        hj = h[jv] + self._damping * v[jv]
+        new_pattern = key != self._pattern_key
+        self._pattern_key = key
+        vj = v[jv]
+        hj = h[jv] + self._damping * vj
         # Equalities: floating-base dynamics, stance feet fixed, swing forces zero.
         A, b = self._A, self._b
         A[0:6, 0:nv] = M[0:6]
-        A[0:6, nv:] = -Jc[:, 0:6].T
-        b[0:6] = -h[0:6]
-        A[6:, 0:nv] = Jc * rows[:, None]
-        A[6:, nv:] = swing_eye
-        b[6:] = -dJv * rows
+        np.negative(Jc[:, 0:6].T, out=A[0:6, nv:])
+        np.negative(h[0:6], out=b[0:6])
+        np.multiply(Jc, rows, out=A[6:, 0:nv])
+        np.multiply(dJv, rows[:, 0], out=b[6:])
+        np.negative(b[6:], out=b[6:])
         # Inequalities: torque limits, then friction pyramid + normal force bounds.
         C, lo, up = self._C, self._l, self._u
         Mj = M[jv]
         JjT = Jc[:, jv].T
         C[0:12, 0:nv] = Mj
-        C[0:12, nv:] = -JjT
-        lo[0:12] = -self._tau_max - hj
-        up[0:12] = self._tau_max - hj
-        lo[self._fz_rows] = fz_bounds[0:4]
-        up[self._fz_rows] = fz_bounds[4:8]
-        # Tasks (rows of Jt x ≈ rt, weighted by wt).
+        np.negative(JjT, out=C[0:12, nv:])
+        np.subtract(self._neg_tau_max, hj, out=lo[0:12])
+        np.subtract(self._tau_max, hj, out=up[0:12])
+        # Tasks (rows of Jt x ≈ rt, weighted by wt); rows 6:18 of Jt are Jc already.
         Jt, rt, wt = self._Jt, self._rt, self._wt
+        if new_pattern:
+            A[6:, nv:] = swing_eye
+            lo[self._fz_rows] = fz_bounds[0:4]
+            up[self._fz_rows] = fz_bounds[4:8]
+            wt[6:18] = w_sw
         rt[0:3] = (
             ref.com_acc
             + self._kp_com * (ref.com_pos - d.com[0])
@@ -230,8 +250,8 @@ class WholeBodyController:
         )
         Jt[0:3] = d.Jcom
         omega = R @ v[3:6]
-        E = ref.R @ R.T
-        e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+        E = (ref.R @ R.T).tolist()
+        e_rot = 0.5 * np.array([E[2][1] - E[1][2], E[0][2] - E[2][0], E[1][0] - E[0][1]])
         rt[3:6] = ref.ang_acc + self._kp_ori * e_rot + self._kd_ori * (ref.omega - omega)
         Jt[3:6, 3:6] = R
         foot_vel = Jc @ v
@@ -241,17 +261,16 @@ class WholeBodyController:
             + cfg.kd_swing * (ref.foot_vel.reshape(12) - foot_vel)
             - dJv
         )
-        Jt[6:18] = Jc
-        wt[6:18] = w_sw
-        Jw = Jt * wt[:, None]
-        H = self._H_const.copy()
-        H[0:nv, 0:nv] += Jt.T @ Jw
+        Jw = np.multiply(Jt, wt[:, None], out=self._Jw)
+        H = self._H
+        np.add(self._Hc_qq, np.matmul(Jt.T, Jw, out=self._JtJw), out=H[0:nv, 0:nv])
         g = self._g
-        g[0:nv] = -(Jw.T @ rt)
+        np.matmul(Jw.T, rt, out=g[0:nv])
+        np.negative(g[0:nv], out=g[0:nv])
         g[jv] -= cfg.w_posture * (
-            cfg.kp_posture * (self._q_nom - q[self._jq]) - cfg.kd_posture * v[jv]
+            cfg.kp_posture * (self._q_nom - q[self._jq]) - cfg.kd_posture * vj
         )
-        g[nv:] = -cfg.w_force * ref.forces.reshape(12)
+        np.multiply(ref.forces.reshape(12), -cfg.w_force, out=g[nv:])
         problem = None
         t0 = time.perf_counter()
         if self._hot is not None:

@@ -18,6 +18,7 @@ Without a patch nothing of this runs.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -26,7 +27,7 @@ import pinocchio as pin
 
 from sim.mjcf import TERRAIN_CONTYPE, ContactParams, MjIndex, robot_spec
 from sim.robot import PinRobot, load_pinocchio
-from sim.state import RobotState, mj_to_pin, rot_to_rpy
+from sim.state import RobotState, rot_to_rpy
 from sim.terrain import Heightfield
 
 _DIVERGENCE_WARNINGS = (
@@ -138,6 +139,24 @@ class World:
             self.robot.model.nq,
             self.robot.model.nv,
         )
+        # sim.state.mj_to_pin as one gather each: Pinocchio q[i] = qpos[_pin_from_qpos[i]]
+        # (base position, quaternion xyzw, joints), v[i] = qvel[_pin_from_qvel[i]] (the base
+        # linear velocity is then rotated into the base frame).
+        nq, nv = self.robot.model.nq, self.robot.model.nv
+        self._pin_from_qpos = np.zeros(nq, dtype=np.intp)
+        self._pin_from_qpos[0:7] = [0, 1, 2, 4, 5, 6, 3]
+        self._pin_from_qpos[self.robot.q_idx] = self.index.qpos
+        self._pin_from_qvel = np.arange(nv, dtype=np.intp)
+        self._pin_from_qvel[self.robot.v_idx] = self.index.dof
+        # Views of the MjData buffers (the bindings return the same arrays every time) and
+        # per-geom tables as lists: the state readout runs every tick.
+        d = self.data
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
+        self._xmat, self._geom_xpos, self._subtree_com = d.xmat, d.geom_xpos, d.subtree_com
+        self._cfrc_ext = d.cfrc_ext
+        self._warn_number = d.warning.number
+        self._geom_leg_list = self._geom_leg.tolist()
+        self._geom_trunk_list = self._geom_trunk.tolist()
 
     @property
     def dt(self) -> float:
@@ -186,18 +205,23 @@ class World:
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques `tau` (12, canonical order) [N m] for one step."""
         d = self.data
-        if not np.all(np.isfinite(tau)):
+        # a finite sum means every entry is finite (the exact test only when it is not)
+        if not math.isfinite(tau.sum()) and not np.all(np.isfinite(tau)):
             self.diverged = True
             tau = np.zeros(12)
-        d.ctrl[self.index.act] = tau
+        self._ctrl[self.index.act] = tau
         mujoco.mj_step2(self.model, d)
         self._read_forces()
         mujoco.mj_step1(self.model, d)
         if self._patch is not None:
             self._apply_friction_patch()
         if not self.diverged:
-            bad = d.warning.number[self._warn_idx].any()
-            if bad or not np.isfinite(d.qpos).all() or np.abs(d.qvel).max() > self.cfg.max_speed:
+            bad = self._warn_number[self._warn_idx].any()
+            if (
+                bad
+                or not math.isfinite(self._qpos.sum())
+                or np.abs(self._qvel).max() > self.cfg.max_speed
+            ):
                 self.diverged = True
 
     @property
@@ -247,29 +271,35 @@ class World:
             self._foot_force[:] = 0.0
             return
         mujoco.mj_rnePostConstraint(self.model, d)
-        self._foot_force[:] = d.cfrc_ext[self.index.foot_bodies, 3:6]
+        self._foot_force[:] = self._cfrc_ext[self.index.foot_bodies, 3:6]
 
     def state(self) -> RobotState:
         """State of the robot now (the contact list belongs to this state)."""
         d = self.data
         ix = self.index
-        qpos, qvel = d.qpos, d.qvel
-        quat = qpos[3:7].copy()
-        R = d.xmat[ix.base_body].reshape(3, 3).copy()
-        contact = np.zeros(4, dtype=bool)
+        qpos, qvel = self._qpos, self._qvel
+        R = self._xmat[ix.base_body].reshape(3, 3).copy()
+        contact = [False, False, False, False]
         nonfoot = trunk = False
         if d.ncon:
-            geoms = d.contact.geom
-            other = np.where(geoms[:, 0] == self.terrain_geom, geoms[:, 1], geoms[:, 0])
-            legs = self._geom_leg[other]
-            contact[legs[legs >= 0]] = True
-            nonfoot = bool((legs < 0).any())
-            trunk = bool(self._geom_trunk[other].any())
-        q_pin, v_pin = mj_to_pin(qpos, qvel, *self._pin_maps, R=R)
+            tg, geom_leg, geom_trunk = self.terrain_geom, self._geom_leg_list, self._geom_trunk_list
+            for g0, g1 in d.contact.geom.tolist():
+                other = g1 if g0 == tg else g0
+                leg = geom_leg[other]
+                if leg >= 0:
+                    contact[leg] = True
+                else:
+                    nonfoot = True
+                if geom_trunk[other]:
+                    trunk = True
+        # sim.state.mj_to_pin, with the index maps folded into one gather each
+        q_pin = qpos[self._pin_from_qpos]
+        v_pin = qvel[self._pin_from_qvel]
+        v_pin[0:3] = R.T @ qvel[0:3]
         return RobotState(
             t=float(d.time),
             pos=qpos[0:3].copy(),
-            quat=quat,
+            quat=qpos[3:7].copy(),
             R=R,
             rpy=rot_to_rpy(R),
             vel=qvel[0:3].copy(),
@@ -278,10 +308,10 @@ class World:
             dq=qvel[self._jv].copy(),
             q_pin=q_pin,
             v_pin=v_pin,
-            foot_pos=d.geom_xpos[ix.foot_geoms].copy(),
-            foot_contact=contact,
+            foot_pos=self._geom_xpos[ix.foot_geoms],
+            foot_contact=np.array(contact),
             foot_force=self._foot_force.copy(),
-            com=d.subtree_com[ix.base_body].copy(),
+            com=self._subtree_com[ix.base_body].copy(),
             nonfoot_contact=nonfoot,
             trunk_contact=trunk,
         )
