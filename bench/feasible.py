@@ -91,6 +91,9 @@ def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t1, np.array([y * c - z * b, z * a - x * c, x * b - y * a])
 
 
+_EYE_ROWS = np.eye(3)
+
+
 def _skew(r: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
 
@@ -101,39 +104,42 @@ def _blocks(
     """(A_eq (6, 3k), A_ub (m, 3k), b_ub (m,), moment_of_c (6, 2)) for one force set f.
 
     Equalities: A_eq f + moment_of_c (c − origin) = (0, 0, m g, 0, 0, 0).
+    Rows of A_ub per contact: its four pyramid edges, then ± each joint column with a finite
+    torque limit (the same rows, in the same order, as a row-by-row build).
     """
     k = len(p.points)
-    a_eq = np.zeros((6, 3 * k))
-    rows: list[np.ndarray] = []
-    bounds: list[float] = []
+    n3 = 3 * k
+    a_eq = np.zeros((6, n3))
     o = np.array([origin[0], origin[1], 0.0])
+    rows = np.zeros((k, 10, n3))
+    bounds = np.zeros((k, 10))
+    limits = np.asarray(p.torque_limits, dtype=float).reshape(k, 3)
     for i in range(k):
         s = slice(3 * i, 3 * i + 3)
-        a_eq[0:3, s] = np.eye(3)
+        a_eq[0:3, s] = _EYE_ROWS
         a_eq[3:6, s] = _skew(p.points[i] - o)
         n = p.normals[i]
         t1, t2 = _tangents(n)
-        for t in (t1, -t1, t2, -t2):
-            row = np.zeros(3 * k)
-            row[s] = t - p.mu[i] * n
-            rows.append(row)
-            bounds.append(0.0)
-        for j in range(3):
-            lim = p.torque_limits[i, j]
-            if not np.isfinite(lim):
-                continue
-            col = p.jacobians[i][:, j]
-            for sign in (1.0, -1.0):
-                row = np.zeros(3 * k)
-                row[s] = sign * col
-                rows.append(row)
-                bounds.append(float(lim))
-    # (c − o) × (0, 0, W) = W (δy, −δx, 0) moves to the left side with a minus sign
+        mn = p.mu[i] * n
+        block = rows[i]
+        block[0, s] = t1 - mn
+        block[1, s] = -t1 - mn
+        block[2, s] = t2 - mn
+        block[3, s] = -t2 - mn
+        jt = p.jacobians[i].T
+        block[4:10:2, s] = jt
+        block[5:10:2, s] = -jt
+        bounds[i, 4:10:2] = limits[i]
+        bounds[i, 5:10:2] = limits[i]
+    keep = np.ones((k, 10), dtype=bool)
+    finite = np.isfinite(limits)
+    keep[:, 4:10:2] = finite
+    keep[:, 5:10:2] = finite
     w = p.weight
     moment_of_c = np.zeros((6, 2))
     moment_of_c[3, 1] = -w
     moment_of_c[4, 0] = w
-    return a_eq, np.array(rows).reshape(-1, 3 * k), np.array(bounds), moment_of_c
+    return a_eq, rows[keep].reshape(-1, n3), bounds[keep], moment_of_c
 
 
 def _rhs(p: StaticProblem) -> np.ndarray:
