@@ -165,7 +165,6 @@ class WholeBodyController:
         self._Jc3 = self._Jc.reshape(4, 3, nv)
         self._dJv = np.zeros(12)
         self._dJv3 = self._dJv.reshape(4, 3)
-        self._fz_rows = 12 + 5 * np.arange(4) + 4
         self._patterns: dict[bytes, tuple[np.ndarray, ...]] = {}
         self._pattern_key: bytes | None = None
         # Persistent buffers of the per-tick products (same arithmetic, no allocations).
@@ -178,17 +177,28 @@ class WholeBodyController:
         self._mass = float(sum(inertia.mass for inertia in self.model.inertias))
 
     def _stance_pattern(self, stance: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Cached per stance mask: row mask (12, 1), swing force-identity block, fz lower /
-        upper, swing task weights."""
+        """Cached per stance mask: row mask (12, 1), swing force-identity block, lower / upper
+        bounds of the 20 friction rows, swing task weights.
+
+        A swing foot's force is fixed to 0 by its equality rows; its friction-pyramid and
+        normal-force rows are then implied, and kept at ±1e20 (inactive): as active rows they
+        are linearly dependent on the equalities, which quadprog's Goldfarb-Idnani method
+        reports as "constraints are inconsistent" (311 of 600 replayed trot QPs failed so).
+        DAQP's solution is the same either way."""
         key = stance.tobytes()
         pat = self._patterns.get(key)
         if pat is None:
             rows = np.repeat(stance.astype(float), 3)
             swing_eye = np.diag(1.0 - rows)
-            fz_lo = np.where(stance, self.cfg.fz_min, 0.0)
-            fz_hi = np.where(stance, self.cfg.fz_max, 0.0)
+            lo = np.full(20, -1e20)
+            hi = np.zeros(20)
+            for i in range(4):
+                if stance[i]:
+                    lo[5 * i + 4], hi[5 * i + 4] = self.cfg.fz_min, self.cfg.fz_max
+                else:
+                    hi[5 * i : 5 * i + 5] = 1e20
             w_sw = np.where(rows > 0, 0.0, self.cfg.w_swing)
-            pat = (rows[:, None].copy(), swing_eye, np.concatenate([fz_lo, fz_hi]), w_sw)
+            pat = (rows[:, None].copy(), swing_eye, np.concatenate([lo, hi]), w_sw)
             self._patterns[key] = pat
         return pat
 
@@ -239,8 +249,8 @@ class WholeBodyController:
         Jt, rt, wt = self._Jt, self._rt, self._wt
         if new_pattern:
             A[6:, nv:] = swing_eye
-            lo[self._fz_rows] = fz_bounds[0:4]
-            up[self._fz_rows] = fz_bounds[4:8]
+            lo[12:32] = fz_bounds[0:20]
+            up[12:32] = fz_bounds[20:40]
             wt[6:18] = w_sw
         rt[0:3] = (
             ref.com_acc
