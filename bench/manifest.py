@@ -13,7 +13,6 @@ import hashlib
 import json
 import os
 import platform
-import subprocess
 import sys
 from datetime import UTC, datetime
 from importlib import metadata
@@ -21,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from sim.exceptions import ConfigError
+from sim.provenance import file_sha256, git_info
 
 MANIFEST = "manifest.json"
 PACKAGES = (
@@ -42,7 +42,6 @@ PACKAGES = (
     "tqdm",
     "ray",
 )
-REPO = Path(__file__).resolve().parent.parent
 
 
 def installed_version(name: str) -> str | None:
@@ -56,23 +55,6 @@ def installed_version(name: str) -> str | None:
 def package_versions() -> dict[str, str | None]:
     """Installed version of each package that can change a result (None: not installed)."""
     return {name: installed_version(name) for name in PACKAGES}
-
-
-def git_info(repo: Path = REPO) -> dict[str, Any]:
-    """Commit and dirty flag of the source tree (None where git is unavailable)."""
-
-    def git(*args: str) -> str | None:
-        try:
-            res = subprocess.run(
-                ["git", "-C", str(repo), *args], capture_output=True, text=True, timeout=10
-            )
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return res.stdout.strip() if res.returncode == 0 else None
-
-    commit = git("rev-parse", "HEAD")
-    status = git("status", "--porcelain", "--untracked-files=no")
-    return {"commit": commit, "dirty": None if status is None else bool(status)}
 
 
 def cpu_info() -> dict[str, Any]:
@@ -91,20 +73,6 @@ def cpu_info() -> dict[str, Any]:
         "available": affinity,
         "machine": platform.machine(),
     }
-
-
-def file_sha256(path: str | Path) -> str:
-    """sha256 of a file, or of a directory's files (relative names and contents, sorted)."""
-    h = hashlib.sha256()
-    p = Path(path)
-    files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
-    for f in files:
-        if p.is_dir():
-            h.update(str(f.relative_to(p)).encode() + b"\0")
-        with open(f, "rb") as fh:
-            for chunk in iter(lambda fh=fh: fh.read(1 << 20), b""):
-                h.update(chunk)
-    return h.hexdigest()
 
 
 def _default_checkpoint(grid: dict[str, Any]) -> dict[str, Any] | None:

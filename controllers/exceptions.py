@@ -4,22 +4,24 @@ Numerical failures (an infeasible QP, a solver that stops at its iteration limit
 they come back as a status in :class:`controllers.qp.QPResult` or
 :class:`controllers.mpc.MPCSolution`. The exceptions below are for programming and
 configuration errors, and for callers that choose to turn a failed solve into an exception.
+
+Every one of them is a :class:`sim.exceptions.StepbenchError` (the CLIs catch that base), and
+``ConfigError`` is the project's one ``sim.exceptions.ConfigError``, re-exported here.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from sim.exceptions import ConfigError, StepbenchError
+
 if TYPE_CHECKING:
     from controllers.qp import QPProblem, QPResult
 
 
-class ControllerError(Exception):
-    """Base class of every error raised by the ``controllers`` package."""
-
-
-class ConfigError(ControllerError, ValueError):
-    """An invalid configuration value or an unknown registry name."""
+class ControllerError(StepbenchError):
+    """Base class of the errors only the ``controllers`` package raises (its configuration
+    errors are the project's ``ConfigError``)."""
 
 
 class ShapeError(ControllerError, ValueError):
@@ -44,3 +46,6 @@ class QPSolveError(ControllerError):
         )
         self.problem = problem
         self.result = result
+
+
+__all__ = ["ConfigError", "ControllerError", "QPSolveError", "ShapeError", "StepbenchError"]

@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from planners.base import PlanContext
 from sim.exceptions import ConfigError
+from sim.geometry import SupportGeometry, convex_hull, support_geometry, support_margin
 from sim.robot import LEGS, load_pinocchio
 
 LEFT = np.array([leg.endswith("L") for leg in LEGS])
@@ -178,87 +179,6 @@ def leg_workspace(
         box_filled=filled,
         samples=math.prod(grid),
     )
-
-
-# --------------------------------------------------------------------------- support
-@dataclass(frozen=True, slots=True)
-class SupportGeometry:
-    """Support polygon of the stance feet and the COM's place in it."""
-
-    vertices: np.ndarray
-    """(m, 2) convex hull, counter-clockwise (m = 1 or 2 for a point or a segment) [m]."""
-    margin: float
-    """Signed distance of the COM projection to the polygon: > 0 inside (distance to the
-    nearest edge), < 0 outside (minus the distance to the polygon) [m]. For one or two
-    feet, minus the distance to the point or segment."""
-    area: float
-    """Polygon area [m^2] (0 for fewer than 3 hull vertices)."""
-    min_edge: float
-    """Shortest hull edge [m] (0 for fewer than 2 vertices)."""
-
-
-def _cross(o, a, b) -> float:
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-
-def convex_hull(points_xy: np.ndarray, tol: float = 1e-12) -> np.ndarray:
-    """Convex hull (m, 2) of a few planar points, counter-clockwise (Andrew's monotone chain);
-    collinear points give their two extremes, coincident points one point."""
-    pts = sorted({(float(x), float(y)) for x, y in np.asarray(points_xy, dtype=float)})
-    if len(pts) <= 1:
-        return np.array(pts, dtype=float).reshape(-1, 2)
-    lower: list[tuple[float, float]] = []
-    for p in pts:
-        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= tol:
-            lower.pop()
-        lower.append(p)
-    upper: list[tuple[float, float]] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= tol:
-            upper.pop()
-        upper.append(p)
-    hull = lower[:-1] + upper[:-1]
-    return np.array(hull, dtype=float)
-
-
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    L2 = float(ab @ ab)
-    t = 0.0 if L2 < 1e-24 else min(1.0, max(0.0, float((p - a) @ ab) / L2))
-    d = p - (a + t * ab)
-    return math.hypot(d[0], d[1])
-
-
-def support_geometry(points_xy: np.ndarray, com_xy: np.ndarray) -> SupportGeometry:
-    """Support polygon of ``points_xy`` (n, 2) and the signed margin of ``com_xy`` (2,) [m]."""
-    c = np.asarray(com_xy, dtype=float)[0:2]
-    hull = convex_hull(np.asarray(points_xy, dtype=float).reshape(-1, 2))
-    m = hull.shape[0]
-    if m == 0:
-        return SupportGeometry(hull, -math.inf, 0.0, 0.0)
-    if m == 1:
-        d = c - hull[0]
-        return SupportGeometry(hull, -math.hypot(d[0], d[1]), 0.0, 0.0)
-    if m == 2:
-        edge = float(np.linalg.norm(hull[1] - hull[0]))
-        return SupportGeometry(hull, -_segment_distance(c, hull[0], hull[1]), 0.0, edge)
-    nxt = np.roll(hull, -1, axis=0)
-    e = nxt - hull
-    length = np.hypot(e[:, 0], e[:, 1])
-    inward = np.column_stack([-e[:, 1], e[:, 0]]) / length[:, None]  # left normal (CCW)
-    d = np.sum(inward * (c[None, :] - hull), axis=1)
-    area = 0.5 * float(np.sum(hull[:, 0] * nxt[:, 1] - nxt[:, 0] * hull[:, 1]))
-    if np.all(d >= 0.0):
-        margin = float(d.min())
-    else:
-        margin = -min(_segment_distance(c, hull[k], nxt[k]) for k in range(m))
-    return SupportGeometry(hull, margin, area, float(length.min()))
-
-
-def support_margin(points_xy: np.ndarray, com_xy: np.ndarray) -> float:
-    """Signed distance [m] of ``com_xy`` to the support polygon of ``points_xy`` (> 0 inside;
-    for two points minus the distance to the segment). See :class:`SupportGeometry`."""
-    return support_geometry(points_xy, com_xy).margin
 
 
 # --------------------------------------------------------------------------- guards
@@ -474,7 +394,10 @@ class SafetyGuards:
         )
 
     def support_scale(self, margin: float) -> float:
-        """1 above support_start, 0 below support_zero, linear between."""
+        """1 above support_start, 0 below support_zero, linear between; 0 for NaN (no stance
+        foot: no support polygon, sim.geometry's convention)."""
+        if math.isnan(margin):
+            return 0.0
         lo, hi = self.cfg.support_zero, self.cfg.support_start
         return float(min(1.0, max(0.0, (margin - lo) / (hi - lo))))
 

@@ -18,7 +18,6 @@ VecNormalize with ``training=False`` and ``norm_reward=False``).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import types
@@ -35,6 +34,7 @@ from planners.raibert import RaibertPlanner
 from policies.env import ACTION_SPACE, EnvConfig, SwingHold, compose, observation_space
 from policies.features import observe
 from sim.exceptions import ConfigError
+from sim.provenance import file_sha256
 
 FORMAT = "stepbench-residual-v1"
 """Manifest format tag."""
@@ -83,15 +83,6 @@ def _convert(hint: Any, value: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- files
-def file_sha256(path: Path) -> str:
-    """sha256 hex digest of one file."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def checkpoint_dir(checkpoint: str | Path | None) -> Path:
     """The checkpoint directory of ``checkpoint`` (None: the committed default; a file inside
     a checkpoint directory, e.g. its manifest.json or model.zip, names that directory)."""

@@ -32,7 +32,6 @@ import json
 import os
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -66,8 +65,8 @@ from policies.residual import (
 )
 from sim import seeds
 from sim.exceptions import ConfigError, StepbenchError
+from sim.provenance import REPO, git_info
 
-REPO = Path(__file__).resolve().parents[1]
 STATE_FILE = "train_state.json"
 CURVE_FIELDS = (
     "timesteps",
@@ -321,17 +320,6 @@ def latest_checkpoint(run_dir: Path) -> Path:
     if not found:
         raise ConfigError(f"--resume: no checkpoint under {run_dir / 'checkpoints'}")
     return found[-1]
-
-
-def git_info() -> dict[str, Any]:
-    def run(*args: str) -> str:
-        try:
-            out = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True)
-            return out.stdout.strip() if out.returncode == 0 else ""
-        except OSError:
-            return ""
-
-    return {"commit": run("rev-parse", "HEAD") or None, "dirty": bool(run("status", "--porcelain"))}
 
 
 def seed_ranges(env_cfg: EnvConfig) -> dict[str, Any]:

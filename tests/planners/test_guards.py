@@ -156,7 +156,7 @@ def test_support_margin_square_segment_triangle():
         pytest.approx(-0.5)
     )  # collinear: a segment
     assert convex_hull(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])).shape == (2, 2)
-    assert support_margin(np.zeros((0, 2)), [0.0, 0.0]) == -math.inf
+    assert math.isnan(support_margin(np.zeros((0, 2)), [0.0, 0.0]))  # sim.geometry: no polygon
 
 
 def test_support_guard_scales_motion_and_residual():
