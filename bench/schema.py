@@ -34,6 +34,7 @@ OUTCOMES = (
     "solver_failure",
     "off_course",
     "no_progress",
+    "planner_error",
     "crashed",
     "timeout",
 )
@@ -144,7 +145,11 @@ COLUMNS: tuple[Column, ...] = (
     _c("mpc_ms_p99", "float", "99th percentile MPC time [ms]", **_T),
     _c("wbc_us_p50", "float", "median WBC time [us]", **_T),
     _c("wbc_us_p99", "float", "99th percentile WBC time [us]", **_T),
-    _c("error", "str", "why a crashed / timeout trial has no result; else empty"),
+    _c(
+        "error",
+        "str",
+        "why a crashed / timeout trial has no result; a planner_error's message; else empty",
+    ),
 )
 SCHEMA: dict[str, Column] = {c.name: c for c in COLUMNS}
 NAMES: tuple[str, ...] = tuple(SCHEMA)

@@ -48,9 +48,11 @@ class TrialSpec:
 
     def validate(self, planners: tuple[str, ...] | None = None) -> TrialSpec:
         """Raise ConfigError (one line, naming the valid values) on bad input."""
-        if planners is not None and self.planner not in planners:
+        reference = ":" in self.planner  # module:Class or file.py:Class (planners.registry)
+        if planners is not None and self.planner not in planners and not reference:
             raise ConfigError(
-                f"unknown planner {self.planner!r}; valid planners: {', '.join(planners)}"
+                f"unknown planner {self.planner!r}; valid planners: {', '.join(planners)}, "
+                "or package.module:ClassName, or path/to/file.py:ClassName"
             )
         if self.terrain_file is None and self.terrain not in TERRAINS:
             raise ConfigError(

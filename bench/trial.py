@@ -20,20 +20,29 @@ from typing import Any
 
 import numpy as np
 
-from bench.course import CommandCourse
 from bench.observers import CoreMetrics, Observer
 from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
 from controllers.path import PathFollower, make_path
 from controllers.stack import LocomotionStack, StackConfig
-from planners import LEARNED_PLANNERS, PLANNERS, make_planner
-from planners.base import PlanContext, make_context
+from episode import (
+    COURSE_EDGE,
+    COURSE_EVERY,
+    FAILURES,
+    MAX_CROSS_TRACK,
+    PLAN_EVERY,
+    SOLVER_FAILURE_TICKS,
+    CommandCourse,
+    Episode,
+    episode_start,
+)
+from planners import LEARNED_PLANNERS, make_planner, planner_names
+from planners.exceptions import PlannerError
 from sim.exceptions import ConfigError, StepbenchError
-from sim.faults import FAULTS, Course, FaultInjector
-from sim.start import start_pose as seeded_start_pose
+from sim.faults import FAULTS
 from sim.state import Command
 from sim.terrain import Heightfield, load_npy
 from sim.terrain_families import TerrainConfig, make_terrain
-from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig, has_fallen
+from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World
 
 OUTCOMES = (
     "success",
@@ -42,32 +51,18 @@ OUTCOMES = (
     "solver_failure",
     "off_course",
     "no_progress",
+    "planner_error",
     "crashed",
     "timeout",
 )
-SOLVER_FAILURE_TICKS = 50
-"""Consecutive WBC failures (fallback to damping) that end a trial as solver_failure."""
-COURSE_EDGE = 0.6
-"""A robot this close to the field's edge has reached the end of the course [m]: the trial
-ends there and is scored on the commanded distance up to that moment."""
-PLAN_EVERY = 5
-"""Simulation ticks between planner calls (100 Hz; Quad-SDK's local planner runs slower)."""
 SUCCESS_PROGRESS = 0.8
 """Fraction of the commanded distance, measured along the commanded motion, that a success
 must cover (less is `no_progress`)."""
-MAX_CROSS_TRACK = 0.5
-"""Largest lateral (cross-track) deviation from the commanded course, and largest distance
-behind the start, before the trial ends as `off_course` [m]."""
-COURSE_EVERY = 5
-"""Simulation ticks between two course measurements (progress, cross-track) [ticks]."""
 
 
 def start_pose(spec: TrialSpec) -> tuple[tuple[float, float], float]:
-    """Seeded start (xy, yaw) of a trial (sim.start.start_pose of its seed: every seed of
-    every family, flat included, is a different trial); path trials start on the path."""
-    if spec.path is not None:
-        return (0.0, 0.0), 0.0
-    return seeded_start_pose(spec.seed)
+    """Seeded start (xy, yaw) of a trial (episode.episode_start of its seed and path)."""
+    return episode_start(spec.seed, spec.path)
 
 
 @dataclass
@@ -81,6 +76,8 @@ class TrialContext:
     course: CommandCourse | None = None
     """The commanded course of a velocity-mode trial (None for path trials)."""
     extras: dict[str, Any] = field(default_factory=dict)
+    episode: Episode | None = None
+    """The episode loop that runs the trial (episode.Episode)."""
 
 
 def terrain_for(spec: TrialSpec) -> Heightfield:
@@ -102,23 +99,6 @@ def terrain_for(spec: TrialSpec) -> Heightfield:
     return make_terrain(spec.terrain, spec.difficulty, spec.seed, cfg)
 
 
-def _off_course(ctx: TrialContext, state) -> bool:
-    """Farther than MAX_CROSS_TRACK from the commanded course, sideways or behind the start."""
-    if ctx.follower is not None:
-        return abs(ctx.follower.cross_track) > MAX_CROSS_TRACK
-    assert ctx.course is not None
-    along, cross = ctx.course.measure(float(state.pos[0]), float(state.pos[1]))
-    return abs(cross) > MAX_CROSS_TRACK or along < -MAX_CROSS_TRACK
-
-
-def _plan_context(
-    state, terrain: Heightfield, cmd: Command, stack: LocomotionStack, body_h: float
-) -> PlanContext:
-    return make_context(
-        state, terrain, cmd, stack.timing(state.t), stack.hips_body, body_h, stack.foot_radius
-    )
-
-
 def run_trial(
     spec: TrialSpec,
     *,
@@ -128,7 +108,11 @@ def run_trial(
     setup: Callable[[TrialContext], None] | None = None,
     drive: Callable[[Command], Command] | None = None,
 ) -> dict[str, Any]:
-    """Simulate one trial; return its row (outcome + metrics). Never raises on a fall.
+    """Simulate one trial; return its row (outcome + metrics). Never raises on a fall, nor
+    on a planner that raises or returns an invalid plan (outcome ``planner_error``).
+
+    The loop is episode.Episode's; this function builds the trial from its spec, hooks the
+    observers into the loop and scores the result.
 
     setup: called with the trial context once the world, stack and planner exist (tools use
     it to instrument a trial, e.g. bench.perf records the controllers' inputs).
@@ -136,83 +120,57 @@ def run_trial(
     use it to make the robot do something other than what it is scored against); the
     scoring always uses the spec's command.
     """
-    spec.validate(tuple(PLANNERS))
+    spec.validate(planner_names())
     wall0 = time.perf_counter()
     terrain = terrain_for(spec)
-    world = World(terrain, WorldConfig())
-    xy0, yaw0 = start_pose(spec)
-    state = world.reset(world.stand_configuration(xy0, yaw0))
-    faults = FaultInjector.for_trial(
-        spec.faults, spec.rng, Course(tuple(state.pos[0:2]), terrain.extent), world.dt
+    error = ""
+    try:
+        planner = _build_planner(spec, planner_factory)
+    except PlannerError as exc:
+        planner, error = _NoPlanner(), str(exc)
+    ep = Episode(
+        terrain,
+        planner,
+        seed=spec.seed,
+        duration=spec.duration,
+        command=Command(spec.vx, spec.vy, spec.yaw_rate),
+        path=spec.path,
+        path_speed=spec.path_speed,
+        stack_cfg=stack_cfg or StackConfig(gait=spec.gait),
+        faults=spec.faults,
+        rng_for=spec.rng,
+        drive=drive,
     )
-    faults.start(world)
-    cfg = stack_cfg or StackConfig(gait=spec.gait)
-    stack = LocomotionStack(world.robot, world.dt, cfg)
-    if planner_factory is not None:
-        planner = planner_factory(spec)
-    else:
-        learned = spec.checkpoint and spec.planner in LEARNED_PLANNERS
-        opts = {"checkpoint": spec.checkpoint} if learned else {}
-        planner = make_planner(spec.planner, **opts)
-    planner.reset(spec.seed)
-    follower = PathFollower(make_path(spec.path)) if spec.path else None
-    if follower is not None:
-        follower.cfg = follower.cfg.__class__(speed=spec.path_speed)
-    course = None
-    if follower is None:
-        course = CommandCourse(
-            state.pos[0:2], yaw0, spec.vx, spec.vy, spec.yaw_rate, cfg.stand_time
-        )
-    ctx = TrialContext(spec, world, stack, follower, course, extras={"faults": faults})
+    ctx = TrialContext(
+        spec,
+        ep.world,
+        ep.stack,
+        ep.follower,
+        ep.course,
+        extras={"faults": ep.faults},
+        episode=ep,
+    )
     if setup is not None:
         setup(ctx)
     core = CoreMetrics()
     obs: list[Observer] = [core, *observers]
     for o in obs:
-        o.start(ctx, state)
-    fixed_cmd = Command(spec.vx, spec.vy, spec.yaw_rate)
-    n_ticks = int(round(spec.duration / world.dt))
-    xmin, xmax, ymin, ymax = terrain.extent
-    edge = COURSE_EDGE
-    outcome = "success"
-    body_h = cfg.reference.com_height
-    plan = None
-    cmd = fixed_cmd
-    driven = fixed_cmd if drive is None else drive(fixed_cmd)
-    for tick in range(n_ticks):
-        replan = tick % PLAN_EVERY == 0
-        if follower is not None and replan:
-            cmd = follower.command(state.pos[0:2], state.rpy[2])
-            driven = cmd if drive is None else drive(cmd)
-        if replan:
-            plan = planner.plan(_plan_context(state, terrain, driven, stack, body_h))
-        assert plan is not None
-        tau = stack.step(state, plan.footholds, driven)
-        tau = faults.apply(world, state, tau)
+        o.start(ctx, ep.state)
+
+    def on_step(state, cmd, plan, tau) -> None:
         for o in obs:
             o.on_step(ctx, state, cmd, plan, tau)
-        world.step(tau)
-        if course is not None:
-            course.advance(state.t, world.dt)
-        state = world.state()
-        if world.diverged:
-            outcome = "diverged"
-            break
-        if has_fallen(state, terrain):
-            outcome = "fall"
-            break
-        if stack.failing_ticks >= SOLVER_FAILURE_TICKS:
-            outcome = "solver_failure"
-            break
-        if follower is not None and follower.done:
-            break
-        if tick % COURSE_EVERY == 0 and _off_course(ctx, state):
-            outcome = "off_course"
-            break
-        px, py = state.pos[0], state.pos[1]
-        if not (xmin + edge < px < xmax - edge and ymin + edge < py < ymax - edge):
-            break
-    if outcome == "success" and _off_course(ctx, state):
+
+    ep.on_step = on_step
+    reason = "planner_error" if error else ""
+    while not reason:
+        try:
+            reason = ep.step()
+        except PlannerError as exc:
+            reason, error = "planner_error", str(exc)
+    state = ep.state
+    outcome = reason if reason in FAILURES or reason == "planner_error" else "success"
+    if outcome == "success" and ep.off_course(state):
         outcome = "off_course"
     row: dict[str, Any] = {"trial_id": spec.trial_id, **spec.to_dict()}
     row.update(core.summary(ctx, state))
@@ -227,13 +185,36 @@ def run_trial(
         wall_s=wall,
         rtf=row["duration_s"] / wall if wall > 0 else float("nan"),
     )
-    row.update(faults.summary(row["duration_s"], row["success"]))
+    if error:
+        row["error"] = error
+    row.update(ep.faults.summary(row["duration_s"], row["success"]))
     return row
+
+
+def _build_planner(spec: TrialSpec, factory: Callable[[TrialSpec], Any] | None) -> Any:
+    if factory is not None:
+        return factory(spec)
+    learned = spec.checkpoint and spec.planner in LEARNED_PLANNERS
+    opts = {"checkpoint": spec.checkpoint} if learned else {}
+    return make_planner(spec.planner, **opts)
+
+
+class _NoPlanner:
+    """Stands in for a planner that could not be built (the trial ends before its 1st tick)."""
+
+    name = "unbuilt"
+
+    def reset(self, seed: int = 0) -> None:
+        pass
 
 
 def parse_args(argv: Sequence[str] | None) -> TrialSpec:
     p = argparse.ArgumentParser(prog="python -m bench.trial", description=__doc__.split("\n")[0])
-    p.add_argument("--planner", default="raibert", help=f"one of {', '.join(PLANNERS)}")
+    p.add_argument(
+        "--planner",
+        default="raibert",
+        help=f"one of {', '.join(planner_names())}, or package.module:Class, or file.py:Class",
+    )
     p.add_argument("--terrain", default="flat")
     p.add_argument("--difficulty", type=float, default=0.0)
     p.add_argument("--seed", type=int, default=0)
@@ -265,7 +246,7 @@ def parse_args(argv: Sequence[str] | None) -> TrialSpec:
         terrain_resolution=a.terrain_resolution,
         checkpoint=a.checkpoint,
         faults=tuple(f.strip() for f in a.faults.split(",") if f.strip()),
-    ).validate(tuple(PLANNERS))
+    ).validate(planner_names())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -297,9 +278,14 @@ if __name__ == "__main__":
 
 
 __all__ = [
+    "COURSE_EDGE",
+    "COURSE_EVERY",
+    "MAX_CROSS_TRACK",
     "MAX_TILT",
     "MIN_BASE_CLEARANCE",
     "OUTCOMES",
+    "PLAN_EVERY",
+    "SOLVER_FAILURE_TICKS",
     "SUCCESS_PROGRESS",
     "ConfigError",
     "TrialContext",

@@ -42,74 +42,27 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from controllers.stack import LocomotionStack, StackConfig
-from planners.base import PlanContext, late_swing, make_context
-from planners.guards import GuardConfig, GuardResult, SafetyGuards, support_geometry
+from controllers.stack import StackConfig
+from episode import COURSE_EDGE, ENDINGS, PLAN_EVERY, SOLVER_FAILURE_TICKS, Episode, Limits
+from planners.base import FootholdPlan, PlanContext
+from planners.guards import GuardConfig
 from planners.raibert import RaibertConfig, RaibertPlanner
+from planners.residual import ActionConfig, ResidualConfig, ResidualPlanner
 from policies.features import OBS_BOUND, ObsConfig, goal_direction, observe
 from policies.hazard import hazard_map
 from policies.teacher import TeacherPlanner, teacher_action
 from sim.exceptions import ConfigError
+from sim.geometry import support_geometry
 from sim.seeds import TRAINING, check_training_seeds
-from sim.start import start_pose
 from sim.state import Command, RobotState
-from sim.terrain import Heightfield
 from sim.terrain_families import TERRAINS, TerrainConfig, make_terrain
-from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig, has_fallen
+from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World
 
-PLAN_EVERY = 5
-"""Sim ticks between prior / guard updates (= bench.trial.PLAN_EVERY, 100 Hz)."""
 EVAL_SEED_LIMIT = TRAINING.start
 """Training terrain seeds are >= this; the benchmark evaluates on smaller seeds (sim.seeds)."""
 
 
 # --------------------------------------------------------------------------- configuration
-@dataclass(frozen=True)
-class ActionConfig:
-    """Scaling of the 12-D action in [-1, 1] to a foothold residual."""
-
-    scale_xy: float = 0.25
-    """Largest residual along heading x and y [m]: Quad-SDK's foothold search radius, so the
-    teacher (policies.teacher) can be imitated everywhere. A ±0.12 m box held the teacher's
-    gaps crossings to difficulty 0.4 (0/3 at 0.6, 3/3 with ±0.25 m); the residual penalty and
-    the teacher's zero residual on safe ground keep the mean small."""
-    scale_z: float = 0.02
-    """Largest residual along z [m]."""
-    deadband: float = 0.0
-    """Dead zone of the action: each entry's |a| up to ``deadband`` gives no residual, and
-    [deadband, 1] maps linearly onto [0, scale]. An imitated policy's output is never
-    exactly 0 where the teacher's is (residual_v3 moved flat-ground footholds by 1.2 cm per
-    entry on average, 4.0 cm in 12-D, all of it imitation error); the dead zone keeps that
-    error out of the footholds. 0 for checkpoints trained without it; new trainings use
-    ``EnvConfig``'s default."""
-
-    def __post_init__(self) -> None:
-        if not (self.scale_xy > 0.0 and self.scale_z >= 0.0 and 0.0 <= self.deadband < 1.0):
-            raise ConfigError("ActionConfig: scale_xy > 0, scale_z >= 0, 0 <= deadband < 1")
-
-    def _shrink(self, a: np.ndarray) -> np.ndarray:
-        if self.deadband <= 0.0:
-            return a
-        return np.sign(a) * np.maximum(np.abs(a) - self.deadband, 0.0) / (1.0 - self.deadband)
-
-    def residual(self, action: np.ndarray, yaw: float) -> np.ndarray:
-        """World-frame residual (4, 3) [m] of ``action`` (12,) given in the heading frame."""
-        a = self._shrink(np.clip(np.asarray(action, dtype=float).reshape(4, 3), -1.0, 1.0))
-        c, s = math.cos(yaw), math.sin(yaw)
-        hx, hy = a[:, 0] * self.scale_xy, a[:, 1] * self.scale_xy
-        return np.column_stack([c * hx - s * hy, s * hx + c * hy, a[:, 2] * self.scale_z])
-
-    def action(self, heading_xy: np.ndarray) -> np.ndarray:
-        """Action (12,) whose residual is ``heading_xy`` (4, 2) [m, heading frame] with z 0,
-        clipped to the box; with a dead zone, shifts below ``deadband * scale_xy`` give 0
-        (the inverse of ``residual`` elsewhere)."""
-        u = np.clip(np.asarray(heading_xy, dtype=float) / self.scale_xy, -1.0, 1.0)
-        if self.deadband > 0.0:
-            big = np.abs(u) >= self.deadband
-            u = np.where(big, np.sign(u) * (self.deadband + (1.0 - self.deadband) * np.abs(u)), 0.0)
-        return np.column_stack([u, np.zeros(len(u))]).ravel()
-
-
 @dataclass(frozen=True)
 class RewardConfig:
     """Weights and shaping constants of seed eq. (5)."""
@@ -149,7 +102,7 @@ class TerminationConfig:
     """Base height above the terrain under it below which the robot has fallen [m]."""
     max_tilt: float = MAX_TILT
     """|roll| or |pitch| beyond which the robot has fallen [rad]."""
-    solver_failure_ticks: int = 50
+    solver_failure_ticks: int = SOLVER_FAILURE_TICKS
     """Consecutive failing WBC ticks that end the episode."""
     min_margin: float = -0.5
     """Support margin below which the episode ends (>= 2 feet in contact) [m]."""
@@ -157,8 +110,19 @@ class TerminationConfig:
     """Smallest distance between two feet below which the episode ends [m]."""
     min_area_fraction: float = 0.1
     """Support area below this fraction of the nominal stance ends it (>= 3 feet)."""
-    field_edge: float = 0.6
+    field_edge: float = COURSE_EDGE
     """Closer than this to the field's edge truncates the episode [m] (as bench.trial)."""
+
+    def limits(self) -> Limits:
+        """The episode loop's limits: the benchmark's, with no off-course check (a training
+        episode has no course to leave: the tracking reward keeps it on the command)."""
+        return Limits(
+            min_base_clearance=self.min_base_clearance,
+            max_tilt=self.max_tilt,
+            solver_failure_ticks=self.solver_failure_ticks,
+            course_edge=self.field_edge,
+            max_cross_track=None,
+        )
 
 
 @dataclass(frozen=True)
@@ -286,6 +250,15 @@ class EnvConfig:
         if not 0.0 <= self.freeze_after <= 1.0:
             raise ConfigError(f"EnvConfig.freeze_after must be in [0, 1], got {self.freeze_after}")
 
+    def residual(self) -> ResidualConfig:
+        """How the residual planner composes the action (planners.residual)."""
+        return ResidualConfig(
+            action=self.action,
+            guards=self.guards,
+            freeze_after=self.freeze_after,
+            policy_dt=self.policy_dt,
+        )
+
 
 def observation_space(cfg: ObsConfig) -> gym.spaces.Box:
     """The observation space of ``cfg``."""
@@ -296,90 +269,6 @@ ACTION_SPACE = gym.spaces.Box(-1.0, 1.0, shape=(12,), dtype=np.float32)
 
 
 # --------------------------------------------------------------------------- shared pieces
-def plan_context(
-    state: RobotState, terrain: Heightfield, cmd: Command, stack: LocomotionStack
-) -> PlanContext:
-    """The PlanContext bench.trial builds at one tick."""
-    return make_context(
-        state,
-        terrain,
-        cmd,
-        stack.timing(state.t),
-        stack.hips_body,
-        stack.cfg.reference.com_height,
-        stack.foot_radius,
-    )
-
-
-def compose(
-    ctx: PlanContext, nominal: np.ndarray, residual: np.ndarray, guards: SafetyGuards
-) -> tuple[np.ndarray, np.ndarray, GuardResult]:
-    """Footholds (4, 3) = guards(nominal + residual), the residual actually applied (after
-    the support guard's scaling) and the guard result. z = terrain under the shifted xy +
-    foot radius + residual z."""
-
-    def add(res: np.ndarray) -> np.ndarray:
-        p = np.array(nominal, dtype=float, copy=True)
-        p[:, 0:2] += res[:, 0:2]
-        ground = np.asarray(ctx.terrain.height(p[:, 0], p[:, 1]), dtype=float)
-        p[:, 2] = ground + ctx.foot_radius + res[:, 2]
-        return p
-
-    g = guards.apply(ctx, add(residual), residual)
-    applied = residual if g.residual is None else g.residual
-    if g.residual_scale < 1.0:
-        g2 = guards.apply(ctx, add(applied))
-        g = GuardResult(
-            footholds=g2.footholds,
-            residual_scale=g.residual_scale,
-            clamps=g2.clamps,
-            scalings=g.scalings,
-            residual=applied,
-            margin=g.margin,
-            workspace_clamps=g2.workspace_clamps,
-            side_clamps=g2.side_clamps,
-            clearance_pushes=g2.clearance_pushes,
-        )
-    return g.footholds, applied, g
-
-
-class SwingHold:
-    """Holds each swinging leg's foothold from swing progress ``freeze_after`` on until its
-    touchdown (a new touchdown target, more than ``tol`` [s] from the last one, releases it)."""
-
-    def __init__(self, freeze_after: float, tol: float = 0.02) -> None:
-        self.freeze_after = freeze_after
-        self.tol = tol
-        self.reset()
-
-    def reset(self) -> None:
-        self._td = np.full(4, -np.inf)
-        self._out = np.zeros((4, 3))
-
-    def late(self, ctx: PlanContext) -> np.ndarray:
-        """(4,) legs past ``freeze_after`` of their swing (none when freeze_after is 1)."""
-        if self.freeze_after >= 1.0:
-            return np.zeros(4, dtype=bool)
-        return late_swing(ctx, self.freeze_after)
-
-    def apply(
-        self, ctx: PlanContext, footholds: np.ndarray, nominal: np.ndarray, applied: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(footholds, residual) with the held legs' footholds replaced by the held ones and
-        their residual by the held foothold's planar offset from ``nominal``."""
-        td = float(ctx.state.t) + np.asarray(ctx.time_to_touchdown, dtype=float)
-        out, res = footholds, applied
-        hold = (np.abs(td - self._td) < self.tol) & self.late(ctx)
-        if hold.any():
-            out = footholds.copy()
-            out[hold] = self._out[hold]
-            res = np.array(applied, dtype=float, copy=True)
-            res[hold, 0:2] = out[hold, 0:2] - nominal[hold, 0:2]
-        self._out = out.copy()
-        self._td = td
-        return out, res
-
-
 def min_foot_distance(feet_xy: np.ndarray) -> float:
     """Smallest planar distance between two of the feet (n, 2) [m]."""
     d = feet_xy[:, None, :] - feet_xy[None, :, :]
@@ -389,7 +278,10 @@ def min_foot_distance(feet_xy: np.ndarray) -> float:
 
 # --------------------------------------------------------------------------- environment
 class ResidualFootstepEnv(gym.Env):
-    """Residual footstep policy over World + LocomotionStack (see the module docstring)."""
+    """Residual footstep policy over World + LocomotionStack (see the module docstring).
+
+    A thin driver of episode.Episode (the loop bench.trial runs) with the residual planner
+    of planners.residual, whose policy is the action given to ``step``."""
 
     metadata = {"render_modes": []}
 
@@ -397,9 +289,13 @@ class ResidualFootstepEnv(gym.Env):
         self.cfg = cfg
         self.observation_space = observation_space(cfg.obs)
         self.action_space = ACTION_SPACE
-        self.prior = RaibertPlanner(cfg.prior)
-        self.guards = SafetyGuards(cfg=cfg.guards)
-        self.hold = SwingHold(cfg.freeze_after)
+        self._action = np.zeros(12)
+        self.planner = ResidualPlanner(
+            RaibertPlanner(cfg.prior), lambda ctx, nominal: self._action, cfg.residual()
+        )
+        self.prior = self.planner.prior
+        self.guards = self.planner.guards
+        self.hold = self.planner.hold
         self.progress = 0.0
         self._world: World | None = None
         self._teacher: TeacherPlanner | None = None
@@ -414,6 +310,11 @@ class ResidualFootstepEnv(gym.Env):
         """With ``on``, every ``step`` adds the teacher's label of the state it returns
         (``info["teacher_label"]``, ``info["label_mask"]``; policies.guided)."""
         self._labels = bool(on)
+
+    @property
+    def state(self) -> RobotState:
+        """The current robot state."""
+        return self.episode_loop.state
 
     # -- gym API ------------------------------------------------------------------------------
     def reset(
@@ -432,21 +333,27 @@ class ResidualFootstepEnv(gym.Env):
             c = opts["command"]
             cmd = c if isinstance(c, Command) else Command(*map(float, c))
         self.terrain = make_terrain(family, difficulty, tseed, cfg.terrain)
-        self._world = World(self.terrain, WorldConfig())
         self.hazard = hazard_map(self.terrain, cfg.reward.hazard_falloff, cfg.reward.hazard_max)
-        xy0, yaw0 = start_pose(tseed)  # the same start as bench.trial's trial of this seed
-        self.state = self._world.reset(self._world.stand_configuration(xy0, yaw0))
+        self._action = np.zeros(12)
+        # the same start, loop and limits as bench.trial's trial of this seed
+        ep = self.episode_loop = Episode(
+            self.terrain,
+            self.planner,
+            seed=tseed,
+            duration=cfg.episode_time,
+            command=cmd,
+            stack_cfg=StackConfig(gait=cfg.gait),
+            limits=cfg.termination.limits(),
+            on_plan=self._on_plan,
+        )
+        self._world, self.stack, self.command = ep.world, ep.stack, cmd
         self._teacher = None
-        self.hold.reset()
-        self.stack = LocomotionStack(self._world.robot, self._world.dt, StackConfig(gait=cfg.gait))
-        self.command = cmd
-        dt = self._world.dt
+        dt = ep.world.dt
         self._ticks_per_step = int(round(cfg.policy_dt / dt))
         if self._ticks_per_step < 1 or self._ticks_per_step % PLAN_EVERY:
             raise ConfigError(
                 f"policy_dt {cfg.policy_dt} s must be a multiple of {PLAN_EVERY} ticks of {dt} s"
             )
-        self._tick = 0
         self._nominal_area = support_geometry(self.stack.hips_body[:, 0:2], np.zeros(2)).area
         self.episode = {
             "terrain": family,
@@ -459,68 +366,45 @@ class ResidualFootstepEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._world is None:
             raise ConfigError("ResidualFootstepEnv.step called before reset")
-        cfg, world, stack = self.cfg, self._world, self.stack
+        cfg, ep = self.cfg, self.episode_loop
         a = np.clip(np.asarray(action, dtype=float).reshape(12), -1.0, 1.0)
+        self._action = a
         st = self.state
-        residual = cfg.action.residual(a, float(st.rpy[2]))
         goal = goal_direction(st, self.command, cfg.obs.min_goal_speed)
         v_d = self.command.world_velocity(float(st.rpy[2]))[0:2]
         com0 = st.com[0:2].copy()
         t0 = st.t
-        stab: list[float] = []
-        hazard: list[float] = []
-        collided = False
+        self._acc = acc = _StepAccumulator()
         reason = ""
-        counters: dict[str, int] = {}
-        footholds = applied = None
         for _ in range(self._ticks_per_step):
-            if self._tick % PLAN_EVERY == 0 or footholds is None:
-                ctx, nominal = self._context_nominal()
-                footholds, applied, g = compose(ctx, nominal, residual, self.guards)
-                footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
-                swing = ~np.asarray(ctx.contact, dtype=bool)
-                hazard.append(float(np.sum(self.hazard(footholds[swing, 0], footholds[swing, 1]))))
-                for k, v in g.counters.items():
-                    counters[k] = counters.get(k, 0) + v
-                reason, margin, e_min = self._support_checks(st)
-                if margin is not None:
-                    stab.append(margin)
-                collided |= e_min < cfg.reward.e_coll
-                if reason:
-                    break
-            tau = stack.step(st, footholds, self.command)
-            world.step(tau)
-            st = self.state = world.state()
-            self._tick += 1
-            reason = self._fall_check(st)
+            reason = ep.step()
             if reason:
                 break
-        terminated = bool(reason)
-        truncated = False
-        if not terminated:
-            reason = self._truncation(st)
-            truncated = bool(reason)
+        st = self.state
+        terminated = bool(reason) and reason not in ENDINGS
+        truncated = reason in ENDINGS
         rc = cfg.reward
         dt = max(st.t - t0, 1e-9)
         dx = st.com[0:2] - com0
         lo, hi = rc.stab_clip
+        stab = acc.stab
         r_stab = float(np.mean(np.clip(np.array(stab) / rc.stab_scale, lo, hi))) if stab else 0.0
         terms = {
             "prog": rc.w_prog * float(dx @ goal),
             "track": -rc.w_track * float(np.linalg.norm(dx / dt - v_d)),
             "stab": rc.w_stab * r_stab,
             "res": -rc.w_res * float(a @ a),
-            "coll": -rc.w_coll * float(collided),
+            "coll": -rc.w_coll * float(acc.collided),
             "alive": rc.w_alive * float(not terminated),
-            "foot": -rc.w_foot * (float(np.mean(hazard)) if hazard else 0.0),
+            "foot": -rc.w_foot * (float(np.mean(acc.hazard)) if acc.hazard else 0.0),
         }
         terms = {k: (v if math.isfinite(v) else 0.0) for k, v in terms.items()}
         reward = float(sum(terms.values()))
         info: dict[str, Any] = {
             "reward_terms": terms,
             "termination": reason,
-            "residual": applied if applied is not None else np.zeros((4, 3)),
-            "counters": counters,
+            "residual": acc.residual if acc.residual is not None else np.zeros((4, 3)),
+            "counters": acc.counters,
             **self.episode,
         }
         if self._labels and not (terminated or truncated):
@@ -548,29 +432,35 @@ class ResidualFootstepEnv(gym.Env):
         return np.repeat((~self.hold.late(ctx)).astype(np.float32), 3)
 
     # -- internals ----------------------------------------------------------------------------
+    def _on_plan(self, ctx: PlanContext, plan: FootholdPlan) -> str:
+        """Per planner call: the reward's foothold hazard and support terms, the guard
+        counters, and the seed's support terminations (checked before the stack steps)."""
+        acc = self._acc
+        swing = ~np.asarray(ctx.contact, dtype=bool)
+        fh = plan.footholds
+        acc.hazard.append(float(np.sum(self.hazard(fh[swing, 0], fh[swing, 1]))))
+        acc.residual = plan.residual
+        for k, v in plan.counters.items():
+            if k != "policy_queries":
+                acc.counters[k] = acc.counters.get(k, 0) + v
+        reason, margin, e_min = self._support_checks(ctx.state)
+        if margin is not None:
+            acc.stab.append(margin)
+        acc.collided |= e_min < self.cfg.reward.e_coll
+        return reason
+
     def _context_nominal(self) -> tuple[PlanContext, np.ndarray]:
         cache = getattr(self, "_cache", None)
         if cache is not None and cache[0] is self.state:
             return cache[1], cache[2]
-        ctx = plan_context(self.state, self.terrain, self.command, self.stack)
-        nominal = self.prior.nominal(ctx)
+        ctx = self.episode_loop.context()
+        nominal = self.planner.nominal(ctx)
         self._cache = (self.state, ctx, nominal)
         return ctx, nominal
 
     def _observe(self) -> np.ndarray:
         ctx, nominal = self._context_nominal()
         return observe(ctx, nominal, self.cfg.obs)
-
-    def _fall_check(self, st: RobotState) -> str:
-        tc = self.cfg.termination
-        assert self._world is not None
-        if self._world.diverged:
-            return "diverged"
-        if has_fallen(st, self.terrain, tc.min_base_clearance, tc.max_tilt):
-            return "fall"
-        if self.stack.failing_ticks >= tc.solver_failure_ticks:
-            return "solver_failure"
-        return ""
 
     def _support_checks(self, st: RobotState) -> tuple[str, float | None, float]:
         """(termination reason or "", margin or None (< 2 feet in contact), e_min)."""
@@ -590,15 +480,16 @@ class ResidualFootstepEnv(gym.Env):
             reason = "support_edge"
         return reason, margin, e_min
 
-    def _truncation(self, st: RobotState) -> str:
-        if st.t >= self.cfg.episode_time - 1e-9:
-            return "time_limit"
-        xmin, xmax, ymin, ymax = self.terrain.extent
-        m = self.cfg.termination.field_edge
-        x, y = st.pos[0], st.pos[1]
-        if x > xmax - m or x < xmin + m or abs(y - 0.5 * (ymin + ymax)) > 0.5 * (ymax - ymin) - m:
-            return "field_edge"
-        return ""
+
+@dataclass
+class _StepAccumulator:
+    """What the plan ticks of one policy step add up for its reward and info."""
+
+    stab: list[float] = field(default_factory=list)
+    hazard: list[float] = field(default_factory=list)
+    counters: dict[str, int] = field(default_factory=dict)
+    collided: bool = False
+    residual: np.ndarray | None = None
 
 
 REWARD_TERMS = ("prog", "track", "stab", "res", "coll", "alive", "foot")
@@ -616,10 +507,7 @@ __all__ = [
     "ResidualFootstepEnv",
     "RewardConfig",
     "Stage",
-    "SwingHold",
     "TerminationConfig",
-    "compose",
     "min_foot_distance",
     "observation_space",
-    "plan_context",
 ]

@@ -1,5 +1,10 @@
-"""The residual footstep planner (Raibert prior + PPO residual + analytic guards) and its
-checkpoints.
+"""Checkpoints of the residual footstep policy, and the policy callable they load into.
+
+The planner itself (prior + residual + guards + swing hold) is planners.residual; this
+module turns a trained checkpoint into its policy (``load_policy``: a callable
+(ctx, nominal) -> action, through the observation features of policies.features) and builds
+the planner a checkpoint was trained for (``planner_from_checkpoint``, the registry's
+"residual").
 
 A checkpoint is a directory::
 
@@ -19,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import types
 import typing
 from pathlib import Path
@@ -28,10 +32,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from planners.base import FootholdPlan, FootstepPlanner, PlanContext
-from planners.guards import SafetyGuards
+from planners.base import PlanContext
 from planners.raibert import RaibertPlanner
-from policies.env import ACTION_SPACE, EnvConfig, SwingHold, compose, observation_space
+from planners.residual import ResidualPlanner
+from policies.env import ACTION_SPACE, EnvConfig, observation_space
 from policies.features import observe
 from sim.exceptions import ConfigError
 from sim.provenance import file_sha256
@@ -44,7 +48,6 @@ CURVE_FILE = "learning_curve.csv"
 MANIFEST_FILE = "manifest.json"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v4"
 """The committed policy."""
-_TIME_TOL = 1e-6
 
 
 # --------------------------------------------------------------------------- config <-> JSON
@@ -160,7 +163,10 @@ def _same_box(a: gym.Space, b: gym.spaces.Box) -> bool:
 
 # --------------------------------------------------------------------------- policy
 class ResidualPolicy:
-    """A validated checkpoint: observation -> action in [-1, 1]^12, deterministically."""
+    """A validated checkpoint: observation -> action in [-1, 1]^12, deterministically.
+
+    Called as ``policy(ctx, nominal)`` it is a planners.residual.Policy: the observation
+    features (policies.features) of the PlanContext and the prior's footholds, then ``act``."""
 
     def __init__(self, directory: Path, manifest: dict[str, Any], model: Any, vecnorm: Any):
         self.directory = directory
@@ -174,6 +180,10 @@ class ResidualPolicy:
         x = self.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float32)[None, :])
         action, _ = self.model.predict(x, deterministic=True)
         return np.clip(np.asarray(action, dtype=float).reshape(12), -1.0, 1.0)
+
+    def __call__(self, ctx: PlanContext, nominal: np.ndarray) -> np.ndarray:
+        """The action (12,) for the planner's view: PlanContext and prior footholds (4, 3)."""
+        return self.act(observe(ctx, nominal, self.env_cfg.obs))
 
 
 _LOADED: dict[tuple[str, str], ResidualPolicy] = {}
@@ -234,52 +244,25 @@ def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
 
 
 # --------------------------------------------------------------------------- planner
-class ResidualPlanner(FootstepPlanner):
-    """Raibert footholds + the policy's residual, held for ``policy_dt`` of sim time, through
-    the guards, a swing's foothold held over its second half (``SwingHold``). Prior, guards,
-    action scaling and policy period come from the checkpoint's EnvConfig, so the planner
-    runs exactly what the policy was trained on."""
-
-    name = "residual"
-
-    def __init__(self, checkpoint: str | Path | None = None) -> None:
-        self.policy = load_policy(checkpoint)
-        cfg = self.policy.env_cfg
-        self.cfg = cfg
-        self.prior = RaibertPlanner(cfg.prior)
-        self.guards = SafetyGuards(cfg=cfg.guards)
-        self.hold = SwingHold(cfg.freeze_after)
-        self.reset()
-
-    def reset(self, seed: int = 0) -> None:
-        self._next_query = -math.inf
-        self._residual = np.zeros((4, 3))
-        self.hold.reset()
-
-    def plan(self, ctx: PlanContext) -> FootholdPlan:
-        nominal = self.prior.nominal(ctx)
-        t = float(ctx.state.t)
-        queried = t >= self._next_query - _TIME_TOL
-        if queried:
-            action = self.policy.act(observe(ctx, nominal, self.cfg.obs))
-            self._residual = self.cfg.action.residual(action, float(ctx.state.rpy[2]))
-            self._next_query = t + self.cfg.policy_dt
-        footholds, applied, g = compose(ctx, nominal, self._residual, self.guards)
-        footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
-        counters = {**g.counters, "policy_queries": int(queried)}
-        return FootholdPlan(footholds=footholds, residual=applied, counters=counters)
+def planner_from_checkpoint(checkpoint: str | Path | None = None) -> ResidualPlanner:
+    """The residual planner of a checkpoint (None: the committed default): the Raibert prior,
+    guards, action scaling, swing hold and policy period of the checkpoint's EnvConfig, so
+    the planner runs exactly what the policy was trained on. Raises ConfigError."""
+    policy = load_policy(checkpoint)
+    cfg = policy.env_cfg
+    return ResidualPlanner(RaibertPlanner(cfg.prior), policy, cfg.residual())
 
 
 __all__ = [
     "DEFAULT_CHECKPOINT",
     "FORMAT",
-    "ResidualPlanner",
     "ResidualPolicy",
     "checkpoint_dir",
     "config_from_dict",
     "config_to_dict",
     "file_sha256",
     "load_policy",
+    "planner_from_checkpoint",
     "read_manifest",
     "write_manifest",
 ]

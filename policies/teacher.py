@@ -31,7 +31,7 @@ from planners.raibert import RaibertConfig, RaibertPlanner
 from planners.traversability import TraversabilityMap
 
 if TYPE_CHECKING:
-    from policies.env import ActionConfig
+    from planners.residual import ActionConfig
 
 
 class TeacherPlanner(QuadSDKPlanner):

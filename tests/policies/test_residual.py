@@ -13,15 +13,16 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 from bench.spec import TrialSpec
 from bench.trial import run_trial
 from planners import make_planner
+from planners.residual import ResidualPlanner
 from policies.env import EnvConfig, ResidualFootstepEnv
 from policies.features import ObsConfig
 from policies.imitation import ImitationConfig
 from policies.residual import (
     DEFAULT_CHECKPOINT,
-    ResidualPlanner,
     config_from_dict,
     config_to_dict,
     load_policy,
+    planner_from_checkpoint,
 )
 from policies.train import TrainConfig, save_policy, train
 from sim.exceptions import ConfigError
@@ -139,7 +140,9 @@ def test_benchmark_trial_runs_exactly_the_training_environment(trained):
             seen["pos"] = state.pos.copy()
             return {}
 
-    row = run_trial(spec, observers=[Last()], planner_factory=lambda s: ResidualPlanner(out))
+    row = run_trial(
+        spec, observers=[Last()], planner_factory=lambda s: planner_from_checkpoint(out)
+    )
     # no fall, the whole duration (0.8 s is too short to cover 80 % of the commanded distance)
     assert row["outcome"] == "no_progress" and row["duration_s"] == pytest.approx(n * 0.05)
     np.testing.assert_allclose(seen["pos"], env.state.pos, atol=1e-9)
@@ -158,7 +161,7 @@ def test_registry_builds_the_residual_planner_with_a_checkpoint(trained):
 
 
 def test_committed_default_checkpoint_loads():
-    p = ResidualPlanner()
+    p = planner_from_checkpoint()
     assert p.policy.directory == DEFAULT_CHECKPOINT
     assert p.policy.manifest["steps"] >= 10_000
 
@@ -170,18 +173,18 @@ def _one_line_config_error(fn, match):
 
 
 def test_missing_checkpoint_is_a_clear_error(trained, tmp_path):
-    _one_line_config_error(lambda: ResidualPlanner(tmp_path / "nope"), "no such directory")
+    _one_line_config_error(lambda: planner_from_checkpoint(tmp_path / "nope"), "no such directory")
     _one_line_config_error(
         lambda: make_planner("residual", checkpoint=str(tmp_path / "nope")), "no such"
     )
     empty = tmp_path / "empty"
     empty.mkdir()
-    _one_line_config_error(lambda: ResidualPlanner(empty), "no manifest.json")
+    _one_line_config_error(lambda: planner_from_checkpoint(empty), "no manifest.json")
     out, _ = trained
     ck = tmp_path / "nomodel"
     shutil.copytree(out, ck)
     (ck / "model.zip").unlink()
-    _one_line_config_error(lambda: ResidualPlanner(ck), "missing model.zip")
+    _one_line_config_error(lambda: planner_from_checkpoint(ck), "missing model.zip")
 
 
 def test_hash_mismatch_is_a_clear_error(trained, tmp_path):

@@ -1,0 +1,292 @@
+"""The episode loop: sim -> state -> plan context -> planner -> stack -> faults -> sim.
+
+One tick of :meth:`Episode.step`:
+
+1. every ``PLAN_EVERY`` ticks (100 Hz): a path trial's follower updates the command; the
+   planner gets the PlanContext of the current state and returns the footholds
+   (validated: a FootholdPlan with finite (4, 3) footholds, else ``PlannerError``);
+2. the locomotion stack (gait, MPC, swing, WBC) turns state + footholds + command into
+   torques, the fault injector changes them (actuator faults, pushes);
+3. MuJoCo steps; the commanded course advances; the new state is checked against
+   the termination rules (``Limits``), in this order: ``diverged``, ``fall``,
+   ``solver_failure``, the path's end (``path_done``), ``off_course`` (every
+   ``COURSE_EVERY`` ticks), the field's edge (``field_edge``), the time limit
+   (``time_limit``).
+
+The first three and ``off_course`` are failures (``FAILURES``); the others are the ways an
+episode ends normally (``ENDINGS``). ``bench.trial`` scores a trial from them,
+``policies.env`` turns them into gym terminations and truncations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.path import PathFollower, make_path
+from controllers.stack import LocomotionStack, StackConfig
+from episode.course import CommandCourse
+from planners.base import FootholdPlan, FootstepPlanner, PlanContext, make_context
+from planners.exceptions import PlannerError
+from sim.faults import Course, FaultInjector
+from sim.start import start_pose
+from sim.state import Command, RobotState
+from sim.terrain import Heightfield
+from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig, has_fallen
+
+PLAN_EVERY = 5
+"""Simulation ticks between planner calls (100 Hz; Quad-SDK's local planner runs slower)."""
+SOLVER_FAILURE_TICKS = 50
+"""Consecutive WBC failures (fallback to damping) that end an episode as solver_failure."""
+COURSE_EDGE = 0.6
+"""A robot this close to the field's edge has reached the end of the course [m]: the episode
+ends there (a trial is scored on the commanded distance up to that moment)."""
+MAX_CROSS_TRACK = 0.5
+"""Largest lateral (cross-track) deviation from the commanded course, and largest distance
+behind the start, before the episode ends as `off_course` [m]."""
+COURSE_EVERY = 5
+"""Simulation ticks between two course measurements (progress, cross-track) [ticks]."""
+
+FAILURES = ("diverged", "fall", "solver_failure", "off_course")
+"""Reasons an episode ends that are a failure of the robot."""
+ENDINGS = ("path_done", "field_edge", "time_limit")
+"""Reasons an episode ends normally."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Termination rules of an episode (the defaults are the benchmark's)."""
+
+    min_base_clearance: float = MIN_BASE_CLEARANCE
+    """Base height above the terrain under it below which the robot has fallen [m]."""
+    max_tilt: float = MAX_TILT
+    """|roll| or |pitch| beyond which the robot has fallen [rad]."""
+    solver_failure_ticks: int = SOLVER_FAILURE_TICKS
+    """Consecutive failing WBC ticks that end the episode."""
+    course_edge: float = COURSE_EDGE
+    """Distance to the field's edge that ends the episode (field_edge) [m]."""
+    max_cross_track: float | None = MAX_CROSS_TRACK
+    """Cross-track / behind-start distance that ends it as off_course [m]; None: never."""
+    course_every: int = COURSE_EVERY
+    """Ticks between two off-course checks."""
+
+
+def episode_start(seed: int, path: str | None = None) -> tuple[tuple[float, float], float]:
+    """Start (xy [m], yaw [rad]) of an episode: sim.start.start_pose of its seed (every seed
+    of every family, flat included, is a different trial); path episodes start on the path."""
+    if path is not None:
+        return (0.0, 0.0), 0.0
+    return start_pose(seed)
+
+
+def check_plan(plan: object, name: str) -> FootholdPlan:
+    """``plan`` if it is a FootholdPlan with finite (4, 3) footholds; else PlannerError."""
+    if not isinstance(plan, FootholdPlan):
+        raise PlannerError(
+            f"planner {name!r} returned {type(plan).__name__}, not a planners.base.FootholdPlan"
+        )
+    fh = np.asarray(plan.footholds)
+    if fh.shape != (4, 3):
+        raise PlannerError(f"planner {name!r} returned footholds of shape {fh.shape}, not (4, 3)")
+    if not np.all(np.isfinite(fh)):
+        raise PlannerError(f"planner {name!r} returned non-finite footholds {fh.tolist()}")
+    return plan
+
+
+class Episode:
+    """One episode on ``terrain``: world, stack, planner, faults, command or path, course.
+
+    Call :meth:`step` until it returns a reason (or :meth:`run`). ``on_plan(ctx, plan)`` is
+    called after each planner call and may end the episode before the stack steps by
+    returning a reason; ``on_step(state, command, plan, tau)`` sees each tick's torques
+    before MuJoCo steps (bench's observers). ``drive`` maps the scored command to the one
+    given to the planner and the stack (tests make the robot do something else).
+    """
+
+    def __init__(
+        self,
+        terrain: Heightfield,
+        planner: FootstepPlanner,
+        *,
+        seed: int,
+        duration: float,
+        command: Command | None = None,
+        path: str | None = None,
+        path_speed: float = 0.25,
+        stack_cfg: StackConfig | None = None,
+        world_cfg: WorldConfig | None = None,
+        faults: Sequence[str] = (),
+        rng_for: Callable[[str], np.random.Generator] | None = None,
+        limits: Limits = Limits(),
+        drive: Callable[[Command], Command] | None = None,
+        on_plan: Callable[[PlanContext, FootholdPlan], str] | None = None,
+        on_step: Callable[[RobotState, Command, FootholdPlan, np.ndarray], None] | None = None,
+    ) -> None:
+        self.terrain = terrain
+        self.limits = limits
+        self.world = World(terrain, world_cfg or WorldConfig())
+        self.start_xy, self.start_yaw = episode_start(seed, path)
+        self.state = self.world.reset(self.world.stand_configuration(self.start_xy, self.start_yaw))
+        if faults and rng_for is None:
+            raise ValueError("Episode: faults need rng_for (a per-stream Generator factory)")
+        self.faults = FaultInjector.for_trial(
+            faults,
+            rng_for or _no_rng,
+            Course(tuple(self.state.pos[0:2]), terrain.extent),
+            self.world.dt,
+        )
+        self.faults.start(self.world)
+        self.stack_cfg = stack_cfg or StackConfig()
+        self.stack = LocomotionStack(self.world.robot, self.world.dt, self.stack_cfg)
+        command = command or Command(0.0, 0.0, 0.0)
+        self.planner = planner
+        planner.reset(seed)
+        self.follower: PathFollower | None = None
+        self.course: CommandCourse | None = None
+        if path is not None:
+            self.follower = PathFollower(make_path(path))
+            self.follower.cfg = self.follower.cfg.__class__(speed=path_speed)
+        else:
+            self.course = CommandCourse(
+                self.state.pos[0:2],
+                self.start_yaw,
+                command.vx,
+                command.vy,
+                command.yaw_rate,
+                self.stack_cfg.stand_time,
+            )
+        self.drive = drive
+        self.on_plan = on_plan
+        self.on_step = on_step
+        self.command = command
+        """The command the episode is scored against (the follower's, for a path)."""
+        self.driven = command if drive is None else drive(command)
+        """The command given to the planner and the stack."""
+        self.n_ticks = int(round(duration / self.world.dt))
+        self.tick = 0
+        self.plan: FootholdPlan | None = None
+        self.reason = ""
+        """Why the episode ended ("" while it runs)."""
+
+    # -- the loop ------------------------------------------------------------------------------
+    def context(self) -> PlanContext:
+        """The PlanContext of the current state and driven command."""
+        st = self.state
+        return make_context(
+            st,
+            self.terrain,
+            self.driven,
+            self.stack.timing(st.t),
+            self.stack.hips_body,
+            self.stack_cfg.reference.com_height,
+            self.stack.foot_radius,
+        )
+
+    def step(self) -> str:
+        """One simulation tick; "" while the episode goes on, else the reason it ended.
+        Raises PlannerError when the planner raises or returns an invalid plan."""
+        if self.reason:
+            return self.reason
+        if self.tick >= self.n_ticks:
+            self.reason = "time_limit"
+            return self.reason
+        tick, state = self.tick, self.state
+        replan = tick % PLAN_EVERY == 0
+        if self.follower is not None and replan:
+            self.command = self.follower.command(state.pos[0:2], state.rpy[2])
+            self.driven = self.command if self.drive is None else self.drive(self.command)
+        if replan or self.plan is None:
+            ctx = self.context()
+            name = getattr(self.planner, "name", type(self.planner).__name__)
+            try:
+                plan = self.planner.plan(ctx)
+            except PlannerError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - any planner bug is the planner's error
+                raise PlannerError(
+                    f"planner {name!r} raised {type(exc).__name__} at t={state.t:.3f} s: {exc}"
+                ) from exc
+            self.plan = check_plan(plan, name)
+            if self.on_plan is not None:
+                reason = self.on_plan(ctx, self.plan)
+                if reason:
+                    self.reason = reason
+                    return reason
+        plan = self.plan
+        tau = self.stack.step(state, plan.footholds, self.driven)
+        tau = self.faults.apply(self.world, state, tau)
+        if self.on_step is not None:
+            self.on_step(state, self.command, plan, tau)
+        self.world.step(tau)
+        if self.course is not None:
+            self.course.advance(state.t, self.world.dt)
+        self.state = self.world.state()
+        self.tick += 1
+        self.reason = self._check(tick, self.state)
+        return self.reason
+
+    def run(self) -> str:
+        """Step until the episode ends; the reason."""
+        while not self.step():
+            pass
+        return self.reason
+
+    # -- terminations --------------------------------------------------------------------------
+    def _check(self, tick: int, state: RobotState) -> str:
+        lim = self.limits
+        if self.world.diverged:
+            return "diverged"
+        if has_fallen(state, self.terrain, lim.min_base_clearance, lim.max_tilt):
+            return "fall"
+        if self.stack.failing_ticks >= lim.solver_failure_ticks:
+            return "solver_failure"
+        if self.follower is not None and self.follower.done:
+            return "path_done"
+        if tick % lim.course_every == 0 and self.off_course(state):
+            return "off_course"
+        if not self.inside_field(state):
+            return "field_edge"
+        if self.tick >= self.n_ticks:
+            return "time_limit"
+        return ""
+
+    def inside_field(self, state: RobotState) -> bool:
+        """Farther than ``course_edge`` from every edge of the field."""
+        xmin, xmax, ymin, ymax = self.terrain.extent
+        edge = self.limits.course_edge
+        px, py = state.pos[0], state.pos[1]
+        return bool(xmin + edge < px < xmax - edge and ymin + edge < py < ymax - edge)
+
+    def off_course(self, state: RobotState | None = None) -> bool:
+        """Farther than ``max_cross_track`` from the commanded course, sideways or behind the
+        start (never, with max_cross_track None)."""
+        limit = self.limits.max_cross_track
+        if limit is None:
+            return False
+        st = self.state if state is None else state
+        if self.follower is not None:
+            return abs(self.follower.cross_track) > limit
+        assert self.course is not None
+        along, cross = self.course.measure(float(st.pos[0]), float(st.pos[1]))
+        return abs(cross) > limit or along < -limit
+
+
+def _no_rng(stream: str) -> np.random.Generator:  # pragma: no cover - no faults, never drawn
+    raise ValueError(f"no random stream {stream!r}: this episode has no faults")
+
+
+__all__ = [
+    "COURSE_EDGE",
+    "COURSE_EVERY",
+    "ENDINGS",
+    "FAILURES",
+    "MAX_CROSS_TRACK",
+    "PLAN_EVERY",
+    "SOLVER_FAILURE_TICKS",
+    "Episode",
+    "Limits",
+    "check_plan",
+    "episode_start",
+]

@@ -1,0 +1,231 @@
+"""The residual footstep planner: a prior planner's footholds + a policy's correction, through
+the safety guards, with each late swing's foothold held until touchdown.
+
+Any prior (a FootstepPlanner; Raibert's by default) and any policy: a callable that maps what
+the planner sees, ``(ctx, nominal)`` (the PlanContext and the prior's (4, 3) footholds), to an
+action in [-1, 1]^12 (FL FR RL RR, (x, y, z) each, heading frame). The policy is queried every
+``policy_dt`` of simulated time and its residual held in between; the footholds are
+recomposed at every planner call (100 Hz) from the prior's current footholds:
+
+    footholds = SwingHold(guards(prior(ctx) + ActionConfig.residual(action, yaw)))
+
+``policies.residual.load_policy`` returns such a callable for a trained checkpoint (its
+observation features are policies.features), and ``policies.residual.planner_from_checkpoint``
+builds this planner with the checkpoint's configuration. This module knows nothing of
+training.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planners.base import FootholdPlan, FootstepPlanner, PlanContext, late_swing
+from planners.guards import GuardConfig, GuardResult, SafetyGuards
+from planners.raibert import RaibertPlanner
+from sim.exceptions import ConfigError
+
+Policy = Callable[[PlanContext, np.ndarray], np.ndarray]
+"""(ctx, prior footholds (4, 3) [m]) -> action (12,) in [-1, 1]."""
+_TIME_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    """Scaling of the 12-D action in [-1, 1] to a foothold residual."""
+
+    scale_xy: float = 0.25
+    """Largest residual along heading x and y [m]: Quad-SDK's foothold search radius, so the
+    teacher (policies.teacher) can be imitated everywhere. A ±0.12 m box held the teacher's
+    gaps crossings to difficulty 0.4 (0/3 at 0.6, 3/3 with ±0.25 m); the residual penalty and
+    the teacher's zero residual on safe ground keep the mean small."""
+    scale_z: float = 0.02
+    """Largest residual along z [m]."""
+    deadband: float = 0.0
+    """Dead zone of the action: each entry's |a| up to ``deadband`` gives no residual, and
+    [deadband, 1] maps linearly onto [0, scale]. An imitated policy's output is never
+    exactly 0 where the teacher's is (residual_v3 moved flat-ground footholds by 1.2 cm per
+    entry on average, 4.0 cm in 12-D, all of it imitation error); the dead zone keeps that
+    error out of the footholds. 0 for checkpoints trained without it; new trainings use
+    ``policies.env.EnvConfig``'s default."""
+
+    def __post_init__(self) -> None:
+        if not (self.scale_xy > 0.0 and self.scale_z >= 0.0 and 0.0 <= self.deadband < 1.0):
+            raise ConfigError("ActionConfig: scale_xy > 0, scale_z >= 0, 0 <= deadband < 1")
+
+    def _shrink(self, a: np.ndarray) -> np.ndarray:
+        if self.deadband <= 0.0:
+            return a
+        return np.sign(a) * np.maximum(np.abs(a) - self.deadband, 0.0) / (1.0 - self.deadband)
+
+    def residual(self, action: np.ndarray, yaw: float) -> np.ndarray:
+        """World-frame residual (4, 3) [m] of ``action`` (12,) given in the heading frame."""
+        a = self._shrink(np.clip(np.asarray(action, dtype=float).reshape(4, 3), -1.0, 1.0))
+        c, s = math.cos(yaw), math.sin(yaw)
+        hx, hy = a[:, 0] * self.scale_xy, a[:, 1] * self.scale_xy
+        return np.column_stack([c * hx - s * hy, s * hx + c * hy, a[:, 2] * self.scale_z])
+
+    def action(self, heading_xy: np.ndarray) -> np.ndarray:
+        """Action (12,) whose residual is ``heading_xy`` (4, 2) [m, heading frame] with z 0,
+        clipped to the box; with a dead zone, shifts below ``deadband * scale_xy`` give 0
+        (the inverse of ``residual`` elsewhere)."""
+        u = np.clip(np.asarray(heading_xy, dtype=float) / self.scale_xy, -1.0, 1.0)
+        if self.deadband > 0.0:
+            big = np.abs(u) >= self.deadband
+            u = np.where(big, np.sign(u) * (self.deadband + (1.0 - self.deadband) * np.abs(u)), 0.0)
+        return np.column_stack([u, np.zeros(len(u))]).ravel()
+
+
+def compose(
+    ctx: PlanContext, nominal: np.ndarray, residual: np.ndarray, guards: SafetyGuards
+) -> tuple[np.ndarray, np.ndarray, GuardResult]:
+    """Footholds (4, 3) = guards(nominal + residual), the residual actually applied (after
+    the support guard's scaling) and the guard result. z = terrain under the shifted xy +
+    foot radius + residual z."""
+
+    def add(res: np.ndarray) -> np.ndarray:
+        p = np.array(nominal, dtype=float, copy=True)
+        p[:, 0:2] += res[:, 0:2]
+        ground = np.asarray(ctx.terrain.height(p[:, 0], p[:, 1]), dtype=float)
+        p[:, 2] = ground + ctx.foot_radius + res[:, 2]
+        return p
+
+    g = guards.apply(ctx, add(residual), residual)
+    applied = residual if g.residual is None else g.residual
+    if g.residual_scale < 1.0:
+        g2 = guards.apply(ctx, add(applied))
+        g = GuardResult(
+            footholds=g2.footholds,
+            residual_scale=g.residual_scale,
+            clamps=g2.clamps,
+            scalings=g.scalings,
+            residual=applied,
+            margin=g.margin,
+            workspace_clamps=g2.workspace_clamps,
+            side_clamps=g2.side_clamps,
+            clearance_pushes=g2.clearance_pushes,
+        )
+    return g.footholds, applied, g
+
+
+class SwingHold:
+    """Holds each swinging leg's foothold from swing progress ``freeze_after`` on until its
+    touchdown (a new touchdown target, more than ``tol`` [s] from the last one, releases it)."""
+
+    def __init__(self, freeze_after: float, tol: float = 0.02) -> None:
+        self.freeze_after = freeze_after
+        self.tol = tol
+        self.reset()
+
+    def reset(self) -> None:
+        self._td = np.full(4, -np.inf)
+        self._out = np.zeros((4, 3))
+
+    def late(self, ctx: PlanContext) -> np.ndarray:
+        """(4,) legs past ``freeze_after`` of their swing (none when freeze_after is 1)."""
+        if self.freeze_after >= 1.0:
+            return np.zeros(4, dtype=bool)
+        return late_swing(ctx, self.freeze_after)
+
+    def apply(
+        self, ctx: PlanContext, footholds: np.ndarray, nominal: np.ndarray, applied: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(footholds, residual) with the held legs' footholds replaced by the held ones and
+        their residual by the held foothold's planar offset from ``nominal``."""
+        td = float(ctx.state.t) + np.asarray(ctx.time_to_touchdown, dtype=float)
+        out, res = footholds, applied
+        hold = (np.abs(td - self._td) < self.tol) & self.late(ctx)
+        if hold.any():
+            out = footholds.copy()
+            out[hold] = self._out[hold]
+            res = np.array(applied, dtype=float, copy=True)
+            res[hold, 0:2] = out[hold, 0:2] - nominal[hold, 0:2]
+        self._out = out.copy()
+        self._td = td
+        return out, res
+
+
+@dataclass(frozen=True)
+class ResidualConfig:
+    """How a residual planner composes the policy's action with the prior."""
+
+    action: ActionConfig = field(default_factory=ActionConfig)
+    guards: GuardConfig = field(default_factory=lambda: GuardConfig(support=False))
+    """Guards on the composed footholds (see policies.env.EnvConfig.guards)."""
+    freeze_after: float = 0.5
+    """Swing progress after which a swinging leg's foothold is held until touchdown."""
+    policy_dt: float = 0.05
+    """Policy period [s]: the residual is held this long."""
+
+    def __post_init__(self) -> None:
+        if not self.policy_dt > 0:
+            raise ConfigError(f"ResidualConfig.policy_dt must be > 0, got {self.policy_dt}")
+        if not 0.0 <= self.freeze_after <= 1.0:
+            raise ConfigError(
+                f"ResidualConfig.freeze_after must be in [0, 1], got {self.freeze_after}"
+            )
+
+
+def zero_policy(ctx: PlanContext, nominal: np.ndarray) -> np.ndarray:
+    """The policy with no correction (the planner is then its prior through the guards)."""
+    return np.zeros(12)
+
+
+class ResidualPlanner(FootstepPlanner):
+    """``prior`` footholds + ``policy``'s residual, held for ``policy_dt`` of sim time, through
+    the guards, a swing's foothold held over its second half (``SwingHold``)."""
+
+    name = "residual"
+
+    def __init__(
+        self,
+        prior: FootstepPlanner | None = None,
+        policy: Policy = zero_policy,
+        cfg: ResidualConfig = ResidualConfig(),
+    ) -> None:
+        self.prior = prior if prior is not None else RaibertPlanner()
+        self.policy = policy
+        self.cfg = cfg
+        self.guards = SafetyGuards(cfg=cfg.guards)
+        self.hold = SwingHold(cfg.freeze_after)
+        self.reset()
+
+    def reset(self, seed: int = 0) -> None:
+        self.prior.reset(seed)
+        self._next_query = -math.inf
+        self._residual = np.zeros((4, 3))
+        self.hold.reset()
+
+    def nominal(self, ctx: PlanContext) -> np.ndarray:
+        """The prior's footholds (4, 3), world [m]."""
+        nominal = getattr(self.prior, "nominal", None)
+        if nominal is not None:
+            return np.asarray(nominal(ctx), dtype=float)
+        return np.asarray(self.prior.plan(ctx).footholds, dtype=float)
+
+    def plan(self, ctx: PlanContext) -> FootholdPlan:
+        nominal = self.nominal(ctx)
+        t = float(ctx.state.t)
+        queried = t >= self._next_query - _TIME_TOL
+        if queried:
+            action = self.policy(ctx, nominal)
+            self._residual = self.cfg.action.residual(action, float(ctx.state.rpy[2]))
+            self._next_query = t + self.cfg.policy_dt
+        footholds, applied, g = compose(ctx, nominal, self._residual, self.guards)
+        footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
+        counters = {**g.counters, "policy_queries": int(queried)}
+        return FootholdPlan(footholds=footholds, residual=applied, counters=counters)
+
+
+__all__ = [
+    "ActionConfig",
+    "Policy",
+    "ResidualConfig",
+    "ResidualPlanner",
+    "SwingHold",
+    "compose",
+    "zero_policy",
+]
