@@ -91,7 +91,14 @@ def parser() -> OneLineParser:
         "--planners",
         type=comma_list(str, "planner names"),
         default=(),
-        help="comma list (default: every registered planner)",
+        help="comma list (default: every registered planner); a name may be a plugin "
+        "(entry point stepbench.planners), package.module:ClassName or path/to/file.py:ClassName",
+    )
+    p.add_argument(
+        "--planner",
+        action="append",
+        default=[],
+        help="one more planner (repeatable), e.g. examples/lookahead_planner.py:LookaheadPlanner",
     )
     p.add_argument(
         "--difficulties",
@@ -131,7 +138,7 @@ def grid_from_args(a: argparse.Namespace) -> GridConfig:
         else tuple(t.strip() for t in a.terrain.split(",") if t.strip())
     )
     return GridConfig(
-        planners=tuple(a.planners),
+        planners=tuple(a.planners) + tuple(p for p in a.planner if p not in a.planners),
         terrains=terrains,
         difficulties=tuple(a.difficulties),
         seeds=a.seeds,

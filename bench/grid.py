@@ -33,7 +33,8 @@ class GridConfig:
     """Everything that defines the set of trials (and nothing that only says how to run it)."""
 
     planners: tuple[str, ...] = ()
-    """Planner registry names; empty = every planner in PLANNERS."""
+    """Planner names (built-in, plugin, module:Class or file.py:Class); empty = every
+    built-in planner."""
     terrains: tuple[str, ...] = ("rough",)
     """Terrain families; ("file",) with `terrain_file`."""
     difficulties: tuple[float, ...] = DEFAULT_DIFFICULTIES
@@ -62,11 +63,13 @@ class GridConfig:
 
     def resolved(self) -> GridConfig:
         """Validated copy with the planner list filled in and paths made absolute."""
+        from planners.registry import planner_factory
+
         known = available_planners()
         planners = self.planners or known
         for p in planners:
             if p not in known:
-                raise ConfigError(f"unknown planner {p!r}; valid planners: {', '.join(known)}")
+                planner_factory(p)  # a plugin or a reference that loads, else ConfigError
         if len(set(planners)) != len(planners):
             raise ConfigError(f"planners listed twice: {', '.join(planners)}")
         terrains = self.terrains

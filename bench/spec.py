@@ -84,11 +84,13 @@ class TrialSpec:
 
     @property
     def trial_id(self) -> str:
-        """Stable id: terrain, difficulty, seed, command, planner, faults."""
+        """Stable id: terrain, difficulty, seed, command, planner, faults. A planner given by
+        reference is named by its class in the id (the hash covers the whole reference)."""
         key = json.dumps(asdict(self), sort_keys=True, default=list)
         h = hashlib.sha1(key.encode()).hexdigest()[:8]
         cmd = self.path or f"v{self.vx:+.2f}{self.vy:+.2f}w{self.yaw_rate:+.2f}"
-        return f"{self.planner}-{self.terrain}-d{self.difficulty:.2f}-s{self.seed}-{cmd}-{h}"
+        name = self.planner.rsplit(":", 1)[-1]  # a module:Class / file.py:Class reference
+        return f"{name}-{self.terrain}-d{self.difficulty:.2f}-s{self.seed}-{cmd}-{h}"
 
     def rng(self, stream: str) -> np.random.Generator:
         """Generator for one named random stream of this trial (same for every planner)."""
