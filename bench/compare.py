@@ -28,6 +28,7 @@ from bench.runner import RunConfig, RunResult, run_grid
 from bench.stability import MetricsConfig
 from sim.exceptions import StepbenchError
 from sim.faults import FAULTS, check_fault_names
+from sim.robot import ROBOTS
 from sim.terrain_families import TERRAINS
 
 
@@ -123,6 +124,7 @@ def parser() -> OneLineParser:
         help=f"comma list carried into every trial: {', '.join(FAULTS)}",
     )
     p.add_argument("--checkpoint", default=None, help="residual-policy checkpoint")
+    p.add_argument("--robot", default="go2", help=f"one of {', '.join(ROBOTS)} (default go2)")
     p.add_argument("--out", default=None, help="results directory (default results/<terrain>)")
     p.add_argument("--resume", action="store_true", help="run only the trials OUT lacks")
     p.add_argument("--overwrite", action="store_true", help="replace the results in OUT")
@@ -151,6 +153,7 @@ def grid_from_args(a: argparse.Namespace) -> GridConfig:
         terrain_resolution=a.terrain_resolution,
         checkpoint=a.checkpoint,
         faults=tuple(a.faults),
+        robot=a.robot,
     )
 
 

@@ -11,7 +11,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
+from bench.spec import DEFAULT_ROBOT, GAIT_NAMES, PATH_NAMES, TrialSpec
 from sim.exceptions import ConfigError
 from sim.terrain_families import TERRAINS
 
@@ -60,6 +60,8 @@ class GridConfig:
     """Residual-policy checkpoint, carried into every TrialSpec."""
     faults: tuple[str, ...] = field(default_factory=tuple)
     """Fault names, carried into every TrialSpec."""
+    robot: str = DEFAULT_ROBOT
+    """Robot registry name (sim.robot.ROBOTS), carried into every TrialSpec."""
 
     def resolved(self) -> GridConfig:
         """Validated copy with the planner list filled in and paths made absolute."""
@@ -131,6 +133,7 @@ class GridConfig:
             ),
             checkpoint=checkpoint,
             faults=tuple(self.faults),
+            robot=self.robot,
         )
         for spec in cfg._specs():
             spec.validate(cfg.planners)
@@ -165,6 +168,7 @@ class GridConfig:
                                     terrain_resolution=self.terrain_resolution,
                                     checkpoint=self.checkpoint,
                                     faults=self.faults,
+                                    robot=self.robot,
                                 )
                             )
         return out
@@ -174,6 +178,8 @@ class GridConfig:
         d["commands"] = [list(c) for c in self.commands]
         for k in ("planners", "terrains", "difficulties", "faults"):
             d[k] = list(d[k])
+        if self.robot == DEFAULT_ROBOT:  # go2 grids keep their config key (--resume)
+            del d["robot"]
         return d
 
 

@@ -19,6 +19,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from bench.spec import DEFAULT_ROBOT
 from sim.exceptions import ConfigError
 from sim.provenance import file_sha256, git_info
 
@@ -118,6 +119,7 @@ def build_manifest(
         "config": {"grid": grid, "metrics": metrics, "run": run},
         "seeds": seeds,
         "n_trials": n_trials,
+        "robot": grid.get("robot", DEFAULT_ROBOT),
         "hashes": hashes,
         "git": git_info(),
         "packages": package_versions(),

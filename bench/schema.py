@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from bench.spec import TrialSpec
+from bench.spec import DEFAULT_ROBOT, TrialSpec
 from sim.exceptions import StepbenchError
 
 OUTCOMES = (
@@ -89,6 +89,7 @@ COLUMNS: tuple[Column, ...] = (
     _c("terrain_resolution", "float", "user heightfield resolution [m]"),
     _c("checkpoint", "str", "residual-policy checkpoint"),
     _c("faults", "str", "comma-joined TrialSpec.faults; empty for none"),
+    _c("robot", "str", "robot registry name (sim.robot.ROBOTS); go2 in files written before it"),
     _c("fault_desc", "str", "the drawn fault events (sim.faults), '; '-joined; empty for none"),
     _c("fault_time_s", "float", "onset of the first fault that took effect [s]; empty if none"),
     _c("faults_occurred", "int", "fault events that took effect before the trial ended"),
@@ -328,6 +329,9 @@ def validate_frame(df: pd.DataFrame) -> pd.DataFrame:
     str columns hold "" for missing, float columns NaN, int columns pandas Int64 (<NA>).
     """
     where = df.attrs.get("where", "frame")
+    if "robot" not in df.columns:  # written before the robot column: every trial was go2
+        df = df.assign(robot=DEFAULT_ROBOT)
+        df.attrs["where"] = where
     cols = list(df.columns)
     if sorted(cols) != sorted(NAMES):
         missing = [n for n in NAMES if n not in cols]
@@ -407,6 +411,7 @@ def spec_from_row(row: Mapping[str, Any]) -> TrialSpec:
         terrain_resolution=None if res is None else float(res),
         checkpoint=opt("checkpoint"),
         faults=tuple(f for f in faults.split(",") if f),
+        robot=str(opt("robot") or DEFAULT_ROBOT),
     )
     if spec.trial_id != row["trial_id"]:
         raise SchemaError(f"row {row['trial_id']!r} does not rebuild its spec ({spec.trial_id})")

@@ -17,6 +17,8 @@ from sim.exceptions import ConfigError
 from sim.start import stream_rng
 from sim.terrain_families import TERRAINS
 
+DEFAULT_ROBOT = "go2"
+"""The robot of a trial that names none (and of every result written before `robot`)."""
 GAIT_NAMES = ("trot", "walk", "pace", "bound", "stand")
 PATH_NAMES = ("square", "circle", "figure8")
 
@@ -45,6 +47,8 @@ class TrialSpec:
     checkpoint: str | None = None
     """Residual-policy checkpoint (planner "residual")."""
     faults: tuple[str, ...] = field(default_factory=tuple)
+    robot: str = DEFAULT_ROBOT
+    """Robot registry name (sim.robot.ROBOTS)."""
 
     def validate(self, planners: tuple[str, ...] | None = None) -> TrialSpec:
         """Raise ConfigError (one line, naming the valid values) on bad input."""
@@ -78,18 +82,28 @@ class TrialSpec:
         for f in self.faults:
             if f not in FAULTS:
                 raise ConfigError(f"unknown fault {f!r}; valid faults: {', '.join(FAULTS)}")
+        from sim.robot import ROBOTS
+
+        if self.robot not in ROBOTS:
+            raise ConfigError(f"unknown robot {self.robot!r}; valid robots: {', '.join(ROBOTS)}")
         if not (0.0 < self.path_speed <= 1.5):
             raise ConfigError(f"path_speed must be in (0, 1.5] m/s, got {self.path_speed}")
         return self
 
     @property
     def trial_id(self) -> str:
-        """Stable id: terrain, difficulty, seed, command, planner, faults. A planner given by
+        """Stable id: terrain, difficulty, seed, command, planner, faults, robot (hashed only
+        when it is not go2, so earlier results keep their ids). A planner given by
         reference is named by its class in the id (the hash covers the whole reference)."""
-        key = json.dumps(asdict(self), sort_keys=True, default=list)
+        fields = asdict(self)
+        if self.robot == DEFAULT_ROBOT:  # go2 trials keep the ids they had before `robot`
+            del fields["robot"]
+        key = json.dumps(fields, sort_keys=True, default=list)
         h = hashlib.sha1(key.encode()).hexdigest()[:8]
         cmd = self.path or f"v{self.vx:+.2f}{self.vy:+.2f}w{self.yaw_rate:+.2f}"
         name = self.planner.rsplit(":", 1)[-1]  # a module:Class / file.py:Class reference
+        if self.robot != DEFAULT_ROBOT:
+            name = f"{name}-{self.robot}"
         return f"{name}-{self.terrain}-d{self.difficulty:.2f}-s{self.seed}-{cmd}-{h}"
 
     def rng(self, stream: str) -> np.random.Generator:

@@ -39,10 +39,11 @@ from planners import LEARNED_PLANNERS, make_planner, planner_names
 from planners.exceptions import PlannerError
 from sim.exceptions import ConfigError, StepbenchError
 from sim.faults import FAULTS
+from sim.robot import ROBOTS
 from sim.state import Command
 from sim.terrain import Heightfield, load_npy
 from sim.terrain_families import TerrainConfig, make_terrain
-from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World
+from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig
 
 OUTCOMES = (
     "success",
@@ -137,6 +138,7 @@ def run_trial(
         path=spec.path,
         path_speed=spec.path_speed,
         stack_cfg=stack_cfg or StackConfig(gait=spec.gait),
+        world_cfg=WorldConfig(robot=spec.robot),
         faults=spec.faults,
         rng_for=spec.rng,
         drive=drive,
@@ -229,6 +231,7 @@ def parse_args(argv: Sequence[str] | None) -> TrialSpec:
     p.add_argument("--terrain-resolution", type=float, default=None)
     p.add_argument("--checkpoint", default=None)
     p.add_argument("--faults", default="", help=f"comma list of {', '.join(FAULTS)}")
+    p.add_argument("--robot", default="go2", help=f"one of {', '.join(ROBOTS)}")
     a = p.parse_args(argv)
     return TrialSpec(
         planner=a.planner,
@@ -246,6 +249,7 @@ def parse_args(argv: Sequence[str] | None) -> TrialSpec:
         terrain_resolution=a.terrain_resolution,
         checkpoint=a.checkpoint,
         faults=tuple(f.strip() for f in a.faults.split(",") if f.strip()),
+        robot=a.robot,
     ).validate(planner_names())
 
 
