@@ -1,6 +1,6 @@
 .DEFAULT_GOAL := help
 # constraints.txt is the lock: every installed package at an exact version (`make lock` rewrites it).
-.PHONY: lock help setup test test-slow lint perf bench bench-smoke train
+.PHONY: lock help setup test test-slow lint typecheck check perf bench bench-smoke train
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PYTHON ?= python3
@@ -27,6 +27,9 @@ test-slow: ## Run the slow checks too
 lint: ## ruff lint + format check
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+
+typecheck: ## mypy on the packages (configuration in pyproject.toml [tool.mypy])
+	$(PY) -m mypy
 
 perf: ## Print control-stack timings (MPC / WBC per backend, mj_step, real-time factor)
 	$(PY) -m bench.perf

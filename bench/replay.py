@@ -126,7 +126,7 @@ def differences(recorded: dict, replayed: dict) -> list[str]:
             continue
         a, b = recorded[name], clean[name]
         a = None if a is None or a == "" or (isinstance(a, float) and math.isnan(a)) else a
-        if hasattr(a, "item"):
+        if a is not None and hasattr(a, "item"):
             a = a.item()
         if a is not None and type(a) is not type(b) and b is not None:
             a = type(b)(a)

@@ -53,10 +53,17 @@ class PlanContext:
 class GaitTimingLike(Protocol):
     """Gait timing as the low level reports it (controllers.stack.GaitTiming)."""
 
-    contact: np.ndarray
-    time_to_touchdown: np.ndarray
-    stance_time: float
-    swing_time: float
+    @property
+    def contact(self) -> np.ndarray: ...
+
+    @property
+    def time_to_touchdown(self) -> np.ndarray: ...
+
+    @property
+    def stance_time(self) -> float: ...
+
+    @property
+    def swing_time(self) -> float: ...
 
 
 def make_context(

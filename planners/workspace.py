@@ -147,9 +147,9 @@ def leg_workspace(
     for n, p in enumerate(feet):
         r = np.linalg.norm(p, axis=1)
         r_min[n], r_max[n] = r.min(), r.max()
-        k = np.clip(np.searchsorted(edges, p[:, 2], side="right") - 1, 0, nb - 1)
-        for b in np.unique(k):
-            sel = p[k == b]
+        kbin = np.clip(np.searchsorted(edges, p[:, 2], side="right") - 1, 0, nb - 1)
+        for b in np.unique(kbin).tolist():
+            sel = p[kbin == b]
             box[n, b] = sel[:, 0].min(), sel[:, 0].max(), sel[:, 1].min(), sel[:, 1].max()
     filled = box.copy()
     for n in range(4):

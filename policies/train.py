@@ -34,7 +34,7 @@ import shlex
 import shutil
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -47,6 +47,8 @@ from typing import Any
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+
+import gymnasium as gym
 
 from policies.env import EnvConfig, ResidualFootstepEnv
 from policies.features import ObsConfig
@@ -161,7 +163,9 @@ def make_vec_env(env_cfg: EnvConfig, n_envs: int):
     """VecMonitor(SubprocVecEnv or DummyVecEnv) of ``n_envs`` environments."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-    fns = [functools.partial(_make_env, env_cfg) for _ in range(n_envs)]
+    fns: list[Callable[[], gym.Env]] = [
+        functools.partial(_make_env, env_cfg) for _ in range(n_envs)
+    ]
     venv = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
     return VecMonitor(venv)
 

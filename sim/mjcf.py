@@ -45,10 +45,12 @@ def _clean_urdf(desc: RobotDescription) -> str:
         for vis in link.findall("visual"):
             link.remove(vis)
         inertial = link.find("inertial")
-        if inertial is not None and float(inertial.find("mass").get("value", "1")) < 1e-4:
+        mass = None if inertial is None else inertial.find("mass")
+        inertia = None if inertial is None else inertial.find("inertia")
+        if mass is not None and inertia is not None and float(mass.get("value", "1")) < 1e-4:
             # Dummy root links (go1, a1) carry a non-positive-definite 1e-6 inertia.
             for key in ("ixy", "ixz", "iyz"):
-                inertial.find("inertia").set(key, "0")
+                inertia.set(key, "0")
         if link.get("name") in feet:
             for col in link.findall("collision"):
                 link.remove(col)

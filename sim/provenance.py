@@ -44,7 +44,7 @@ def file_sha256(path: str | Path) -> str:
         if p.is_dir():
             h.update(str(f.relative_to(p)).encode() + b"\0")
         with open(f, "rb") as fh:
-            for chunk in iter(lambda fh=fh: fh.read(1 << 20), b""):
+            while chunk := fh.read(1 << 20):
                 h.update(chunk)
     return h.hexdigest()
 
