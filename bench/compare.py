@@ -28,6 +28,7 @@ from bench.runner import RunConfig, RunResult, run_grid
 from bench.stability import MetricsConfig
 from sim.exceptions import StepbenchError
 from sim.faults import FAULTS, check_fault_names
+from sim.robot import ROBOTS
 from sim.terrain_families import TERRAINS
 
 
@@ -91,7 +92,14 @@ def parser() -> OneLineParser:
         "--planners",
         type=comma_list(str, "planner names"),
         default=(),
-        help="comma list (default: every registered planner)",
+        help="comma list (default: every registered planner); a name may be a plugin "
+        "(entry point stepbench.planners), package.module:ClassName or path/to/file.py:ClassName",
+    )
+    p.add_argument(
+        "--planner",
+        action="append",
+        default=[],
+        help="one more planner (repeatable), e.g. examples/lookahead_planner.py:LookaheadPlanner",
     )
     p.add_argument(
         "--difficulties",
@@ -116,6 +124,7 @@ def parser() -> OneLineParser:
         help=f"comma list carried into every trial: {', '.join(FAULTS)}",
     )
     p.add_argument("--checkpoint", default=None, help="residual-policy checkpoint")
+    p.add_argument("--robot", default="go2", help=f"one of {', '.join(ROBOTS)} (default go2)")
     p.add_argument("--out", default=None, help="results directory (default results/<terrain>)")
     p.add_argument("--resume", action="store_true", help="run only the trials OUT lacks")
     p.add_argument("--overwrite", action="store_true", help="replace the results in OUT")
@@ -131,7 +140,7 @@ def grid_from_args(a: argparse.Namespace) -> GridConfig:
         else tuple(t.strip() for t in a.terrain.split(",") if t.strip())
     )
     return GridConfig(
-        planners=tuple(a.planners),
+        planners=tuple(a.planners) + tuple(p for p in a.planner if p not in a.planners),
         terrains=terrains,
         difficulties=tuple(a.difficulties),
         seeds=a.seeds,
@@ -144,6 +153,7 @@ def grid_from_args(a: argparse.Namespace) -> GridConfig:
         terrain_resolution=a.terrain_resolution,
         checkpoint=a.checkpoint,
         faults=tuple(a.faults),
+        robot=a.robot,
     )
 
 

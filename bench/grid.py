@@ -11,7 +11,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
+from bench.spec import DEFAULT_ROBOT, GAIT_NAMES, PATH_NAMES, TrialSpec
 from sim.exceptions import ConfigError
 from sim.terrain_families import TERRAINS
 
@@ -33,7 +33,8 @@ class GridConfig:
     """Everything that defines the set of trials (and nothing that only says how to run it)."""
 
     planners: tuple[str, ...] = ()
-    """Planner registry names; empty = every planner in PLANNERS."""
+    """Planner names (built-in, plugin, module:Class or file.py:Class); empty = every
+    built-in planner."""
     terrains: tuple[str, ...] = ("rough",)
     """Terrain families; ("file",) with `terrain_file`."""
     difficulties: tuple[float, ...] = DEFAULT_DIFFICULTIES
@@ -59,14 +60,18 @@ class GridConfig:
     """Residual-policy checkpoint, carried into every TrialSpec."""
     faults: tuple[str, ...] = field(default_factory=tuple)
     """Fault names, carried into every TrialSpec."""
+    robot: str = DEFAULT_ROBOT
+    """Robot registry name (sim.robot.ROBOTS), carried into every TrialSpec."""
 
     def resolved(self) -> GridConfig:
         """Validated copy with the planner list filled in and paths made absolute."""
+        from planners.registry import planner_factory
+
         known = available_planners()
         planners = self.planners or known
         for p in planners:
             if p not in known:
-                raise ConfigError(f"unknown planner {p!r}; valid planners: {', '.join(known)}")
+                planner_factory(p)  # a plugin or a reference that loads, else ConfigError
         if len(set(planners)) != len(planners):
             raise ConfigError(f"planners listed twice: {', '.join(planners)}")
         terrains = self.terrains
@@ -128,6 +133,7 @@ class GridConfig:
             ),
             checkpoint=checkpoint,
             faults=tuple(self.faults),
+            robot=self.robot,
         )
         for spec in cfg._specs():
             spec.validate(cfg.planners)
@@ -162,6 +168,7 @@ class GridConfig:
                                     terrain_resolution=self.terrain_resolution,
                                     checkpoint=self.checkpoint,
                                     faults=self.faults,
+                                    robot=self.robot,
                                 )
                             )
         return out
@@ -171,6 +178,8 @@ class GridConfig:
         d["commands"] = [list(c) for c in self.commands]
         for k in ("planners", "terrains", "difficulties", "faults"):
             d[k] = list(d[k])
+        if self.robot == DEFAULT_ROBOT:  # go2 grids keep their config key (--resume)
+            del d["robot"]
         return d
 
 
