@@ -42,6 +42,7 @@ from bench.trial import run_trial, terrain_for
 from controllers.mpc import ConvexMPC
 from controllers.stack import LocomotionStack, StackConfig
 from controllers.wbc import WholeBodyController
+from episode.loop import Episode
 from planners import make_planner
 from sim.robot import body_inertia
 from sim.world import World
@@ -164,8 +165,8 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
         es.enter_context(_patched(mujoco, "mj_step1", clock.wrap("physics", mujoco.mj_step1)))
         es.enter_context(_patched(mujoco, "mj_step2", clock.wrap("physics", mujoco.mj_step2)))
         es.enter_context(_patched(bench.trial, "CoreMetrics", core_metrics))
-        ctx_fn = bench.trial._plan_context
-        es.enter_context(_patched(bench.trial, "_plan_context", clock.wrap("planner", ctx_fn)))
+        ctx_fn = Episode.context
+        es.enter_context(_patched(Episode, "context", clock.wrap("planner", ctx_fn)))
         row = run_trial(
             spec,
             stack_cfg=stack_cfg,
