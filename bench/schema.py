@@ -38,7 +38,7 @@ OUTCOMES = (
     "crashed",
     "timeout",
 )
-"""bench.trial.OUTCOMES (checked equal in tests; not imported, so reports need no simulator)."""
+"""Every outcome a trial can have (bench.trial uses this list)."""
 NOT_SIMULATED = ("crashed", "timeout")
 """Outcomes of trials whose worker gave no result: their metrics are empty."""
 DTYPES = ("str", "float", "int", "bool")

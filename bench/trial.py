@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from bench.observers import CoreMetrics, Observer
+from bench.schema import OUTCOMES
 from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
 from controllers.path import PathFollower, make_path
 from controllers.stack import LocomotionStack, StackConfig
@@ -45,17 +46,6 @@ from sim.terrain import Heightfield, load_npy
 from sim.terrain_families import TerrainConfig, make_terrain
 from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig
 
-OUTCOMES = (
-    "success",
-    "fall",
-    "diverged",
-    "solver_failure",
-    "off_course",
-    "no_progress",
-    "planner_error",
-    "crashed",
-    "timeout",
-)
 SUCCESS_PROGRESS = 0.8
 """Fraction of the commanded distance, measured along the commanded motion, that a success
 must cover (less is `no_progress`)."""

@@ -47,8 +47,12 @@ def make_row(spec: TrialSpec | None = None, outcome: str = "success", **values) 
     return complete_row(row)
 
 
-def test_outcomes_match_the_trial_runner():
-    assert OUTCOMES == bench.trial.OUTCOMES
+def test_every_way_an_episode_fails_is_an_outcome():
+    from episode.loop import FAILURES
+
+    assert set(FAILURES) <= set(OUTCOMES)
+    assert {"success", "no_progress", "planner_error", "crashed", "timeout"} <= set(OUTCOMES)
+    assert bench.trial.OUTCOMES is OUTCOMES
 
 
 def test_complete_row_derives_time_to_failure():
