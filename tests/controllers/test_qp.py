@@ -11,10 +11,10 @@ from controllers.qp import (
     QPBackend,
     QPProblem,
     QPResult,
-    _Raw,
     backend_names,
     make_backend,
 )
+from controllers.qp.problem import _Raw
 
 BACKENDS = backend_names()
 
