@@ -1,12 +1,16 @@
 """Re-simulate one recorded trial from its CSV row, optionally rendering a video.
 
-    python -m bench.replay DIR TRIAL_ID [--video out.mp4] [--fps 30] [--width 640 --height 480]
+    python -m bench.replay DIR TRIAL_ID [--video out.mp4] [--frames-png strip.png]
+                           [--fps 30] [--width 640 --height 480]
 
 The spec is rebuilt from the row (its trial_id must match), the metrics configuration from
 DIR/manifest.json, and the trial runs in this process exactly as a worker ran it. Prints the
 recorded and the replayed outcome (and any non-timing column that differs); exit code 0 when
 the outcomes agree, 1 when they differ, 2 on bad input. The video is rendered headless
-(MUJOCO_GL=egl unless set) with a camera tracking the base.
+(MUJOCO_GL=egl unless set) with a camera tracking the base, the terrain shaded by height,
+the planned footholds, contacts and forces drawn and the trial's time, planner and outcome
+written on the frames (bench.render); ``--frames-png`` writes a strip of frames of the trial's
+last seconds as one small PNG.
 """
 
 from __future__ import annotations
@@ -18,79 +22,15 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported
 import math  # noqa: E402
 import sys  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 from bench.executors import TrialTask, execute  # noqa: E402
 from bench.manifest import read_manifest, warn_version_mismatches  # noqa: E402
+from bench.render import VideoConfig, VideoRecorder  # noqa: E402
 from bench.schema import NAMES, TIMING_COLUMNS, read_csv, spec_from_row  # noqa: E402
 from bench.stability import MetricsConfig  # noqa: E402
 from sim.exceptions import ConfigError, StepbenchError  # noqa: E402
-
-
-@dataclass(frozen=True)
-class VideoConfig:
-    """Headless rendering of a replay."""
-
-    path: Path
-    fps: float = 30.0
-    """Frames per simulated second."""
-    width: int = 640
-    height: int = 480
-    distance: float = 1.6
-    """Camera distance from the base [m]."""
-    elevation: float = -20.0
-    """[deg]."""
-    azimuth: float = 135.0
-    """[deg]."""
-
-
-class VideoRecorder:
-    """Observer that renders the trial through a camera tracking the base into an mp4."""
-
-    def __init__(self, cfg: VideoConfig) -> None:
-        self.cfg = cfg
-        self.frames = 0
-
-    def start(self, ctx, state) -> None:
-        import imageio
-        import mujoco
-
-        world = ctx.world
-        vis = world.model.vis.global_
-        vis.offwidth = max(int(vis.offwidth), self.cfg.width)
-        vis.offheight = max(int(vis.offheight), self.cfg.height)
-        light = world.model.vis.headlight
-        light.ambient[:] = (0.35, 0.35, 0.35)
-        light.diffuse[:] = (0.7, 0.7, 0.7)
-        self._renderer = mujoco.Renderer(world.model, self.cfg.height, self.cfg.width)
-        cam = mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-        cam.trackbodyid = world.index.base_body
-        cam.distance = self.cfg.distance
-        cam.elevation = self.cfg.elevation
-        cam.azimuth = self.cfg.azimuth
-        self._cam = cam
-        self._data = world.data
-        self._every = max(1, round(1.0 / (self.cfg.fps * world.dt)))
-        self._k = 0
-        self.cfg.path.parent.mkdir(parents=True, exist_ok=True)
-        self._writer = imageio.get_writer(
-            str(self.cfg.path), fps=1.0 / (self._every * world.dt), macro_block_size=1
-        )
-
-    def on_step(self, ctx, state, cmd, plan, tau) -> None:
-        if self._k % self._every == 0:
-            self._renderer.update_scene(self._data, camera=self._cam)
-            self._writer.append_data(self._renderer.render())
-            self.frames += 1
-        self._k += 1
-
-    def summary(self, ctx, state) -> dict[str, Any]:
-        self._writer.close()
-        self._renderer.close()
-        return {}
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -110,8 +50,11 @@ def replay(directory: str | Path, trial_id: str, video: VideoConfig | None = Non
     spec = spec_from_row(recorded)
     manifest = read_manifest(directory) or {}
     metrics = MetricsConfig(**manifest.get("config", {}).get("metrics", {}))
-    extra = [VideoRecorder(video)] if video is not None else []
+    recorder = VideoRecorder(video) if video is not None else None
+    extra = [recorder] if recorder is not None else []
     replayed = execute(TrialTask(0, spec, metrics), extra_observers=extra)
+    if recorder is not None:
+        recorder.finish(str(replayed["outcome"]))
     return recorded, replayed
 
 
@@ -142,16 +85,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("directory")
     p.add_argument("trial_id")
     p.add_argument("--video", default=None, help="write an mp4 of the replay here")
+    p.add_argument(
+        "--frames-png", default=None, help="write a PNG strip of frames of the last seconds here"
+    )
+    p.add_argument("--frames", type=int, default=6, help="frames in the PNG strip (1-9)")
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     a = p.parse_args(argv)
     video = None
-    if a.video:
-        if a.fps <= 0 or a.width <= 0 or a.height <= 0:
-            print("error: --fps, --width and --height must be > 0", file=sys.stderr)
+    if a.video or a.frames_png:
+        if a.fps <= 0 or a.width <= 0 or a.height <= 0 or not 1 <= a.frames <= 9:
+            print("error: --fps, --width and --height must be > 0, --frames 1-9", file=sys.stderr)
             return 2
-        video = VideoConfig(Path(a.video), a.fps, a.width, a.height)
+        video = VideoConfig(
+            Path(a.video) if a.video else None,
+            a.fps,
+            a.width,
+            a.height,
+            frames_png=Path(a.frames_png) if a.frames_png else None,
+            strip_frames=a.frames,
+        )
     try:
         warn_version_mismatches(Path(a.directory))
         recorded, replayed = replay(a.directory, a.trial_id, video)
@@ -162,8 +116,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"replayed outcome: {replayed['outcome']}")
     for line in differences(recorded, replayed):
         print(f"differs: {line}")
-    if video is not None:
+    if video is not None and video.path is not None:
         print(f"video: {video.path}")
+    if video is not None and video.frames_png is not None:
+        print(f"frames: {video.frames_png}")
     return 0 if recorded["outcome"] == replayed["outcome"] else 1
 
 

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from bench import replay, smoke
@@ -74,26 +75,19 @@ def test_replay_unknown_trial_is_exit_2(smoke_dir, capsys):
 
 
 def test_replay_video_headless(smoke_dir, tmp_path):
+    """The video and the PNG strip: height-shaded terrain, foothold markers, text overlay."""
     imageio = pytest.importorskip("imageio.v2")
+    from PIL import Image
+
+    from bench.render import LEG_COLOURS
+
     tid = read_csv(smoke_dir / "trials.csv").trial_id.iloc[0]
-    video = tmp_path / "v.mp4"
+    video, strip = tmp_path / "v.mp4", tmp_path / "strip.png"
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}
+    args = ["--video", str(video), "--frames-png", str(strip), "--frames", "4"]
+    args += ["--width", "320", "--height", "240", "--fps", "10"]
     res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "bench.replay",
-            str(smoke_dir),
-            tid,
-            "--video",
-            str(video),
-            "--width",
-            "160",
-            "--height",
-            "120",
-            "--fps",
-            "10",
-        ],
+        [sys.executable, "-m", "bench.replay", str(smoke_dir), tid, *args],
         cwd=REPO,
         env=env,
         capture_output=True,
@@ -103,8 +97,23 @@ def test_replay_video_headless(smoke_dir, tmp_path):
     if res.returncode != 0 and "egl" in res.stderr.lower():
         pytest.skip(f"no EGL here: {res.stderr.strip().splitlines()[-1]}")
     assert res.returncode == 0, res.stderr
-    shapes = [frame.shape for frame in imageio.get_reader(str(video))]  # len() is inf
-    assert len(shapes) >= 4 and shapes[0] == (120, 160, 3)
+    frames = [frame for frame in imageio.get_reader(str(video))]  # noqa: C416 - len() is inf
+    assert len(frames) >= 4 + 10 and frames[0].shape == (240, 320, 3)  # + 1.5 s held at 10 fps
+    f = frames[2].astype(float)
+    ground = f[150:, :]  # the lower part of the frame is terrain
+    chroma = ground.max(axis=2) - ground.min(axis=2)
+    assert np.median(chroma) > 15  # coloured, not grey
+    assert ground.mean(axis=2).std() > 6  # the checker / height shading varies
+    box = f[:40, :120].mean(axis=2)  # the text box: dark with white letters
+    assert (box < 40).mean() > 0.3 and (box > 200).sum() > 30
+    assert strip.stat().st_size < 300_000
+    png = np.asarray(Image.open(strip).convert("RGB")).astype(int)
+    assert png.shape[1] == 2 * 320 + 2  # four 320 px frames, two per row
+    for leg in ("FR", "RR"):  # the right legs face the camera
+        near = np.abs(png - 255 * np.asarray(LEG_COLOURS[leg])).max(axis=2) < 40
+        assert near.sum() > 5, f"no {leg} foothold pixels in the strip"
+    bottom = png[-30:, 322:].astype(float)  # the last frame's outcome banner
+    assert (bottom.mean(axis=2) < 40).mean() > 0.5
 
 
 @pytest.mark.slow
