@@ -20,12 +20,14 @@ import pandas as pd  # noqa: E402
 from bench.schema import OUTCOMES  # noqa: E402
 from bench.stats import planners_of, success_table, wilson  # noqa: E402
 
-OUTCOME_COLOURS = {
+OUTCOME_COLOURS = {  # one per bench.schema.OUTCOMES (tested)
     "success": "#4caf50",
     "fall": "#e53935",
     "diverged": "#8e24aa",
     "solver_failure": "#fb8c00",
+    "off_course": "#1e88e5",
     "no_progress": "#fdd835",
+    "planner_error": "#6d4c41",
     "crashed": "#424242",
     "timeout": "#9e9e9e",
 }

@@ -198,3 +198,10 @@ def test_report_of_a_missing_directory_is_exit_2(tmp_path, capsys):
     assert report.main([str(tmp_path / "none")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and err.count("\n") == 1
+
+
+def test_every_outcome_has_a_colour():
+    from bench.plots import OUTCOME_COLOURS
+    from bench.schema import OUTCOMES
+
+    assert set(OUTCOME_COLOURS) == set(OUTCOMES)
