@@ -39,6 +39,9 @@ class Criterion:
     violation: str | None
     """Key in stability_violations (None: no threshold)."""
     doc: str
+    per_second: bool = False
+    """Score the column divided by the trial's duration: a sum over the trial (slip) is
+    smaller in a trial that ended early, which would make it predict the opposite."""
 
 
 CRITERIA: tuple[Criterion, ...] = (
@@ -52,7 +55,7 @@ CRITERIA: tuple[Criterion, ...] = (
     Criterion("feasible_fraction", "low", None, "fraction of feasible checks"),
     Criterion("support_edge_min", "low", None, "shortest stance-polygon edge"),
     Criterion("support_area_ratio_min", "low", None, "stance area / nominal"),
-    Criterion("foot_slip_m", "high", None, "foot sliding distance"),
+    Criterion("foot_slip_m", "high", None, "foot sliding per second", per_second=True),
 )
 
 
@@ -85,6 +88,8 @@ def fall_prediction(df: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for c in CRITERIA:
         values = sim[c.column].to_numpy(dtype=float)
+        if c.per_second:
+            values = values / np.maximum(sim.duration_s.to_numpy(dtype=float), 1e-9)
         score = -values if c.direction == "low" else values
         row = {
             "criterion": c.doc,

@@ -58,3 +58,12 @@ def test_other_outcomes_are_left_out():
     df.loc[7, "outcome"] = "off_course"
     t = fall_prediction(df).set_index("column")
     assert t.loc["margin_min", "successes"] == 3
+
+
+def test_a_sum_over_the_trial_is_scored_per_second():
+    """Falls end early: 1 m of slip in 2 s is more than 3 m in 15 s."""
+    df = _grid()
+    df["foot_slip_m"] = [1.0, 1.0, 1.0, 1.0] + [3.0] * 4
+    df["duration_s"] = [2.0] * 4 + [15.0] * 4
+    t = fall_prediction(df).set_index("column")
+    assert t.loc["foot_slip_m", "auc"] == 1.0
