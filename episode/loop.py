@@ -182,6 +182,7 @@ class Episode:
             self.stack.hips_body,
             self.stack_cfg.reference.com_height,
             self.stack.foot_radius,
+            self.world.cfg.robot,
         )
 
     def step(self) -> str:

@@ -48,6 +48,8 @@ class PlanContext:
     """Nominal base height above the terrain [m]."""
     foot_radius: float
     """Foot sphere radius [m]: a foothold is the sphere centre, radius above the surface."""
+    robot: str = "go2"
+    """Robot registry name (sim.robot.ROBOTS): the guards read its kinematics."""
 
 
 class GaitTimingLike(Protocol):
@@ -74,6 +76,7 @@ def make_context(
     hips_body: np.ndarray,
     body_height: float,
     foot_radius: float,
+    robot: str = "go2",
 ) -> PlanContext:
     """The PlanContext of one tick (the same for the benchmark and the policy's env)."""
     return PlanContext(
@@ -87,6 +90,7 @@ def make_context(
         hips_body=hips_body,
         body_height=body_height,
         foot_radius=foot_radius,
+        robot=robot,
     )
 
 

@@ -100,11 +100,22 @@ _LEG_IDX = np.arange(4)
 _SIDE_SIGN = np.where(LEFT, 1.0, -1.0)
 
 
+def guards_for(
+    current: SafetyGuards | None, robot: str, cfg: GuardConfig = GuardConfig()
+) -> SafetyGuards:
+    """`current` if it guards `robot`, else new guards for it (a planner learns its robot from
+    the PlanContext, so no planner carries a robot of its own)."""
+    if current is not None and current.robot == robot:
+        return current
+    return SafetyGuards(robot, cfg)
+
+
 class SafetyGuards:
     """Workspace, side, clearance and support guards for one robot."""
 
     def __init__(self, robot_name: str = "go2", cfg: GuardConfig = GuardConfig()) -> None:
         self.cfg = cfg
+        self.robot = robot_name
         self.workspace = leg_workspace(robot_name, cfg.grid, cfg.z_bin)
         self._shrunk_cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._frames_ctx: PlanContext | None = None
@@ -278,6 +289,7 @@ __all__ = [
     "GuardResult",
     "LegWorkspace",
     "SafetyGuards",
+    "guards_for",
     "SupportGeometry",
     "convex_hull",
     "leg_workspace",

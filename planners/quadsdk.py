@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext, late_swing
-from planners.guards import GuardConfig, SafetyGuards
+from planners.guards import GuardConfig, SafetyGuards, guards_for
 from planners.traversability import TraversabilityConfig, TraversabilityMap, traversability_map
 from sim.exceptions import ConfigError
 
@@ -56,8 +56,6 @@ class QuadSDKConfig:
     """Apply the workspace, side and clearance guards (planners.guards)."""
     guard: GuardConfig = field(default_factory=lambda: GuardConfig(support=False))
     """Guard settings (the support guard is off: this planner has no residual to scale)."""
-    robot: str = "go2"
-    """Robot whose kinematics give the guard workspace."""
     traversability: TraversabilityConfig = field(default_factory=TraversabilityConfig)
     """Traversability map filters."""
     same_touchdown_tol: float = 0.02
@@ -183,7 +181,8 @@ class QuadSDKPlanner(FootstepPlanner):
 
     def __init__(self, cfg: QuadSDKConfig = QuadSDKConfig()) -> None:
         self.cfg = cfg
-        self.guards = SafetyGuards(cfg.robot, cfg.guard) if cfg.guards else None
+        self.guards: SafetyGuards | None = None
+        """The guards of the robot of the last plan (from PlanContext.robot)."""
         self._terrain: object | None = None
         self._map: TraversabilityMap | None = None
         self.totals: dict[str, int] = {}
@@ -335,6 +334,8 @@ class QuadSDKPlanner(FootstepPlanner):
         ):
             return self._last
         self._t_plan = t
+        if self.cfg.guards:
+            self.guards = guards_for(self.guards, ctx.robot, self.cfg.guard)
         tmap = self.traversability(ctx.terrain)
         p_nom = self._nominal_xy(ctx, tmap)
         p_prev = np.where(same[:, None], self._prev, p_nom)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext, late_swing
-from planners.guards import GuardConfig, GuardResult, SafetyGuards
+from planners.guards import GuardConfig, GuardResult, SafetyGuards, guards_for
 from planners.raibert import RaibertPlanner
 from sim.exceptions import ConfigError
 
@@ -190,6 +190,7 @@ class ResidualPlanner(FootstepPlanner):
         self.policy = policy
         self.cfg = cfg
         self.guards = SafetyGuards(cfg=cfg.guards)
+        """The guards of the robot of the last plan (rebuilt from PlanContext.robot)."""
         self.hold = SwingHold(cfg.freeze_after)
         self.reset()
 
@@ -214,6 +215,7 @@ class ResidualPlanner(FootstepPlanner):
             action = self.policy(ctx, nominal)
             self._residual = self.cfg.action.residual(action, float(ctx.state.rpy[2]))
             self._next_query = t + self.cfg.policy_dt
+        self.guards = guards_for(self.guards, ctx.robot, self.cfg.guards)
         footholds, applied, g = compose(ctx, nominal, self._residual, self.guards)
         footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
         counters = {**g.counters, "policy_queries": int(queried)}

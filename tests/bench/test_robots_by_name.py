@@ -54,3 +54,20 @@ def test_files_written_before_the_robot_column_read_as_go2(tmp_path):
     assert set(src["robot"]) == {"go2"}
     for _, row in src.iterrows():
         assert spec_from_row(row).robot == "go2"
+
+
+def test_quadsdk_guards_use_the_trial_robot_s_kinematics():
+    """No planner carries a robot: the guards follow PlanContext.robot (go1's legs are
+    shorter than go2's, so its workspace is smaller)."""
+    from planners.quadsdk import QuadSDKPlanner
+
+    spans = {}
+    for robot in ("go2", "go1"):
+        planner = QuadSDKPlanner()
+        trial.run_trial(
+            TrialSpec(planner="quadsdk", robot=robot, duration=0.2),
+            planner_factory=lambda s, p=planner: p,
+        )
+        assert planner.guards is not None and planner.guards.robot == robot
+        spans[robot] = planner.guards.workspace.r_max
+    assert (spans["go1"] < spans["go2"]).all()
