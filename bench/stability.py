@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
-from bench.support import (
+from sim.geometry import (
     GRAVITY,
     _area,
     _hull,

@@ -1,7 +1,7 @@
 """Planar support geometry: convex hulls, signed distances, areas, COP and ZMP of points.
 
 The one implementation the safety guards (planners.guards), the stability metrics
-(bench.stability, through bench.support) and the training environment (policies.env) use.
+(bench.stability) and the training environment (policies.env) use.
 
 Pure Python on lists of (x, y): for the 2-8 points of a support polygon this is several times
 faster than numpy, which matters at 100 Hz inside a 500 Hz loop. The numpy-facing wrappers

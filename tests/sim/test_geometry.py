@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import bench.stability
-import bench.support
 import planners.guards
 from planners.guards import GuardConfig, SafetyGuards
 from sim import geometry
@@ -17,7 +16,6 @@ def test_every_caller_uses_the_one_implementation():
     for name in ("support_geometry", "support_margin", "convex_hull", "SupportGeometry"):
         assert getattr(planners.guards, name) is getattr(geometry, name)
     for name in ("convex_hull", "signed_distance", "polygon_area", "shortest_edge", "cop", "zmp"):
-        assert getattr(bench.support, name) is getattr(geometry, name)
         assert getattr(bench.stability, name) is getattr(geometry, name)
 
 
