@@ -33,6 +33,7 @@ from sim.exceptions import ConfigError
 HOOK_ENV = "STEPBENCH_TEST_HOOK"
 HOOK_ACTIONS = ("exit", "segv", "raise", "hang")
 HOOK_TICK = 10
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -167,8 +168,14 @@ class LocalExecutor:
             while pending or running:
                 while pending and len(running) < self.workers:
                     task = pending.popleft()
-                    conn, proc = self._start(task)
-                    running[conn] = (task, proc, time.monotonic() + timeout_s)
+                    # A Ctrl-C between the forkserver handshake and the bookkeeping would
+                    # leave a child nobody kills: hold SIGINT / SIGTERM until it is listed.
+                    held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+                    try:
+                        conn, proc = self._start(task)
+                        running[conn] = (task, proc, time.monotonic() + timeout_s)
+                    finally:
+                        signal.pthread_sigmask(signal.SIG_SETMASK, held)
                 next_deadline = min(d for _, _, d in running.values())
                 waitables = [*running, *(p.sentinel for _, p, _ in running.values())]
                 ready = set(wait(waitables, timeout=max(0.0, next_deadline - time.monotonic())))

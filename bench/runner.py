@@ -214,8 +214,9 @@ def _execute(specs, tasks, done, executor, timeout, csv_path, manifest, run) -> 
     outcomes: Counter[str] = Counter()
     interrupted = False
     appender = CsvAppender(csv_path)
+    results = executor.run(tasks, timeout)
     try:
-        for _task, row in executor.run(tasks, timeout):
+        for _task, row in results:
             appender.append(row)
             outcomes[row["outcome"]] += 1
             if row["outcome"] != "success":
@@ -226,6 +227,7 @@ def _execute(specs, tasks, done, executor, timeout, csv_path, manifest, run) -> 
         interrupted = True
         raise
     finally:
+        results.close()  # kills the trials still running (an interrupt, not garbage collection)
         appender.close()
         lines = read_lines(csv_path)
         write_lines(csv_path, [lines[t] for t in sorted(lines, key=order.__getitem__)])

@@ -7,6 +7,7 @@ nothing written).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
@@ -110,27 +111,33 @@ def test_ctrl_c_then_resume_equals_an_uninterrupted_run(baseline, tmp_path):
     out = tmp_path / "interrupted"
     args = [*TINY, "--seeds", "2", "--workers", "1", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(REPO), HOOK_ENV: "hang@seed=1"}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "bench.compare", *args],
-        cwd=REPO,
-        env=env,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    err_path = tmp_path / "stderr.txt"
+    with open(err_path, "w") as err_file:
+        # stderr to a file, not a pipe: a trial child or the forkserver that outlives the
+        # main process would hold a pipe open, and communicate() would wait for it
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "bench.compare", *args],
+            cwd=REPO,
+            env=env,
+            stderr=err_file,
+            text=True,
+            start_new_session=True,
+        )
     csv_path = out / "trials.csv"
     deadline = time.monotonic() + 120
     try:
         while not (csv_path.exists() and len(csv_path.read_text().splitlines()) >= 3):
-            assert proc.poll() is None, proc.communicate()[1]  # the hang keeps it running
+            assert proc.poll() is None, err_path.read_text()  # the hang keeps it running
             assert time.monotonic() < deadline, "no seed-0 rows within 120 s"
             time.sleep(0.05)
+        time.sleep(3.0)  # the seed-1 trial is now held by the hook (it hangs at tick 10)
         os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
-        _, err = proc.communicate(timeout=60)
+        proc.wait(timeout=60)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # anything left of the group
+        proc.wait()
+    err = err_path.read_text()
     assert proc.returncode == 130, err
     assert "--resume" in err
     kept = read_csv(csv_path)
