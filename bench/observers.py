@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from episode.loop import COURSE_EVERY
+
 if TYPE_CHECKING:
     from bench.trial import TrialContext
     from planners.base import FootholdPlan
@@ -42,7 +44,7 @@ def _pct(values: list[float], q: float) -> float:
 class CoreMetrics:
     """Progress along the commanded course, tracking errors and solver statistics.
 
-    Velocity mode: progress is the arc length along the commanded course (bench.course) over
+    Velocity mode: progress is the arc length along the commanded course (episode.course) over
     the commanded distance so far; cross-track is the distance from that course. Path mode:
     the path follower's arc length and cross-track error along the reference path.
     """
@@ -67,12 +69,13 @@ class CoreMetrics:
         self._yaw_err[k] = state.omega[2] - cmd.yaw_rate
         if ctx.follower is not None:
             self._xtrack[k] = ctx.follower.cross_track
-        elif k % 5 == 0 and ctx.course is not None:
+        elif k % COURSE_EVERY == 0 and ctx.course is not None:
             self._xtrack[k] = ctx.course.measure(float(state.pos[0]), float(state.pos[1]))[1]
         else:
             self._xtrack[k] = self._xtrack[k - 1] if k else 0.0
         if state.t >= ctx.stack.cfg.stand_time:
-            self._expected += np.hypot(cmd.vx, cmd.vy) * ctx.world.dt
+            if ctx.follower is not None:  # velocity mode: the course knows its distance
+                self._expected += np.hypot(cmd.vx, cmd.vy) * ctx.world.dt
             self._ref_yaw += cmd.yaw_rate * ctx.world.dt
         self._k = k + 1
 

@@ -34,7 +34,6 @@ from episode import (
     SOLVER_FAILURE_TICKS,
     CommandCourse,
     Episode,
-    episode_start,
 )
 from planners import LEARNED_PLANNERS, make_planner, planner_names
 from planners.exceptions import PlannerError
@@ -49,11 +48,6 @@ from sim.world import MAX_TILT, MIN_BASE_CLEARANCE, World, WorldConfig
 SUCCESS_PROGRESS = 0.8
 """Fraction of the commanded distance, measured along the commanded motion, that a success
 must cover (less is `no_progress`)."""
-
-
-def start_pose(spec: TrialSpec) -> tuple[tuple[float, float], float]:
-    """Seeded start (xy, yaw) of a trial (episode.episode_start of its seed and path)."""
-    return episode_start(spec.seed, spec.path)
 
 
 @dataclass
@@ -285,6 +279,5 @@ __all__ = [
     "TrialContext",
     "main",
     "run_trial",
-    "start_pose",
     "terrain_for",
 ]

@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.course import CommandCourse
 from bench.grid import GridConfig, build_grid
 from bench.spec import TrialSpec
-from bench.trial import MAX_CROSS_TRACK, SUCCESS_PROGRESS, run_trial, start_pose
+from bench.trial import MAX_CROSS_TRACK, SUCCESS_PROGRESS, run_trial
+from episode.course import CommandCourse
+from episode.loop import episode_start
 from sim.state import Command
 
 FORWARD = TrialSpec(terrain="flat", duration=4.0, vx=0.5)
@@ -67,12 +68,12 @@ def test_course_projects_on_the_commanded_line_and_arc():
 
 
 def test_every_seed_of_a_family_is_a_different_trial():
-    poses = {start_pose(TrialSpec(seed=s)) for s in range(10)}
+    poses = {episode_start(s) for s in range(10)}
     assert len(poses) == 10
-    (x, y), yaw = start_pose(TrialSpec(seed=3))
+    (x, y), yaw = episode_start(3)
     assert x == 0.0 and 0 < abs(y) <= 0.1 and 0 < abs(yaw) <= 0.1
     # the same pose for every planner of a seed
-    assert start_pose(TrialSpec(seed=3, planner="quadsdk")) == start_pose(TrialSpec(seed=3))
+    assert episode_start(3, "square") == ((0.0, 0.0), 0.0)  # path trials start on the path
     rows = [run_trial(TrialSpec(terrain="flat", duration=1.0, seed=s)) for s in (0, 1)]
     assert rows[0]["distance_m"] != rows[1]["distance_m"]
 
