@@ -262,6 +262,10 @@ class RayExecutor:
         if not ray.is_initialized():
             _check_reachable(address)
             kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            # Ray's workers may load numpy before our packages: hand them the BLAS kernel
+            pinned = {v: os.environ[v] for v in ("OPENBLAS_CORETYPE",) if v in os.environ}
+            if pinned:
+                kw["runtime_env"] = {"env_vars": pinned}
             if address is None:
                 kw["num_cpus"] = workers
             try:

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.spec import DEFAULT_ROBOT
+from sim.blas import core as blas_core
 from sim.exceptions import ConfigError
 from sim.provenance import file_sha256, git_info
 
@@ -123,6 +124,7 @@ def build_manifest(
         "hashes": hashes,
         "git": git_info(),
         "packages": package_versions(),
+        "blas_core": blas_core(),
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "cpu": cpu_info(),
@@ -150,8 +152,8 @@ def read_manifest(directory: Path) -> dict[str, Any] | None:
 
 def version_mismatches(manifest: dict[str, Any]) -> list[str]:
     """One line per package whose version in `manifest["packages"]` differs from the one
-    installed now (e.g. "mujoco: results made with 4.0.1, running 4.1.0"); [] when all
-    agree or the manifest records none."""
+    installed now (e.g. "mujoco: results made with 4.0.1, running 4.1.0"), and one if the
+    OpenBLAS kernel does (sim.blas); [] when all agree or the manifest records none."""
     recorded = manifest.get("packages") or {}
     out = []
     for name in sorted(recorded):
@@ -161,6 +163,13 @@ def version_mismatches(manifest: dict[str, Any]) -> list[str]:
         made = f"made with {then}" if then is not None else "made without it"
         running = f"running {now}" if now is not None else "not installed now"
         out.append(f"{name}: results {made}, {running}")
+    then_core = manifest.get("blas_core")
+    now_core = blas_core()
+    if then_core and now_core and then_core != now_core:
+        out.append(
+            f"OpenBLAS kernel: results made with {then_core}, running {now_core} "
+            "(export OPENBLAS_CORETYPE=" + then_core + ", see sim.blas)"
+        )
     return out
 
 

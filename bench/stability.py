@@ -9,7 +9,9 @@ Definitions (seed 002, FT-Net; REFERENCE.md §5), in the horizontal (xy) plane u
 - margin_*: signed distance of the COM ground projection to the support region (> 0 inside).
 - COP: centre of pressure of the MEASURED contact forces at the real contact points, every
   MuJoCo contact of the robot with the terrain (feet, knees, trunk): the vertical-force
-  weighted mean of the contact positions. cop_margin_min: its signed distance to the support
+  weighted mean of the contact positions, over a window the mean of every physics step's
+  (`World.track_terrain_load`: read where the solver's forces belong to the contact list).
+  cop_margin_min: its signed distance to the support
   region (a COP at the region's edge means the robot is about to rotate about that edge).
 - ZMP: from the centroidal momentum rate (P, L about the COM from mj_subtreeVel), by a
   central difference over `MetricsConfig.zmp_window` samples (40 ms at 100 Hz: impacts are
@@ -162,7 +164,8 @@ class StabilityObserver:
         self._stand_time = float(ctx.stack.cfg.stand_time)
         self._settled = False
         self._k = 0
-        self._f6 = np.zeros(6)
+        self._world = world
+        world.track_terrain_load(True)
         self._jacp = np.zeros((3, world.model.nv))
         self._window: deque[tuple] = deque(maxlen=self.cfg.zmp_window + 1)
         self._values: dict[str, list[float]] = {
@@ -177,29 +180,6 @@ class StabilityObserver:
         """(t, margin, cop margin, zmp margin, com x, y, cop x, y, zmp x, y) per trace point."""
 
     # -- measurements ------------------------------------------------------------------------
-    def _contacts(self) -> tuple[float, float, float, float]:
-        """(Σ f_z, Σ f_z x, Σ f_z y, Σ f_z z) over the robot's contacts with the terrain."""
-        m, d, f6, tg = self._model, self._data, self._f6, self._terrain_geom
-        fz = sx = sy = sz = 0.0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if c.geom1 != tg and c.geom2 != tg:
-                continue
-            mujoco.mj_contactForce(m, d, i, f6)
-            # contact frame rows: normal, tangent 1, tangent 2 (world); force on geom2
-            fr = c.frame
-            z = fr[2] * f6[0] + fr[5] * f6[1] + fr[8] * f6[2]
-            if c.geom1 != tg:  # the robot geom is geom1: the force on it is minus that
-                z = -z
-            if z <= 0.0:
-                continue
-            p = c.pos
-            fz += z
-            sx += z * p[0]
-            sy += z * p[1]
-            sz += z * p[2]
-        return fz, sx, sy, sz
-
     def _momentum(self) -> tuple[list[float], list[float]]:
         mujoco.mj_subtreeVel(self._model, self._data)
         d, b, m = self._data, self._body, self._mass
@@ -252,7 +232,7 @@ class StabilityObserver:
             if len(stance) >= 3:
                 self._values["area"].append(_area(hull) / self._nominal_area)
         p, l_c = self._momentum()
-        self._window.append((t, p, l_c, (cx, cy, cz), self._contacts(), region, margin))
+        self._window.append((t, p, l_c, (cx, cy, cz), self._world.terrain_impulse, region, margin))
         if len(self._window) == self._window.maxlen:
             self._mid_window()
 
@@ -262,14 +242,10 @@ class StabilityObserver:
         first, mid, last = w[0], w[len(w) // 2], w[-1]
         span = last[0] - first[0]
         t, _, _, com, _, region, margin = mid
-        # trapezoid over the samples: the same integral of the contact force as the
-        # momentum difference over the window
-        sums = [0.0, 0.0, 0.0, 0.0]
-        for j, sample in enumerate(w):
-            wt = 0.5 if j in (0, len(w) - 1) else 1.0
-            for c in range(4):
-                sums[c] += wt * sample[4][c]
-        fz = sums[0] / (len(w) - 1)
+        # the terrain's impulse over the window (World.terrain_impulse, integrated per step):
+        # exactly what changed the momentum between the window's ends, with gravity
+        sums = [a - b for a, b in zip(last[4], first[4], strict=True)]
+        fz = sums[0] / span if span > 0.0 else 0.0
         nan = math.nan
         cop_margin = zx = zy = zmp_margin = px = py = nan
         if fz > self.cfg.min_force and span > 0.0:
@@ -298,6 +274,7 @@ class StabilityObserver:
         self._samples += 1
 
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
+        self._world.track_terrain_load(False)
         tr = np.asarray(self.trace, dtype=np.float32).reshape(-1, 10)
         ctx.extras.setdefault("trace", {}).update(
             t=tr[:, 0],

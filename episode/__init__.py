@@ -6,6 +6,7 @@ stack -> faults -> sim, with the plan rate and the termination checks.
 controllers and planners.
 """
 
+import sim  # noqa: F401  (first: it pins numpy's BLAS kernel, sim.blas)
 from episode.course import CommandCourse, CourseConfig, wrap_angle
 from episode.loop import (
     COURSE_EDGE,

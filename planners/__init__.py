@@ -6,6 +6,7 @@ loader lives in policies and is resolved by name on first use (planners.registry
 
 from __future__ import annotations
 
+import sim  # noqa: F401  (first: it pins numpy's BLAS kernel, sim.blas)
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext
 from planners.registry import (
     ENTRY_POINT_GROUP,

@@ -2,7 +2,9 @@
 
 Stepping is split (`mj_step2` then `mj_step1`) so that after `step()` the kinematics and the
 contact list in `data` belong to the NEW state: the controller reads a consistent state and
-no second forward pass is paid. Contact forces are those of the step just taken.
+no second forward pass is paid. Contact forces are those of the step just taken: they are
+read between the two halves (after `mj_step1`, `efc_force` no longer belongs to the contact
+list), the foot forces always, the terrain load (`sim.terrain_load`) when tracked.
 
 MuJoCo's autoreset is disabled and the warning counters are checked after every step: a
 divergence is reported (`World.diverged`), never hidden by a silent reset.
@@ -29,6 +31,7 @@ from sim.mjcf import TERRAIN_CONTYPE, ContactParams, MjIndex, robot_spec
 from sim.robot import PinRobot, load_pinocchio
 from sim.state import RobotState, rot_to_rpy
 from sim.terrain import Heightfield
+from sim.terrain_load import terrain_load
 
 _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
@@ -128,6 +131,9 @@ class World:
         self.diverged = False
         self._patch: FrictionPatch | None = None
         self._foot_force = np.zeros((4, 3))
+        self._track_load = False
+        self.terrain_impulse: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+        """∫ dt of `sim.terrain_load` over the steps since `reset` (while tracked) [N s, N m s]."""
         self._warn_idx = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
         self._jq = _as_slice(self.index.qpos)
         self._jv = _as_slice(self.index.dof)
@@ -199,8 +205,17 @@ class World:
         if self._patch is not None:
             self._apply_friction_patch()
         self.diverged = False
+        self.terrain_impulse = (0.0, 0.0, 0.0, 0.0)
         self._read_forces()
         return self.state()
+
+    def track_terrain_load(self, on: bool = True) -> None:
+        """Integrate the terrain's vertical load and its moments into `terrain_impulse` per step.
+
+        Read between `mj_step2` and `mj_step1`, where the constraint forces belong to the
+        contact list: the impulse of a step is exactly what moved the momentum in that step.
+        """
+        self._track_load = on
 
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques `tau` (12, canonical order) [N m] for one step."""
@@ -212,6 +227,12 @@ class World:
         self._ctrl[self.index.act] = tau
         mujoco.mj_step2(self.model, d)
         self._read_forces()
+        if self._track_load:
+            h = self.model.opt.timestep
+            load = terrain_load(self.model, d, self.terrain_geom)
+            self.terrain_impulse = tuple(
+                a + h * b for a, b in zip(self.terrain_impulse, load, strict=True)
+            )
         mujoco.mj_step1(self.model, d)
         if self._patch is not None:
             self._apply_friction_patch()

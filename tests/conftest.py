@@ -1,0 +1,3 @@
+"""Shared test set-up: import sim first, which pins numpy's BLAS kernel (sim.blas)."""
+
+import sim  # noqa: F401
