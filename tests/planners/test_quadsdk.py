@@ -168,7 +168,7 @@ def test_gap_under_nominal_picks_the_nearest_traversable_cell():
     p = plan.footholds[0]
     tmap = traversability_map(hf)
     assert plan.counters["search_failures"] == 0
-    assert float(tmap.traversability(p[0], p[1])) > 0.6
+    assert float(tmap.traversability(p[0], p[1])) > QuadSDKConfig().trav_threshold
     assert abs(hf.height(p[0], p[1])) < 1e-9  # on the ground, not in the trench
     assert p[2] == pytest.approx(FOOT_R)
     # nearest: no valid vertex (with the nominal's sub-cell offset) is closer to the nominal
@@ -176,7 +176,7 @@ def test_gap_under_nominal_picks_the_nearest_traversable_cell():
     off = fl[0:2] - np.array([hf.xs()[i_nom], hf.ys()[round((fl[1] - hf.origin[1]) / RES)]])
     cx, cy = xs + off[0], ys + off[1]
     d = np.hypot(cx - fl[0], cy - fl[1])
-    ok = (tmap.trav > 0.6) & (d <= 0.25 + 1e-9)
+    ok = (tmap.trav > QuadSDKConfig().trav_threshold) & (d <= 0.25 + 1e-9)
     assert np.linalg.norm(p[0:2] - fl[0:2]) == pytest.approx(d[ok].min(), abs=1e-9)
     assert p[0] < hf.xs()[i_nom - 2] - RES  # the back bank is nearer: stepped short, off the rim
 
@@ -193,7 +193,7 @@ def test_step_edge_foothold_avoids_the_edge_band():
     tmap = traversability_map(hf)
     i, j = tmap.index(p[0], p[1])
     assert tmap.edge[:, i_nom - 1 : i_nom + 1].all()  # the band: both sides of the riser
-    assert not tmap.edge[j, i] and tmap.trav[j, i] > 0.6
+    assert not tmap.edge[j, i] and tmap.trav[j, i] > QuadSDKConfig().trav_threshold
     x_riser = hf.xs()[i_nom]
     assert abs(p[0] - x_riser) >= RES - 1e-9
     assert p[2] == pytest.approx(hf.height(p[0], p[1]) + FOOT_R)
@@ -277,3 +277,18 @@ def test_registry_and_trial_cli(capsys):
     assert row["duration_s"] == pytest.approx(3.0, abs=1e-6)
     assert 0.85 < row["distance_m"] < 1.15 and row["progress"] > 0.85
     assert row["mpc_fail"] == 0 and row["wbc_fail"] == 0 and row["fallback_ticks"] == 0
+
+
+@pytest.mark.parametrize("degrees, walkable", [(10.0, True), (20.0, True), (25.0, False)])
+def test_a_clean_ramp_is_valid_up_to_22_9_degrees(degrees, walkable):
+    """trav = 0.5 + 0.5 (1 - slope / 0.4) on a clean ramp: above the 0.5 threshold up to
+    0.4 rad (22.9 deg); Quad-SDK's planner threshold 0.6 would stop at 18.3 deg."""
+    xs = np.arange(101) * RES
+    hf = _field(np.tile(np.tan(np.radians(degrees)) * xs, (51, 1)))
+    plan = QuadSDKPlanner().plan(
+        _ctx(hf, pos=(0.0, 0.0, 0.29 + 2.0 * math.tan(math.radians(degrees))))
+    )
+    tmap = traversability_map(hf)
+    slope_term = 0.5 * (1.0 - math.radians(degrees) / 0.4)
+    assert np.median(tmap.trav[10:-10, 10:-10]) == pytest.approx(0.5 + slope_term, abs=0.01)
+    assert (plan.counters["search_failures"] == 0) is walkable
