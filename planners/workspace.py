@@ -77,9 +77,18 @@ class LegWorkspace:
         rho_lo = np.sqrt(np.maximum(r_lo**2 - dz**2, 0.0))
         rho = np.hypot(out[:, 0], out[:, 1])
         safe = np.maximum(rho, 1e-12)
-        scale = np.where(rho > rho_hi, rho_hi / safe, np.where(rho < rho_lo, rho_lo / safe, 1.0))
+        # A target below the reach at any xy (|dz| >= r_hi: the next step down while the body
+        # is still on the one above) keeps its xy: no xy reaches it, and pulling it in under
+        # the hip put the foot on the step's edge (quadsdk fell so on 13 cm stairs).
+        reachable = dz * dz < r_hi * r_hi
+        scale = np.where(
+            reachable & (rho > rho_hi),
+            rho_hi / safe,
+            np.where(rho < rho_lo, rho_lo / safe, 1.0),
+        )
         tiny = rho < 1e-12
         out[:, 0:2] *= scale[:, None]
+        out[~reachable, 0:2] = rel[~reachable, 0:2]  # nor clamped to the deepest bin's box
         if np.any(tiny & (rho_lo > 0.0)):  # straight under the hip and too close: step out
             out[tiny, 0] = rho_lo[tiny]
         changed = np.any(np.abs(out - rel) > 1e-12, axis=1)

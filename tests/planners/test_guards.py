@@ -101,6 +101,20 @@ def test_clamp_projects_out_of_reach_target_onto_the_boundary():
     assert p[0] > target[0, 0] - 1.0  # moved forward as far as it could
 
 
+def test_a_target_below_the_reach_keeps_its_xy():
+    """A foothold deeper below the hip than the leg reaches (the next stair down while the body
+    is on the one above) is left where the planner put it: no xy reaches it, and pulling it
+    in under the hip put the foot on the stair's edge. A shallower one is still clamped."""
+    ws = SafetyGuards().workspace
+    leg = np.array([0, 0])
+    r_hi = ws.r_max[0] - 0.02
+    rel = np.array([[0.15, 0.02, -(r_hi + 0.03)], [0.35, 0.02, -0.25]])
+    out, changed = ws.clamp(leg, rel, margin=0.02)
+    np.testing.assert_allclose(out[0], rel[0])
+    assert not changed[0]
+    assert changed[1] and np.hypot(out[1, 0], out[1, 1]) < np.hypot(rel[1, 0], rel[1, 1])
+
+
 def test_reachable_targets_are_untouched():
     guards = SafetyGuards()
     res = guards.apply(_ctx(), _stand_footholds())
