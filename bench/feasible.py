@@ -10,15 +10,28 @@ when contact forces f_i exist with
 
 J_i the linear Jacobian of contact point i with respect to that leg's three joints (the
 configuration is held fixed, as in Orsolino et al.). The constraints are linear in (f, c), so
-feasibility is a linear programme (`scipy.optimize.linprog`, HiGHS), and so are:
+feasibility is a linear programme, and so are:
 
 - `region_extent`: how far the region reaches from a point along each direction (one LP per
   direction, maximising the step: exact, where a bisection on feasibility would need ~15);
 - `feasible_margin`: the signed distance of c to the region's boundary in the norm whose unit
   ball is the regular polygon with `directions` vertices (8: an octagon, within 8 % of the
   Euclidean distance on both sides). Inside: the largest r such that c + r·u_k is feasible for
-  every vertex u_k (one LP with a force set per vertex; the region is convex, so the polygon
-  is then inside it). Outside: minus the smallest Σλ_k with c + Σ λ_k u_k feasible, λ ≥ 0.
+  every vertex u_k (the region is convex, so the polygon is then inside it). Outside: minus
+  the smallest Σλ_k with c + Σ λ_k u_k feasible, λ ≥ 0.
+
+The inside radius decomposes: as one LP it has a force set per vertex sharing only r, so
+r* = min_k r_k with r_k the `region_extent` along u_k (c feasible and the region convex, the
+steps s ≥ 0 with c + s·u_k feasible are the interval [0, r_k]). And c is feasible exactly when
+every ray LP is: were c outside, a line through c would leave the region strictly on one
+side, and one of n ≥ 3 evenly spaced rays points away from it. So `feasible_margin` solves the
+n small ray LPs (13 variables with 4 feet), stopping at the first infeasible one; a COM it
+finds outside goes to the QP check (`is_feasible`) and then the λ LP. The LPs are solved by
+DAQP (`bench.lp`: ~11 µs each, against ~3 ms for HiGHS on the joint LP of 97 variables),
+whose answers are accepted only with a KKT certificate, else re-solved by HiGHS; nothing is
+warm-started, so a result depends only on its problem. `feasible_margin_lp` and
+`region_extent_lp` are the joint LPs by `scipy.optimize.linprog` (HiGHS), the reference the
+tests compare with (margins equal to ~1e-15 m on trial states).
 
 The observer checks feasibility every `FeasibleConfig.every` ticks (50 Hz) and the margin at
 every `margin_every`-th check (10 Hz); feet not in contact are projected vertically
@@ -30,13 +43,17 @@ one any). An LP that fails numerically is counted, not raised.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
-import quadprog
-from scipy.optimize import linprog
+
+from bench import lp
+from bench.lp import R_MAX
+from sim.terrain import Heightfield
 
 if TYPE_CHECKING:
     from bench.trial import TrialContext
@@ -45,8 +62,6 @@ if TYPE_CHECKING:
 
 GRAVITY = 9.81
 """[m/s^2]."""
-R_MAX = 2.0
-"""Upper bound of an extent or margin [m] (keeps the LPs bounded)."""
 
 
 @dataclass(frozen=True)
@@ -79,87 +94,6 @@ class FeasibleCheck:
     """False when an LP ended neither optimal nor infeasible (a numerical failure)."""
 
 
-def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit tangents orthogonal to the unit normal n and to each other."""
-    x, y, z = (float(v) for v in n)
-    if abs(x) < 0.9:  # n × e_x
-        t1 = np.array([0.0, z, -y])
-    else:  # n × e_y
-        t1 = np.array([-z, 0.0, x])
-    t1 /= np.linalg.norm(t1)
-    a, b, c = t1
-    return t1, np.array([y * c - z * b, z * a - x * c, x * b - y * a])
-
-
-_EYE_ROWS = np.eye(3)
-
-
-def _skew(r: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-
-
-def _blocks(
-    p: StaticProblem, origin: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(A_eq (6, 3k), A_ub (m, 3k), b_ub (m,), moment_of_c (6, 2)) for one force set f.
-
-    Equalities: A_eq f + moment_of_c (c − origin) = (0, 0, m g, 0, 0, 0).
-    Rows of A_ub per contact: its four pyramid edges, then ± each joint column with a finite
-    torque limit (the same rows, in the same order, as a row-by-row build).
-    """
-    k = len(p.points)
-    n3 = 3 * k
-    a_eq = np.zeros((6, n3))
-    o = np.array([origin[0], origin[1], 0.0])
-    rows = np.zeros((k, 10, n3))
-    bounds = np.zeros((k, 10))
-    limits = np.asarray(p.torque_limits, dtype=float).reshape(k, 3)
-    for i in range(k):
-        s = slice(3 * i, 3 * i + 3)
-        a_eq[0:3, s] = _EYE_ROWS
-        a_eq[3:6, s] = _skew(p.points[i] - o)
-        n = p.normals[i]
-        t1, t2 = _tangents(n)
-        mn = p.mu[i] * n
-        block = rows[i]
-        block[0, s] = t1 - mn
-        block[1, s] = -t1 - mn
-        block[2, s] = t2 - mn
-        block[3, s] = -t2 - mn
-        jt = p.jacobians[i].T
-        block[4:10:2, s] = jt
-        block[5:10:2, s] = -jt
-        bounds[i, 4:10:2] = limits[i]
-        bounds[i, 5:10:2] = limits[i]
-    keep = np.ones((k, 10), dtype=bool)
-    finite = np.isfinite(limits)
-    keep[:, 4:10:2] = finite
-    keep[:, 5:10:2] = finite
-    w = p.weight
-    moment_of_c = np.zeros((6, 2))
-    moment_of_c[3, 1] = -w
-    moment_of_c[4, 0] = w
-    return a_eq, rows[keep].reshape(-1, n3), bounds[keep], moment_of_c
-
-
-def _rhs(p: StaticProblem) -> np.ndarray:
-    return np.array([0.0, 0.0, p.weight, 0.0, 0.0, 0.0])
-
-
-def _bounds(n_free: int, n_bounded: int, upper: float = R_MAX) -> np.ndarray:
-    """Bounds of n_free free variables then n_bounded in [0, upper] (an array: linprog
-    validates it faster than a list of tuples)."""
-    b = np.empty((n_free + n_bounded, 2))
-    b[:n_free] = (-np.inf, np.inf)
-    b[n_free:] = (0.0, upper)
-    return b
-
-
-def _solve(c, a_ub, b_ub, a_eq, b_eq, bounds):
-    res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
-    return res.status, res
-
-
 def is_feasible(p: StaticProblem, com_xy: np.ndarray) -> bool | None:
     """Whether a static force distribution exists with the COM over `com_xy` (None: failed).
 
@@ -167,104 +101,102 @@ def is_feasible(p: StaticProblem, com_xy: np.ndarray) -> bool | None:
     convex QP, feasible exactly when the LP is) with quadprog: ~30× cheaper than linprog on
     these 12-variable problems, so the check can run at 50 Hz. `is_feasible_lp` is the LP.
     """
-    com_xy = np.asarray(com_xy, dtype=float)
-    a_eq, a_ub, b_ub, mc = _blocks(p, com_xy)
-    n = a_eq.shape[1]
-    scale = 1.0 / p.weight  # forces in units of the weight: a well-conditioned QP
-    c = np.vstack([a_eq, -a_ub]).T
-    b = np.concatenate([_rhs(p) * scale, -b_ub * scale])
-    try:
-        quadprog.solve_qp(np.eye(n), np.zeros(n), c, b, 6)
-    except ValueError as exc:
-        if "inconsistent" in str(exc):
-            return False
-        return None
-    return True
+    return lp.min_norm_feasible(p, np.asarray(com_xy, dtype=float))
 
 
 def is_feasible_lp(p: StaticProblem, com_xy: np.ndarray) -> bool | None:
     """`is_feasible` by linear programming (HiGHS); None: the LP failed."""
-    com_xy = np.asarray(com_xy, dtype=float)
-    a_eq, a_ub, b_ub, _ = _blocks(p, com_xy)
-    n = a_eq.shape[1]
-    status, _ = _solve(np.zeros(n), a_ub, b_ub, a_eq, _rhs(p), _bounds(n, 0))
+    status = lp.feasible_reference(p, np.asarray(com_xy, dtype=float))
     return True if status == 0 else False if status == 2 else None
 
 
 def directions(n: int) -> np.ndarray:
     """n unit vectors (n, 2), evenly spaced from +x."""
+    return _directions(n).copy()
+
+
+@functools.cache
+def _directions(n: int) -> np.ndarray:
     a = 2.0 * np.pi * np.arange(n) / n
     return np.stack([np.cos(a), np.sin(a)], axis=1)
 
 
 def region_extent(p: StaticProblem, centre_xy: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     """Largest s in [0, R_MAX] with centre + s·u feasible, per direction u (n, 2) -> (n,) [m];
-    NaN where no s ≥ 0 is feasible (the centre is outside) or the LP failed."""
+    NaN where no s ≥ 0 is feasible (the ray misses the region) or the LP failed."""
     centre_xy = np.asarray(centre_xy, dtype=float)
-    a_eq, a_ub, b_ub, mc = _blocks(p, centre_xy)
-    nf = a_eq.shape[1]
-    out = np.full(len(dirs), np.nan)
-    a_ub_s = np.hstack([a_ub, np.zeros((len(a_ub), 1))])
-    cost = np.zeros(nf + 1)
-    cost[-1] = -1.0
-    bounds = _bounds(nf, 1)
-    for i, u in enumerate(np.asarray(dirs, dtype=float)):
-        a_eq_s = np.hstack([a_eq, (mc @ u)[:, None]])
-        status, res = _solve(cost, a_ub_s, b_ub, a_eq_s, _rhs(p), bounds)
-        if status == 0:
-            out[i] = float(res.x[-1])
-    return out
-
-
-def _outside_distance(p: StaticProblem, com_xy: np.ndarray, dirs: np.ndarray):
-    """(status, min Σλ) with com + Σ λ_k u_k feasible, λ ≥ 0."""
-    a_eq, a_ub, b_ub, mc = _blocks(p, com_xy)
-    nf, nd = a_eq.shape[1], len(dirs)
-    a_eq_l = np.hstack([a_eq, mc @ dirs.T])
-    a_ub_l = np.hstack([a_ub, np.zeros((len(a_ub), nd))])
-    cost = np.concatenate([np.zeros(nf), np.ones(nd)])
-    bounds = _bounds(nf, nd)
-    status, res = _solve(cost, a_ub_l, b_ub, a_eq_l, _rhs(p), bounds)
-    return status, (float(res.fun) if status == 0 else np.nan)
-
-
-def _inside_radius(p: StaticProblem, com_xy: np.ndarray, dirs: np.ndarray):
-    """(status, largest r with com + r u_k feasible for every k): one force set per vertex."""
-    a_eq, a_ub, b_ub, mc = _blocks(p, com_xy)
-    nf, nd = a_eq.shape[1], len(dirs)
-    n = nd * nf + 1
-    eq = np.zeros((6 * nd, n))
-    ub = np.zeros((len(a_ub) * nd, n))
-    for k, u in enumerate(dirs):
-        eq[6 * k : 6 * k + 6, nf * k : nf * (k + 1)] = a_eq
-        eq[6 * k : 6 * k + 6, -1] = mc @ u
-        ub[len(a_ub) * k : len(a_ub) * (k + 1), nf * k : nf * (k + 1)] = a_ub
-    cost = np.zeros(n)
-    cost[-1] = -1.0
-    bounds = _bounds(n - 1, 1)
-    status, res = _solve(cost, ub, np.tile(b_ub, nd), eq, np.tile(_rhs(p), nd), bounds)
-    return status, (float(res.x[-1]) if status == 0 else np.nan)
+    status, r = lp.ray_extents(p, centre_xy, np.asarray(dirs, dtype=float), False)
+    return np.where(status == lp.OPTIMAL, r, np.nan)
 
 
 def feasible_margin(p: StaticProblem, com_xy: np.ndarray, n_dirs: int = 8) -> FeasibleCheck:
-    """Feasibility of `com_xy` and its signed distance to the region's boundary (module doc)."""
+    """Feasibility of `com_xy` and its signed distance to the region's boundary (module doc:
+    the ray LPs; a COM outside by them and by the QP check gets the λ LP, where the QP
+    disagrees `feasible_margin_lp` decides)."""
     com_xy = np.asarray(com_xy, dtype=float)
-    dirs = directions(n_dirs)
-    # r = 0 is admissible exactly when com itself is feasible: one LP decides and measures
-    status, r = _inside_radius(p, com_xy, dirs)
-    if status == 0:
-        return FeasibleCheck(True, r)
-    if status != 2:
+    dirs = _directions(n_dirs)
+    status, r = lp.ray_extents(p, com_xy, dirs, True)
+    if np.all(status == lp.OPTIMAL):
+        return FeasibleCheck(True, float(np.min(r)))
+    if not np.any(status == lp.INFEASIBLE):
         return FeasibleCheck(False, float("nan"), ok=False)
-    status, dist = _outside_distance(p, com_xy, dirs)
-    if status == 2:  # nowhere within R_MAX: no static solution at all
+    if is_feasible(p, com_xy) is not False:  # the QP disagrees: the reference decides
+        return feasible_margin_lp(p, com_xy, n_dirs)
+    return _outside_check(*lp.outside_distance(p, com_xy, dirs))
+
+
+def _outside_check(status: int, dist: float) -> FeasibleCheck:
+    if status == lp.INFEASIBLE:  # nowhere within R_MAX: no static solution at all
         return FeasibleCheck(False, -R_MAX)
-    if status != 0:
+    if status != lp.OPTIMAL:
         return FeasibleCheck(False, float("nan"), ok=False)
     return FeasibleCheck(dist <= 1e-9, -dist)
 
 
+def region_extent_lp(p: StaticProblem, centre_xy: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """`region_extent` by linprog (HiGHS), one LP per direction: the reference."""
+    centre_xy = np.asarray(centre_xy, dtype=float)
+    return lp.extent_reference(p, centre_xy, np.asarray(dirs, dtype=float))
+
+
+def feasible_margin_lp(p: StaticProblem, com_xy: np.ndarray, n_dirs: int = 8) -> FeasibleCheck:
+    """`feasible_margin` by the joint LPs (linprog, HiGHS): the reference, ~20× slower."""
+    com_xy = np.asarray(com_xy, dtype=float)
+    dirs = directions(n_dirs)
+    # r = 0 is admissible exactly when com itself is feasible: one LP decides and measures
+    status, r = lp.inside_reference(p, com_xy, dirs)
+    if status == 0:
+        return FeasibleCheck(True, r)
+    if status != 2:
+        return FeasibleCheck(False, float("nan"), ok=False)
+    return _outside_check(*lp.outside_reference(p, com_xy, dirs))
+
+
 # -- from a robot state ----------------------------------------------------------------------
+def _ground(t: Heightfield, x: float, y: float) -> tuple[float, float, float, float]:
+    """(`Heightfield.normal`, `Heightfield.height`) at one point in Python floats (their
+    triangle, clamping and arithmetic, in their order): ~3 µs instead of ~50 µs in numpy."""
+    ny, nx = t.heights.shape
+    res, (ox, oy) = t.resolution, t.origin
+    u, v = (x - ox) / res, (y - oy) / res
+    uc, vc = min(max(u, 0.0), nx - 1.0), min(max(v, 0.0), ny - 1.0)
+    i, j = min(int(uc), nx - 2), min(int(vc), ny - 2)
+    fu, fv = uc - i, vc - j
+    h = t.heights
+    h00, h11 = float(h[j, i]), float(h[j + 1, i + 1])
+    if fu >= fv:
+        h01 = float(h[j, i + 1])
+        gx, gy = h01 - h00, h11 - h01
+        z = h00 + (h01 - h00) * fu + (h11 - h01) * fv
+    else:
+        h10 = float(h[j + 1, i])
+        gx, gy = h11 - h10, h10 - h00
+        z = h00 + (h10 - h00) * fv + (h11 - h10) * fu
+    gx, gy = gx * float(u == uc) / res, gy * float(v == vc) / res
+    norm = math.sqrt(gx * gx + gy * gy + 1.0)
+    return -gx / norm, -gy / norm, 1.0 / norm, z
+
+
 class ProblemBuilder:
     """Builds the StaticProblem of a robot state: contact points, normals, Jacobians, limits."""
 
@@ -277,6 +209,17 @@ class ProblemBuilder:
         self.weight = float(mass) * GRAVITY
         self.limits = robot.torque_limits().reshape(4, 3)
         self.cols = np.asarray(robot.v_idx).reshape(4, 3)
+        self.frames = [int(f) for f in robot.foot_frames]
+        self._heightfield = isinstance(terrain, Heightfield)
+        self._gathers: dict[tuple[int, ...], np.ndarray] = {}
+
+    def _ground(self, feet: list[list[float]]) -> list[tuple[float, ...]]:
+        """(normal, height) of the ground below each foot [(x, y, z), ...]."""
+        if self._heightfield:
+            return [_ground(self.terrain, f[0], f[1]) for f in feet]
+        xs, ys = [f[0] for f in feet], [f[1] for f in feet]
+        normals, heights = self.terrain.normal(xs, ys), self.terrain.height(xs, ys)
+        return [(*n, z) for n, z in zip(normals.tolist(), heights.tolist(), strict=True)]
 
     def build(
         self,
@@ -292,34 +235,48 @@ class ProblemBuilder:
         m, d = self.model, self.data
         pin.computeJointJacobians(m, d, state.q_pin)
         pin.updateFramePlacements(m, d)
-        feet = np.asarray(state.foot_pos)
-        use = [i for i in range(4) if legs[i] and (project_swing or state.foot_contact[i])]
-        xs, ys = feet[use, 0], feet[use, 1]
-        normals = np.atleast_2d(self.terrain.normal(xs, ys))
-        ground = np.atleast_1d(self.terrain.height(xs, ys))
-        points = np.empty((len(use), 3))
-        jac = np.empty((len(use), 3, 3))
-        for row, i in enumerate(use):
-            frame = self.robot.foot_frames[i]
-            origin = d.oMf[frame].translation
-            if state.foot_contact[i]:
-                points[row] = origin - self.radius * normals[row]
-            else:
-                points[row] = (xs[row], ys[row], ground[row])
-            j6 = pin.getFrameJacobian(m, d, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            cols = self.cols[i]
-            jac[row] = j6[0:3, cols] - _skew(points[row] - origin) @ j6[3:6, cols]
-        cap = np.asarray(capacity, dtype=float).reshape(4, 3)[use]
-        with np.errstate(invalid="ignore"):
-            limits = np.where(np.isinf(cap), np.inf, self.limits[use] * cap)
+        contact = state.foot_contact
+        use = [i for i in range(4) if legs[i] and (project_swing or contact[i])]
+        k = len(use)
+        sel = slice(None) if k == 4 else use  # a slice: no gather in the common case
+        feet = np.asarray(state.foot_pos)[sel].tolist()
+        ground = self._ground(feet)
+        points, radius = [], self.radius
+        for (nx, ny, nz, z), (x, y, _), i in zip(ground, feet, use, strict=True):
+            ox, oy, oz = d.oMf[self.frames[i]].translation.tolist()
+            if contact[i]:
+                px, py, pz = ox - radius * nx, oy - radius * ny, oz - radius * nz
+            else:  # projected: on the ground below the foot
+                px, py, pz = x, y, z
+            points.append((px, py, pz))
+        normals = np.array([g[0:3] for g in ground]).reshape(k, 3)
+        at = np.array(points).reshape(k, 3)
+        # d.J: the joints' spatial motion in the world frame at its origin, so a point p of
+        # the leg moves with J_lin − [p]× J_ang (what getFrameJacobian + the shift gave)
+        j6 = np.asarray(d.J).reshape(-1)[self._gather(use)].reshape(k, 2, 3, 3)
+        jac = j6[:, 0] - lp.skew(at) @ j6[:, 1]
+        cap = np.asarray(capacity, dtype=float).reshape(4, 3)[sel]
+        limits = self.limits[sel] * cap
+        locked = np.isinf(cap)
+        if locked.any():  # a locked joint holds any torque, also where its limit is 0
+            limits[locked] = np.inf
         return StaticProblem(
-            points=points,
+            points=at,
             normals=normals,
-            mu=np.asarray(mu, dtype=float)[use],
+            mu=np.array(mu, dtype=float)[sel],
             jacobians=jac,
             torque_limits=limits,
             weight=self.weight,
         )
+
+    def _gather(self, use: list[int]) -> np.ndarray:
+        """Flat indices into data.J (6, nv) of each used leg's joint columns (k, 2, 3, 3):
+        linear rows then angular rows (cached per set of legs)."""
+        key = tuple(use)
+        if key not in self._gathers:
+            rows = np.arange(6).reshape(1, 2, 3, 1) * self.model.nv
+            self._gathers[key] = (rows + self.cols[use][:, None, None, :]).reshape(-1)
+        return self._gathers[key]
 
 
 @dataclass(frozen=True)
@@ -334,6 +291,10 @@ class FeasibleConfig:
     """Vertices of the polygonal norm of the margin."""
     project_swing: bool = True
     """Project feet out of contact onto the ground (FT-Net); False: stance feet only."""
+
+
+_ALL_LEGS = np.ones(4, dtype=bool)
+_ALL_LEGS.setflags(write=False)
 
 
 class FeasibleRegionObserver:
@@ -383,9 +344,7 @@ class FeasibleRegionObserver:
             capacity = self._faults.capacity()
         else:
             mu, capacity = np.full(4, self._mu0), np.ones(12)
-        problem = self._builder.build(
-            state, np.ones(4, dtype=bool), mu, capacity, self.cfg.project_swing
-        )
+        problem = self._builder.build(state, _ALL_LEGS, mu, capacity, self.cfg.project_swing)
         with_margin = self._checks % max(1, self.cfg.margin_every) == 0
         self._checks += 1
         if with_margin:
@@ -431,7 +390,9 @@ __all__ = [
     "StaticProblem",
     "directions",
     "feasible_margin",
+    "feasible_margin_lp",
     "is_feasible",
     "is_feasible_lp",
     "region_extent",
+    "region_extent_lp",
 ]

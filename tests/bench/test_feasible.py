@@ -11,8 +11,10 @@ from bench.feasible import (
     StaticProblem,
     directions,
     feasible_margin,
+    feasible_margin_lp,
     is_feasible,
     region_extent,
+    region_extent_lp,
 )
 from bench.spec import TrialSpec
 from bench.stability import MetricsConfig, StabilityObserver
@@ -160,3 +162,150 @@ def test_the_qp_feasibility_check_agrees_with_the_lp():
             assert qp == lp
             answers.append(qp)
     assert True in answers and False in answers
+
+
+# -- the fast margin (DAQP on the decomposed ray LPs) against the linprog reference ----------
+def _trial_problems(spec: TrialSpec, every: int = 25, observer=None):
+    """(problems with the COM of the states they were built from, the row) of a short trial."""
+    problems = []
+
+    class Keep(FeasibleRegionObserver):
+        def on_step(self, ctx, state, cmd, plan, tau):
+            super().on_step(ctx, state, cmd, plan, tau)
+            if self._k % every == 1 and self._settled:
+                legs = np.ones(4, dtype=bool)
+                p = self._builder.build(state, legs, np.full(4, 0.8), np.ones(12))
+                problems.append((p, state.com[0:2].copy()))
+
+    obs = observer if observer is not None else Keep()
+    if observer is not None:  # keep the observer's class: wrap its on_step instead
+        inner = obs.on_step
+
+        def on_step(ctx, state, cmd, plan, tau):
+            inner(ctx, state, cmd, plan, tau)
+            if obs._k % every == 1 and obs._settled:
+                legs = np.ones(4, dtype=bool)
+                p = obs._builder.build(state, legs, np.full(4, 0.8), np.ones(12))
+                problems.append((p, state.com[0:2].copy()))
+
+        obs.on_step = on_step
+    row = run_trial(spec, observers=[obs])
+    return problems, row
+
+
+STAIRS = TrialSpec(terrain="stairs", difficulty=0.5, seed=1, duration=1.5)
+FEASIBLE_COLUMNS = (
+    "feasible_checks",
+    "feasible_fraction",
+    "feasible_margin_min",
+    "feasible_margin_mean",
+    "feasible_first_fail_s",
+    "feasible_lp_fail",
+)
+
+
+@pytest.fixture(scope="module")
+def stairs_run():
+    """A short stairs trial whose observer first ran another trial (any state it kept would
+    carry over), with the problems of its states."""
+    obs = FeasibleRegionObserver()
+    run_trial(TrialSpec(terrain="rough", difficulty=0.5, seed=3, duration=0.8), observers=[obs])
+    return _trial_problems(STAIRS, observer=obs)
+
+
+def _same_check(fast, ref):
+    assert fast.ok and ref.ok
+    assert fast.feasible == ref.feasible
+    assert fast.margin == pytest.approx(ref.margin, abs=1e-7)
+
+
+def test_the_inside_radius_decomposes_into_ray_extents(standing, stairs_run):
+    """The joint LP (one force set per direction, sharing r) equals the smallest of the
+    per-direction ray LPs wherever com is feasible: the force sets are independent."""
+    from bench import lp
+
+    state, _ = standing
+    cases = [
+        (_rect(), np.zeros(2)),
+        (_rect(), np.array([0.1, -0.05])),
+        (_problem(standing), state.com[0:2]),
+    ]
+    cases += [(p, c) for p, c in stairs_run[0][::3]]
+    dirs = directions(8)
+    for p, c in cases:
+        status, joint = lp.inside_reference(p, c, dirs)
+        assert status == 0
+        assert np.min(region_extent_lp(p, c, dirs)) == pytest.approx(joint, abs=1e-9)
+        assert np.min(region_extent(p, c, dirs)) == pytest.approx(joint, abs=1e-9)
+
+
+def test_fast_margin_equals_the_linprog_margin_on_trial_states(stairs_run):
+    problems, _ = stairs_run
+    assert len(problems) >= 8
+    rng = np.random.default_rng(1)
+    inside = outside = 0
+    for p, com in problems:
+        for shift in [np.zeros(2), *rng.normal(0.0, 0.15, size=(3, 2))]:
+            fast, ref = feasible_margin(p, com + shift), feasible_margin_lp(p, com + shift)
+            _same_check(fast, ref)
+            inside, outside = inside + fast.feasible, outside + (not fast.feasible)
+    assert inside > 10 and outside > 10
+
+
+def test_fast_margin_on_constructed_cases(standing):
+    state, _ = standing
+    c = state.com[0:2]
+    infeasible = _problem(standing, capacity=np.full(12, 0.01))  # no static solution at all
+    lost = np.ones(12)
+    lost[8] = 0.0
+    cases = [
+        (_rect(), np.zeros(2)),
+        (_rect(), np.array([0.2, 0.15])),  # a corner: on the boundary
+        (_rect(), np.array([1.0, 0.0])),
+        (_rect(), np.array([0.3, -0.4])),
+        (_rect(0.4, (np.sin(0.5), 0.0, np.cos(0.5))), np.zeros(2)),  # friction too low
+        (_problem(standing), c),
+        (_problem(standing), c + [0.6, 0.0]),
+        (_problem(standing, capacity=lost), c + [-0.1, 0.1]),
+        (infeasible, c),
+    ]
+    for n_dirs in (8, 6):
+        for p, xy in cases:
+            _same_check(feasible_margin(p, xy, n_dirs), feasible_margin_lp(p, xy, n_dirs))
+    assert feasible_margin(infeasible, c).margin == -2.0
+    for p, xy in cases:  # rays from outside may still cross the region
+        fast, ref = region_extent(p, xy, directions(8)), region_extent_lp(p, xy, directions(8))
+        assert np.array_equal(np.isnan(fast), np.isnan(ref))
+        assert fast[~np.isnan(fast)] == pytest.approx(ref[~np.isnan(ref)], abs=1e-9)
+
+
+def test_uncertified_daqp_answers_fall_back_to_highs(standing, monkeypatch):
+    """With a certificate that never holds every LP goes to linprog: the same results."""
+    from bench import lp
+
+    state, _ = standing
+    p, c = _problem(standing), state.com[0:2]
+    expected = [feasible_margin(p, c + s) for s in ([0.0, 0.0], [0.5, 0.1])]
+    monkeypatch.setattr(lp, "TOL", -1.0)
+    for s, e in zip(([0.0, 0.0], [0.5, 0.1]), expected, strict=True):
+        _same_check(feasible_margin(p, c + s), e)
+
+
+def test_observer_state_does_not_leak_between_trials(stairs_run):
+    """The same rows from an observer that ran another trial before and from a fresh one."""
+    _, reused = stairs_run
+    _, fresh = _trial_problems(STAIRS, every=10**9)
+    for key in FEASIBLE_COLUMNS:
+        assert reused[key] == pytest.approx(fresh[key], abs=1e-12, nan_ok=True), key
+
+
+def test_ground_lookup_equals_the_heightfield():
+    from bench.feasible import _ground
+
+    t = make_terrain("rough", 0.7, 4, TerrainConfig())
+    (x0, x1, y0, y1) = t.extent
+    rng = np.random.default_rng(2)
+    xs, ys = rng.uniform(x0 - 0.3, x1 + 0.3, 200), rng.uniform(y0 - 0.3, y1 + 0.3, 200)
+    got = np.array([_ground(t, x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)])
+    assert np.array_equal(got[:, 0:3], t.normal(xs, ys))
+    assert np.array_equal(got[:, 3], t.height(xs, ys))
