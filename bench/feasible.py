@@ -286,7 +286,7 @@ class FeasibleConfig:
     every: int = 10
     """Ticks between feasibility checks (10 × 2 ms = 50 Hz); 0 disables the observer."""
     margin_every: int = 5
-    """Checks between two margin evaluations (a margin costs ~2.4× a feasibility LP); 1: all."""
+    """Checks between two margin evaluations (a margin: 8 ray LPs, ~4x a check); 1: all."""
     directions: int = 8
     """Vertices of the polygonal norm of the margin."""
     project_swing: bool = True
