@@ -1,6 +1,7 @@
 """Plots of a trials frame: each a function (df, path) -> path, headless (matplotlib Agg).
 
-One panel per terrain in each figure; planners keep the same colour everywhere. The fault
+One panel per terrain in each figure (success vs difficulty: a grid of three columns);
+planners keep the same colour everywhere. The fault
 plots (`FAULT_PLOTS`, `fault_traces`) are drawn only for results with faults: one panel per
 fault set; `fault_traces` also reads the trial's traces/<trial_id>.npz.
 """
@@ -58,9 +59,14 @@ def success_vs_difficulty(df: pd.DataFrame, path: str | Path) -> Path:
     planners = planners_of(df)
     colours = _colours(planners)
     table = success_table(df)
-    fig, axes = _panels(len(terrains))
+    cols = min(3, len(terrains))
+    rows = -(-len(terrains) // cols)
+    fig, grid = plt.subplots(rows, cols, figsize=(3.8 * cols, 3.0 * rows), squeeze=False)
+    axes = grid.reshape(-1)
+    for ax in axes[len(terrains) :]:
+        ax.set_visible(False)
     width = 0.015 * (len(planners) - 1)
-    for ax, terrain in zip(axes[0], terrains, strict=True):
+    for ax, terrain in zip(axes, terrains, strict=False):
         t = table[table.terrain == terrain]
         for i, p in enumerate(planners):
             r = t[t.planner == p].sort_values("difficulty")
@@ -76,8 +82,31 @@ def success_vs_difficulty(df: pd.DataFrame, path: str | Path) -> Path:
         ax.set_xlim(-0.06, 1.06)
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("success rate (95% Wilson)")
-    axes[0][-1].legend(fontsize=8)
+    for r in range(rows):
+        grid[r][0].set_ylabel("success rate (95% Wilson)")
+    axes[0].legend(fontsize=8)
+    return _save(fig, path)
+
+
+def performance_profile(df: pd.DataFrame, path: str | Path) -> Path:
+    """Fraction of runs (family, seed) whose terrain level exceeds τ, with its bootstrap band
+    (bench.levels)."""
+    from bench.levels import TAUS
+    from bench.levels import performance_profile as profile
+
+    prof = profile(df)
+    colours = _colours(list(prof))
+    fig, axes = _panels(1, height=3.6)
+    ax = axes[0][0]
+    for planner, (frac, lo, hi) in prof.items():
+        ax.step(TAUS, frac, where="post", label=planner, color=colours[planner])
+        ax.fill_between(TAUS, lo, hi, step="post", alpha=0.2, color=colours[planner])
+    ax.set_xlabel("difficulty τ")
+    ax.set_ylabel("fraction of runs with terrain level > τ")
+    ax.set_xlim(0.0, 1.0)
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     return _save(fig, path)
 
 
@@ -291,6 +320,7 @@ FAULT_PLOTS: dict[str, Callable[[pd.DataFrame, str | Path], Path]] = {
 
 PLOTS: dict[str, Callable[[pd.DataFrame, str | Path], Path]] = {
     "success_vs_difficulty": success_vs_difficulty,
+    "performance_profile": performance_profile,
     "margins": margin_distributions,
     "failure_modes": failure_modes,
     "residual_magnitude": residual_magnitude,
@@ -310,6 +340,7 @@ __all__ = [
     "fault_sets",
     "fault_traces",
     "margin_distributions",
+    "performance_profile",
     "plot_all",
     "residual_magnitude",
     "success_vs_difficulty",

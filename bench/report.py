@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench import predict, stats
+from bench import levels, predict, stats
 from bench.manifest import read_manifest
 from bench.plots import FAULT_PLOTS, PLOTS, fault_sets, fault_traces, plot_all
 from bench.schema import OUTCOMES, PAIR_COLUMNS, SchemaError, read_csv
@@ -369,6 +369,7 @@ def render(
             *head,
             _success_section(df, planners),
             _paired_section(df, planners),
+            levels.section(df, md_table),
             _margin_section(df, planners),
             predict.section(df, md_table),
             _failure_section(df),
