@@ -2,6 +2,7 @@
 
     python -m bench.compare --terrain rough                 # default grid for one family
     python -m bench.compare --terrain all --workers 2 --resume
+    python -m bench.compare --terrain quadsdk_worlds --seeds 10 --duration 15  # Quad-SDK's worlds
     python -m bench.compare --terrain-file my.npy --terrain-resolution 0.04
     python -m bench.compare --smoke                         # small grid + invariant checks
 
@@ -23,13 +24,18 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from bench.grid import DEFAULT_DIFFICULTIES, DEFAULT_DURATION, DEFAULT_SEEDS, GridConfig
+from bench.grid import (
+    DEFAULT_DIFFICULTIES,
+    DEFAULT_DURATION,
+    DEFAULT_SEEDS,
+    GridConfig,
+    terrain_names,
+)
 from bench.runner import RunConfig, RunResult, run_grid
 from bench.stability import MetricsConfig
 from sim.exceptions import StepbenchError
 from sim.faults import FAULTS, check_fault_names
 from sim.robot import ROBOTS
-from sim.terrain_families import TERRAINS
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -86,7 +92,9 @@ def parser() -> OneLineParser:
     p.add_argument(
         "--terrain",
         default="rough",
-        help=f"a family, a comma list or 'all': {', '.join(TERRAINS)} (default rough)",
+        help="a family or world, a comma list, 'all' (the six families) or 'quadsdk_worlds' "
+        f"(Quad-SDK's test worlds, one difficulty each): {', '.join(terrain_names())} "
+        "(default rough)",
     )
     p.add_argument(
         "--planners",
@@ -134,11 +142,7 @@ def parser() -> OneLineParser:
 
 
 def grid_from_args(a: argparse.Namespace) -> GridConfig:
-    terrains = (
-        tuple(TERRAINS)
-        if a.terrain == "all"
-        else tuple(t.strip() for t in a.terrain.split(",") if t.strip())
-    )
+    terrains = tuple(t.strip() for t in a.terrain.split(",") if t.strip())  # groups: resolved()
     return GridConfig(
         planners=tuple(a.planners) + tuple(p for p in a.planner if p not in a.planners),
         terrains=terrains,

@@ -3,6 +3,12 @@
 Order is terrain, difficulty, seed, command, then planner innermost, so every planner meets
 exactly the same terrains and commands (paired by seed) and the pairs sit side by side. The
 grid order is the row order of the final trials.csv.
+
+Terrain names are families (sim.terrain_families.TERRAINS), Quad-SDK's fixed worlds
+(sim.quadsdk_worlds.WORLDS) or a group (TERRAIN_GROUPS: ``all``, the six families;
+``quadsdk_worlds``, every world). A world is one fixed terrain, so it gets one difficulty,
+0.0, whatever `difficulties` says (its trial ids read d0.00): repeating it once per
+difficulty would run the same trial under several names.
 """
 
 from __future__ import annotations
@@ -13,12 +19,47 @@ from pathlib import Path
 
 from bench.spec import DEFAULT_ROBOT, GAIT_NAMES, PATH_NAMES, TrialSpec
 from sim.exceptions import ConfigError
+from sim.quadsdk_worlds import WORLD_GROUP, WORLDS
 from sim.terrain_families import TERRAINS
 
 DEFAULT_DIFFICULTIES: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
 DEFAULT_SEEDS = 10
 DEFAULT_DURATION = 20.0
 """[s]."""
+TERRAIN_GROUPS: dict[str, tuple[str, ...]] = {"all": tuple(TERRAINS), WORLD_GROUP: tuple(WORLDS)}
+"""Names that stand for several terrains (``all`` is the six procedural families only)."""
+WORLD_DIFFICULTY = 0.0
+"""The one difficulty of a fixed world's trials."""
+
+
+def terrain_names() -> tuple[str, ...]:
+    """Every valid --terrain name: all, the families, quadsdk_worlds, the worlds."""
+    return ("all", *TERRAINS, WORLD_GROUP, *WORLDS)
+
+
+def expand_terrains(names: tuple[str, ...]) -> tuple[str, ...]:
+    """`names` with each group replaced by its members, in order (a name given twice stays
+    twice: build_grid then refuses the repeated trials).
+
+    Raises:
+        ConfigError: an unknown name (the message lists the valid ones).
+    """
+    out: list[str] = []
+    for name in names:
+        if name in TERRAIN_GROUPS:
+            out.extend(TERRAIN_GROUPS[name])
+        elif name in TERRAINS or name in WORLDS:
+            out.append(name)
+        else:
+            raise ConfigError(
+                f"unknown terrain {name!r}; valid terrains: {', '.join(terrain_names())}"
+            )
+    return tuple(out)
+
+
+def terrain_difficulties(terrain: str, difficulties: tuple[float, ...]) -> tuple[float, ...]:
+    """The difficulties a grid runs `terrain` at: (WORLD_DIFFICULTY,) for a fixed world."""
+    return (WORLD_DIFFICULTY,) if terrain in WORLDS else difficulties
 
 
 def available_planners() -> tuple[str, ...]:
@@ -36,9 +77,11 @@ class GridConfig:
     """Planner names (built-in, plugin, module:Class or file.py:Class); empty = every
     built-in planner."""
     terrains: tuple[str, ...] = ("rough",)
-    """Terrain families; ("file",) with `terrain_file`."""
+    """Terrain families, worlds or groups (TERRAIN_GROUPS; resolved() expands them);
+    ("file",) with `terrain_file`."""
     difficulties: tuple[float, ...] = DEFAULT_DIFFICULTIES
-    """Difficulties in [0, 1]; ignored (collapsed to 0) with `terrain_file`."""
+    """Difficulties in [0, 1]; ignored (collapsed to 0) with `terrain_file`, and for the
+    fixed worlds (WORLD_DIFFICULTY; resolved() records (0.0,) for a grid of worlds only)."""
     seeds: int = DEFAULT_SEEDS
     """How many seeds per (terrain, difficulty)."""
     first_seed: int = 0
@@ -88,12 +131,10 @@ class GridConfig:
         else:
             difficulties = tuple(float(d) for d in self.difficulties)
             if not terrains:
-                raise ConfigError(f"no terrain given; valid terrains: {', '.join(TERRAINS)}")
-            for t in terrains:
-                if t not in TERRAINS:
-                    raise ConfigError(
-                        f"unknown terrain {t!r}; valid terrains: all, {', '.join(TERRAINS)}"
-                    )
+                raise ConfigError(f"no terrain given; valid terrains: {', '.join(terrain_names())}")
+            terrains = expand_terrains(terrains)
+            if all(t in WORLDS for t in terrains):  # no difficulty axis: the manifest says so
+                difficulties = (WORLD_DIFFICULTY,)
         if not self.difficulties:
             raise ConfigError("no difficulty given; difficulties are numbers in [0, 1]")
         for d in self.difficulties:
@@ -147,7 +188,7 @@ class GridConfig:
         commands = self.commands if self.path is None else ((0.0, 0.0, 0.0),)
         out = []
         for terrain in self.terrains:
-            for difficulty in self.difficulties:
+            for difficulty in terrain_difficulties(terrain, self.difficulties):
                 for seed in self.seed_values:
                     for vx, vy, wz in commands:
                         for planner in self.planners:
@@ -192,4 +233,14 @@ def build_grid(cfg: GridConfig) -> list[TrialSpec]:
     return specs
 
 
-__all__ = ["DEFAULT_DIFFICULTIES", "GridConfig", "available_planners", "build_grid"]
+__all__ = [
+    "DEFAULT_DIFFICULTIES",
+    "TERRAIN_GROUPS",
+    "WORLD_DIFFICULTY",
+    "GridConfig",
+    "available_planners",
+    "build_grid",
+    "expand_terrains",
+    "terrain_difficulties",
+    "terrain_names",
+]

@@ -2,7 +2,8 @@
 
     python -m bench.report DIR
 
-Sections: outcomes, success rate per terrain and difficulty (95 % Wilson intervals), paired
+Sections: outcomes, success rate per terrain and difficulty (95 % Wilson intervals), with
+Quad-SDK's fixed worlds (sim.quadsdk_worlds) their own table of successes and distance, paired
 comparisons of planners on the same trials (exact McNemar, paired bootstrap), interquartile
 means of the stability margins (stratified bootstrap intervals), probability of improvement,
 what predicts a fall (bench.predict: ROC AUC and lead time of every stability column), failure
@@ -29,6 +30,7 @@ from bench.manifest import read_manifest
 from bench.plots import FAULT_PLOTS, PLOTS, fault_sets, fault_traces, plot_all
 from bench.schema import OUTCOMES, PAIR_COLUMNS, SchemaError, read_csv
 from sim.exceptions import StepbenchError
+from sim.quadsdk_worlds import WORLDS
 
 CSV_NAME = "trials.csv"
 REPORT = "report.md"
@@ -87,6 +89,30 @@ def _success_section(df: pd.DataFrame, planners: list[str]) -> str:
                 )
             rows.append(cells)
         out.append(f"### {terrain}\n\n" + md_table(["difficulty", *planners], rows))
+    return "\n".join(out)
+
+
+def _worlds_section(df: pd.DataFrame, planners: list[str]) -> str:
+    """Successes / trials and median distance per Quad-SDK world and planner."""
+    out = [
+        "## Quad-SDK's test worlds\n",
+        "Fixed terrains after Quad-SDK's gazebo worlds (sim.quadsdk_worlds): one feature 3 m "
+        "ahead of the spawn, the same for every seed (the seed varies the start pose). Cells: "
+        "successes/trials and the median distance walked along the command [m].\n",
+    ]
+    rows = []
+    for world in (w for w in WORLDS if w in set(df.terrain)):
+        t = df[df.terrain == world]
+        cells: list[object] = [world, WORLDS[world].summary]
+        for p in planners:
+            r = t[t.planner == p]
+            if r.empty:
+                cells.append("–")
+                continue
+            dist = float(r.distance_m.median())
+            cells.append(f"{int(r.success.sum())}/{len(r)}, {_f(dist, 2)} m")
+        rows.append(cells)
+    out.append(md_table(["world", "geometry", *planners], rows))
     return "\n".join(out)
 
 
@@ -368,6 +394,7 @@ def render(
         [
             *head,
             _success_section(df, planners),
+            *([_worlds_section(df, planners)] if df.terrain.isin(list(WORLDS)).any() else []),
             _paired_section(df, planners),
             _margin_section(df, planners),
             predict.section(df, md_table),

@@ -75,7 +75,7 @@ _T = {"timing": True}
 COLUMNS: tuple[Column, ...] = (
     _c("trial_id", "str", "TrialSpec.trial_id", **_R),
     _c("planner", "str", "planner registry name", **_R),
-    _c("terrain", "str", "terrain family, or 'file'", **_R),
+    _c("terrain", "str", "terrain family or Quad-SDK world, or 'file'", **_R),
     _c("difficulty", "float", "terrain difficulty in [0, 1]", **_R),
     _c("seed", "int", "trial seed (terrain and every random draw)", **_R),
     _c("duration", "float", "simulated time limit [s]", **_R),

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from sim.exceptions import ConfigError
+from sim.quadsdk_worlds import WORLDS
 from sim.start import stream_rng
 from sim.terrain_families import TERRAINS
 
@@ -29,7 +30,8 @@ class TrialSpec:
 
     planner: str = "raibert"
     terrain: str = "flat"
-    """Terrain family (sim.terrain_families.TERRAINS) or "file" with `terrain_file`."""
+    """Terrain family (sim.terrain_families.TERRAINS), fixed world (sim.quadsdk_worlds.WORLDS)
+    or "file" with `terrain_file`."""
     difficulty: float = 0.0
     seed: int = 0
     """Trial seed: terrain and every other random draw derive from it."""
@@ -58,10 +60,10 @@ class TrialSpec:
                 f"unknown planner {self.planner!r}; valid planners: {', '.join(planners)}, "
                 "or package.module:ClassName, or path/to/file.py:ClassName"
             )
-        if self.terrain_file is None and self.terrain not in TERRAINS:
-            raise ConfigError(
-                f"unknown terrain {self.terrain!r}; valid terrains: {', '.join(TERRAINS)}"
-            )
+        known = self.terrain in TERRAINS or self.terrain in WORLDS
+        if self.terrain_file is None and not known:
+            valid = ", ".join([*TERRAINS, *WORLDS])
+            raise ConfigError(f"unknown terrain {self.terrain!r}; valid terrains: {valid}")
         if self.terrain_file is not None and not (self.terrain_resolution or 0) > 0:
             raise ConfigError("--terrain-file needs --terrain-resolution > 0 [m]")
         if not (0.0 <= self.difficulty <= 1.0) or not math.isfinite(self.difficulty):

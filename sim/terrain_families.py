@@ -7,6 +7,9 @@ d in [0, 1] interpolates linearly between each ``(easy, hard)`` pair of :class:`
 
 Steps, stone edges and trench walls are as vertical as a heightfield allows: the height
 changes between two adjacent vertices (one cell, ``cfg.resolution``, of slope).
+
+Quad-SDK's fixed test worlds (:mod:`sim.quadsdk_worlds`) share this grid and signature;
+:func:`make_terrain` builds them by name too.
 """
 
 from __future__ import annotations
@@ -296,7 +299,24 @@ TERRAINS: dict[str, TerrainFamily] = {
     "stones": stones,
     "gaps": gaps,
 }
-"""Terrain families by name."""
+"""Terrain families by name (the procedural ones; the fixed worlds of Quad-SDK are in
+:data:`sim.quadsdk_worlds.WORLDS`, see :func:`terrain_family`)."""
+
+
+def terrain_family(name: str) -> TerrainFamily:
+    """The builder of terrain ``name``: a family of :data:`TERRAINS` or a fixed world of
+    :data:`sim.quadsdk_worlds.WORLDS`.
+
+    Raises:
+        ConfigError: unknown name (the message lists the valid ones).
+    """
+    from sim.quadsdk_worlds import WORLDS  # deferred: the worlds build on this module's grid
+
+    family = TERRAINS.get(name) or WORLDS.get(name)
+    if family is None:
+        valid = ", ".join([*TERRAINS, *WORLDS])
+        raise ConfigError(f"unknown terrain {name!r}; valid names: {valid}")
+    return family
 
 
 def make_rng(seed_or_rng: int | np.random.Generator) -> np.random.Generator:
@@ -316,15 +336,14 @@ def make_terrain(
     seed_or_rng: int | np.random.Generator,
     cfg: TerrainConfig = DEFAULT_CONFIG,
 ) -> Heightfield:
-    """Build terrain family ``name`` at ``difficulty`` in [0, 1].
+    """Build terrain family or world ``name`` (:func:`terrain_family`) at ``difficulty`` in
+    [0, 1] (a fixed world ignores the difficulty and the seed).
 
     Raises:
         ConfigError: unknown name (the message lists the valid ones), difficulty outside
             [0, 1], or a negative / non-integer seed.
     """
-    family = TERRAINS.get(name)
-    if family is None:
-        raise ConfigError(f"unknown terrain {name!r}; valid names: {', '.join(TERRAINS)}")
+    family = terrain_family(name)
     if (
         isinstance(difficulty, bool)
         or not isinstance(difficulty, Real)
