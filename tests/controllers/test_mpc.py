@@ -134,8 +134,11 @@ def test_condensation_matches_textbook(force_reference: str) -> None:
     cond = mpc.condense(x0, x_ref, feet, contact)
     H, g, free, B, cols = textbook_qp(cfg, MASS, inertia, x0, x_ref, feet, contact)
     np.testing.assert_array_equal(cond.columns, cols)
-    np.testing.assert_allclose(cond.problem.H, H, rtol=0, atol=1e-12 * np.abs(H).max())
-    np.testing.assert_allclose(cond.problem.g, g, rtol=0, atol=1e-12 * np.abs(g).max())
+    # 1e-10 of the largest entry: the two products sum in different orders, and how far their
+    # last bits part depends on the BLAS kernel and its threads (a 1e-12 bound failed once in a
+    # full run on a loaded machine and passed alone)
+    np.testing.assert_allclose(cond.problem.H, H, rtol=0, atol=1e-10 * np.abs(H).max())
+    np.testing.assert_allclose(cond.problem.g, g, rtol=0, atol=1e-10 * np.abs(g).max())
     np.testing.assert_allclose(cond.free_response.reshape(-1), free, atol=1e-12)
     u = 20.0 * rng.standard_normal(cols.size)
     np.testing.assert_allclose(mpc.predict(cond, u).reshape(-1), free + B @ u, atol=1e-10)
