@@ -20,10 +20,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers.fault_detect import ActuatorFaultDetector, DetectedFault, DetectorConfig
 from controllers.gait import Gait, make_gait
 from controllers.mpc import ConvexMPC, MPCConfig, MPCSolution
 from controllers.reference import BodyReference, BodyTarget, ReferenceConfig
 from controllers.swing import SwingConfig, swing_apex, swing_reference
+from controllers.three_leg import ThreeLegConfig, ThreeLegStance
 from controllers.wbc import WBCConfig, WBCReference, WholeBodyController
 from sim.robot import PinRobot, body_inertia, hip_positions_body
 from sim.state import Command, RobotState, rpy_to_rot
@@ -51,6 +53,10 @@ class StackConfig:
     """MPC failures bridged by the last force plan."""
     damping_kd: float = 2.0
     """Joint damping of the last fallback [N m s / rad]."""
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    """Actuator fault detector (controllers.fault_detect)."""
+    three_leg: ThreeLegConfig = field(default_factory=ThreeLegConfig)
+    """Three-legged mode after a calf failure (controllers.three_leg)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +79,8 @@ class StackCounters:
     fallback_ticks: int = 0
     mpc_ms: list[float] = field(default_factory=list)
     wbc_us: list[float] = field(default_factory=list)
+    fault_detected_t: float | None = None
+    """Time the three-legged mode started [s] (None: never)."""
 
 
 class LocomotionStack:
@@ -106,6 +114,14 @@ class LocomotionStack:
         self.last_target: BodyTarget | None = None
         self._zero3 = np.zeros(3)
         self._zero43 = np.zeros((4, 3))
+        qi = np.asarray(robot.q_idx)
+        q_limits = (robot.model.lowerPositionLimit[qi], robot.model.upperPositionLimit[qi])
+        self.detector = ActuatorFaultDetector(dt, cfg.detector, q_limits)
+        self.three: ThreeLegStance | None = None
+        """The three-legged stance, once a calf failure has been detected."""
+        self._capacity = np.ones(12)
+        self._yaw3 = 0.0
+        self._phase3 = ""
 
     @property
     def failing_ticks(self) -> int:
@@ -141,7 +157,26 @@ class LocomotionStack:
 
     # -- control -----------------------------------------------------------------------------
     def step(self, state: RobotState, footholds: np.ndarray, command: Command) -> np.ndarray:
-        """Joint torques (12, canonical order) [N m] for this tick."""
+        """Joint torques (12, canonical order) [N m] for this tick.
+
+        The fault detector watches every tick (it only reads); once it declares a calf failed
+        the stack switches to its three-legged mode (`_step_three_legs`) for good."""
+        feet_only = not state.nonfoot_contact
+        fault = self.detector.observe(state.v_pin, state.foot_force, feet_only)
+        if fault is not None and self.three is None and self._enter_three_legs(state, fault):
+            self.counters.fault_detected_t = fault.time
+        if self.three is not None:
+            tau = self._step_three_legs(state, footholds, command)
+        else:
+            tau = self._step_nominal(state, footholds, command)
+        Mj, hj, Jc = self.wbc.joint_terms(state.v_pin)
+        self.detector.record(state.t, state.v_pin, Mj, hj, Jc, tau, feet_only, state.q)
+        return tau
+
+    def _step_nominal(
+        self, state: RobotState, footholds: np.ndarray, command: Command
+    ) -> np.ndarray:
+        """The fault-free tick: gait, MPC, swing, WBC."""
         cfg = self.cfg
         t = state.t
         gait, tau_g = self._gait_at(t)
@@ -250,3 +285,94 @@ class LocomotionStack:
             foot_vel=vel,
             foot_acc=acc,
         )
+
+    # -- three-legged mode (only after a detected calf failure) ------------------------------
+    def _enter_three_legs(self, state: RobotState, fault: DetectedFault) -> bool:
+        """Start the three-legged stance for a failed calf; False for other joints (the
+        stack then goes on as before: the detection is only reported)."""
+        if fault.kind != "calf":
+            return False
+        self.three = ThreeLegStance(
+            self.cfg.three_leg, fault, state.t, state.com, state.foot_pos, self.foot_radius
+        )
+        cap = np.ones(12)
+        cap[fault.joint] = fault.capacity if fault.capacity > 0.15 else 0.0
+        self.wbc.set_capacity(cap)
+        self._capacity = cap
+        self._yaw3 = float(state.rpy[2])
+        self._phase3 = ""
+        return True
+
+    def _step_three_legs(
+        self, state: RobotState, footholds: np.ndarray, command: Command
+    ) -> np.ndarray:
+        """A tick of the three-legged stance: MPC on the three healthy feet, WBC with the
+        failed leg bracing (limp calf) and then lifted."""
+        three = self.three
+        assert three is not None
+        cfg, t = self.cfg, state.t
+        phase = three.update(t, state.com, state.foot_contact)
+        if phase != self._phase3:
+            self.wbc.set_leg_posture(three.leg_posture())
+            self._phase3 = phase
+            self._plan = None
+        stance = three.wbc_stance()
+        pos, vel = three.com_reference(t)
+        rpy = np.array([0.0, 0.0, self._yaw3])
+        if self._tick % cfg.mpc_every == 0 or self._plan is None:
+            self._run_mpc_three(state, three, rpy)
+        forces = self._current_forces(stance)
+        ref = WBCReference(
+            com_pos=pos,
+            com_vel=vel,
+            com_acc=self._zero3,
+            R=rpy_to_rot(rpy),
+            omega=self._zero3,
+            ang_acc=self._zero3,
+            stance=stance,
+            forces=forces,
+            foot_pos=state.foot_pos,
+            foot_vel=self._zero43,
+            foot_acc=self._zero43,
+        )
+        t0 = time.perf_counter()
+        out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos, state.R)
+        self.counters.wbc_us.append((time.perf_counter() - t0) * 1e6)
+        self._tick += 1
+        lim = self.tau_max * np.minimum(self._capacity, 1.0)
+        if out.ok and math.isfinite(out.tau.sum()):
+            self._wbc_bad = 0
+            tau = np.clip(out.tau, -lim, lim)
+            self._last_tau = tau
+            return tau
+        self.counters.wbc_fail += 1
+        self.counters.fallback_ticks += 1
+        self._wbc_bad += 1
+        if self._wbc_bad <= cfg.hold_ticks:
+            return self._last_tau.copy()
+        return np.clip(-cfg.damping_kd * state.dq, -lim, lim)
+
+    def _run_mpc_three(self, state: RobotState, three: ThreeLegStance, rpy: np.ndarray) -> None:
+        """MPC with the three healthy feet in stance over the whole horizon."""
+        mcfg = self.cfg.mpc
+        n, dt = mcfg.horizon, mcfg.dt
+        x0 = np.concatenate([state.rpy, state.com, state.omega, state.vel, [-GRAVITY]])
+        x_ref = np.zeros((n, 12))
+        for k in range(n):
+            p, v = three.com_reference(state.t + (k + 1) * dt)
+            x_ref[k, 0:3] = rpy
+            x_ref[k, 3:6] = p
+            x_ref[k, 9:12] = v
+        contact = np.tile(three.wbc_stance(), (n, 1))
+        feet = np.tile(state.foot_pos, (n, 1, 1))
+        t0 = time.perf_counter()
+        sol = self.mpc.solve(x0, x_ref, feet, contact)
+        self.counters.mpc_ms.append((time.perf_counter() - t0) * 1e3)
+        self.counters.mpc_solves += 1
+        if sol.ok and np.all(np.isfinite(sol.forces_horizon)):
+            self._plan = sol
+            self._plan_tick = self._tick
+            self._mpc_bad = 0
+        else:
+            self.counters.mpc_fail += 1
+            self._mpc_bad += 1

@@ -62,6 +62,22 @@ class WBCConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class LegPosture:
+    """A joint-space target for one leg (fault mode: a lifted leg with a limp joint)."""
+
+    leg: int
+    """Canonical leg index."""
+    q: tuple[float, float, float]
+    """Hip, thigh, calf targets [rad]."""
+    weight: tuple[float, float, float]
+    """Task weight per joint (0: the joint is left to its dynamics)."""
+    kp: float = 100.0
+    """Stiffness [1/s²]."""
+    kd: float = 20.0
+    """Damping [1/s]."""
+
+
+@dataclass(frozen=True, slots=True)
 class WBCReference:
     """What the WBC tracks this tick (world frame, canonical leg order)."""
 
@@ -175,6 +191,22 @@ class WholeBodyController:
         self._neg_tau_max = -self._tau_max
         self._feet = tuple(enumerate(robot.foot_frames))
         self._mass = float(sum(inertia.mass for inertia in self.model.inertias))
+        self._tau_max_nominal = self._tau_max.copy()
+        self._override: LegPosture | None = None
+
+    # -- fault mode (never called in a fault-free trial) -------------------------------------
+    def set_capacity(self, capacity: np.ndarray, limp_band: float = 0.05) -> None:
+        """Torque limits scaled by `capacity` (12,): 1 healthy, 0 an unactuated joint, whose
+        torque row is then held within ±`limp_band` [N m] (a band, not an equality: the
+        dynamics of the limp joint stay in the QP as a constraint on q̈ and f)."""
+        cap = np.clip(np.asarray(capacity, dtype=float), 0.0, 1.0)
+        self._tau_max = np.maximum(self._tau_max_nominal * cap, limp_band)
+        self._neg_tau_max = -self._tau_max
+
+    def set_leg_posture(self, posture: LegPosture | None) -> None:
+        """Drive one leg by a joint-space PD instead of its foot task (None: back to normal)."""
+        self._override = posture
+        self._pattern_key = None  # the task weights are rewritten on the next compute
 
     def _stance_pattern(self, stance: np.ndarray) -> tuple[np.ndarray, ...]:
         """Cached per stance mask: row mask (12, 1), swing force-identity block, lower / upper
@@ -252,6 +284,9 @@ class WholeBodyController:
             lo[12:32] = fz_bounds[0:20]
             up[12:32] = fz_bounds[20:40]
             wt[6:18] = w_sw
+        ov = self._override
+        if ov is not None:
+            wt[6 + 3 * ov.leg : 9 + 3 * ov.leg] = 0.0
         rt[0:3] = (
             ref.com_acc
             + self._kp_com * (ref.com_pos - d.com[0])
@@ -281,6 +316,8 @@ class WholeBodyController:
             cfg.kp_posture * (self._q_nom - q[self._jq]) - cfg.kd_posture * vj
         )
         np.multiply(ref.forces.reshape(12), -cfg.w_force, out=g[nv:])
+        if ov is not None:
+            self._add_leg_posture(ov, q, v, H, g)
         problem = None
         t0 = time.perf_counter()
         if self._hot is not None:
@@ -307,6 +344,24 @@ class WholeBodyController:
             iterations=iters,
             problem=problem,
         )
+
+    def _add_leg_posture(
+        self, ov: LegPosture, q: np.ndarray, v: np.ndarray, H: np.ndarray, g: np.ndarray
+    ) -> None:
+        """Cost w ‖q̈_leg − (kp (q_t − q) − kd q̇)‖² on the leg's joints with weight > 0."""
+        iv = np.asarray(self.robot.v_idx[3 * ov.leg : 3 * ov.leg + 3])
+        iq = np.asarray(self.robot.q_idx[3 * ov.leg : 3 * ov.leg + 3])
+        w = np.asarray(ov.weight, dtype=float)
+        acc = ov.kp * (np.asarray(ov.q) - q[iq]) - ov.kd * v[iv]
+        H[iv, iv] += w
+        g[iv] -= w * acc
+
+    def joint_terms(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint rows of M (12, nv), joint bias + damping torques (12,) [N m] and the stacked
+        foot Jacobians (12, nv) of the last `compute` (views; copy to keep), at velocity `v`
+        (the one passed to `compute`)."""
+        d, jv = self.data, self._jv
+        return d.M[jv], d.nle[jv] + self._damping * v[jv], self._Jc
 
     def _problem(self, H: np.ndarray, g: np.ndarray) -> QPProblem:
         """The current QP as a standalone problem (arrays copied)."""

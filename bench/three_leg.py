@@ -1,0 +1,260 @@
+"""Lost-calf recovery trials: a calf motor fails on a chosen leg, standing or trotting.
+
+    python -m bench.three_leg stand --legs FL,FR,RL,RR --seeds 10
+    python -m bench.three_leg trot --legs FL,RL --seeds 10 --terrain rough --difficulty 0.5
+
+A `stand` trial stands (gait "stand"), the calf of `leg` loses its torque at a time drawn from
+the trial seed in `fault_window`, and the trial runs `after` seconds past the fault. It
+passes when the robot does not fall and its base height is back within `tolerance` of the
+three-legged stand height (the base height of the three-legged stance the stack commands:
+COM height + the COM's offset below the base) within `recovery_limit` of the fault, and stays
+there. A `trot` trial trots at `vx` and the fault comes in `fault_window`; it counts survival
+to the end and the distance walked after the fault.
+
+    python -m bench.three_leg false-alarms --planners raibert,quadsdk --seeds 3 --duration 15
+
+`false-alarms` runs fault-free benchmark trials (bench.trial, trot at 0.5 m/s) on
+flat / rough 0.6 / stairs 0.6 and reports whether the fault detector fired, and the largest
+residual it saw (the margin to its threshold).
+
+One JSON row per trial on stdout, then a summary on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bench.spec import TrialSpec
+from bench.trial import run_trial
+from controllers.stack import StackConfig
+from episode import Episode
+from planners import make_planner
+from sim.faults import FaultInjector, JointFault
+from sim.robot import LEGS, body_inertia, load_pinocchio
+from sim.start import stream_rng
+from sim.state import Command
+from sim.terrain_families import make_terrain
+
+
+@dataclass(frozen=True)
+class RecoveryCase:
+    """One lost-calf trial."""
+
+    leg: str
+    seed: int
+    mode: str = "stand"
+    """"stand" or "trot"."""
+    planner: str = "raibert"
+    terrain: str = "flat"
+    difficulty: float = 0.0
+    vx: float = 0.0
+    fault_window: tuple[float, float] = (1.0, 2.0)
+    """Fault time range [s], drawn from the seed."""
+    after: float = 3.0
+    """Trial length past the fault [s] (a trot trial ends at `duration` instead)."""
+    duration: float | None = None
+    """Trial length [s] (None: fault time + `after`)."""
+    tolerance: float = 0.05
+    """Height band around the three-legged stand height [m]."""
+    recovery_limit: float = 1.5
+    """Time after the fault by which the height must be back in the band [s]."""
+
+
+def stand_height_three(cfg: StackConfig) -> float:
+    """Base height of the commanded three-legged stance on flat ground [m]."""
+    _, com_offset = body_inertia(load_pinocchio())
+    return cfg.three_leg.com_height - float(com_offset[2])
+
+
+def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[str, Any]:
+    """Run one trial; its row (`stack_cfg` gives the detector and three-leg settings)."""
+    stack_cfg = stack_cfg or StackConfig()
+    t_fault = float(stream_rng(case.seed, "three_leg.fault").uniform(*case.fault_window))
+    duration = case.duration if case.duration is not None else t_fault + case.after
+    gait = "stand" if case.mode == "stand" else "trot"
+    cfg = StackConfig(
+        gait=gait,
+        detector=stack_cfg.detector,
+        three_leg=stack_cfg.three_leg,
+    )
+    terrain = make_terrain(case.terrain, case.difficulty, case.seed)
+    ep = Episode(
+        terrain,
+        make_planner(case.planner),
+        seed=case.seed,
+        duration=duration,
+        command=Command(case.vx, 0.0, 0.0),
+        stack_cfg=cfg,
+    )
+    ep.faults = FaultInjector([JointFault("calf_loss", case.leg, "calf", "zero", t_fault)])
+    times: list[float] = []
+    heights: list[float] = []
+    x_at_fault: float | None = None
+    while not ep.step():
+        st = ep.state
+        times.append(st.t)
+        ground = float(terrain.height(st.pos[0:1], st.pos[1:2])[0])
+        heights.append(float(st.pos[2]) - ground)
+        if x_at_fault is None and st.t >= t_fault:
+            x_at_fault = float(st.pos[0])
+    st = ep.state
+    reason = ep.reason
+    fell = reason not in ("time_limit", "field_edge")
+    t = np.asarray(times)
+    z = np.asarray(heights)
+    z3 = stand_height_three(cfg)
+    counters = ep.stack.counters
+    det = ep.stack.detector.detected
+    row: dict[str, Any] = {
+        "mode": case.mode,
+        "leg": case.leg,
+        "seed": case.seed,
+        "planner": case.planner,
+        "terrain": case.terrain,
+        "difficulty": case.difficulty,
+        "vx": case.vx,
+        "reason": reason,
+        "survived": not fell,
+        "t_end": float(st.t),
+        "fault_time_s": t_fault,
+        "detection_time_s": det.time if det is not None else None,
+        "detection_latency_s": det.time - t_fault if det is not None else None,
+        "detected_joint": f"{LEGS[det.leg]}_{det.kind}" if det is not None else None,
+        "detected_capacity": det.capacity if det is not None else None,
+        "three_leg_since_s": counters.fault_detected_t,
+        "stand_height_three_m": z3,
+        "min_height_after_fault_m": float(z[t >= t_fault].min()) if (t >= t_fault).any() else None,
+        "final_height_m": float(z[-50:].mean()) if len(z) else None,
+        "distance_after_fault_m": float(st.pos[0] - x_at_fault) if x_at_fault is not None else None,
+        "wbc_fail": counters.wbc_fail,
+    }
+    out = np.abs(z - z3) > case.tolerance
+    after = t >= t_fault
+    if fell or not after.any():
+        rec = None
+    else:
+        bad = np.flatnonzero(out & after)
+        rec = 0.0 if bad.size == 0 else float(t[bad[-1]] - t_fault + ep.world.dt)
+        if bad.size and bad[-1] == len(t) - 1:
+            rec = None  # still outside the band at the end
+    row["recovery_time_s"] = rec
+    row["recovered"] = rec is not None and rec <= case.recovery_limit
+    return row
+
+
+def false_alarm_row(spec: TrialSpec) -> dict[str, Any]:
+    """A fault-free trial's row with the detector's verdict."""
+    seen: dict[str, Any] = {}
+
+    def setup(ctx: Any) -> None:
+        seen["detector"] = ctx.stack.detector
+
+    row = run_trial(spec, setup=setup)
+    det = seen["detector"]
+    f = det.detected
+    return {
+        "trial_id": row["trial_id"],
+        "outcome": row["outcome"],
+        "duration_s": row["duration_s"],
+        "false_alarm": f is not None,
+        "alarm": f.describe() if f is not None else None,
+        "max_abs_residual_nm": float(det.max_abs_residual.max()),
+    }
+
+
+def _summary(rows: list[dict[str, Any]]) -> str:
+    lines = []
+    for leg in dict.fromkeys(r["leg"] for r in rows):
+        rs = [r for r in rows if r["leg"] == leg]
+        n = len(rs)
+        surv = sum(r["survived"] for r in rs)
+        rec = sum(r["recovered"] for r in rs)
+        lat = [r["detection_latency_s"] for r in rs if r["detection_latency_s"] is not None]
+        rt = [r["recovery_time_s"] for r in rs if r["recovery_time_s"] is not None]
+        dist = [r["distance_after_fault_m"] for r in rs if r["survived"]]
+        lines.append(
+            f"{leg}: survived {surv}/{n}, recovered {rec}/{n}, detection latency median "
+            f"{np.median(lat) * 1e3 if lat else float('nan'):.0f} ms, recovery time median "
+            f"{np.median(rt) if rt else float('nan'):.2f} s, distance after fault median "
+            f"{np.median(dist) if dist else float('nan'):.2f} m"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m bench.three_leg", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("mode", choices=("stand", "trot", "false-alarms"))
+    p.add_argument("--planners", default="raibert,quadsdk")
+    p.add_argument("--terrains", default="flat:0,rough:0.6,stairs:0.6")
+    p.add_argument("--legs", default=",".join(LEGS))
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--seed0", type=int, default=0)
+    p.add_argument("--planner", default="raibert")
+    p.add_argument("--terrain", default="flat")
+    p.add_argument("--difficulty", type=float, default=0.0)
+    p.add_argument("--vx", type=float, default=0.3)
+    p.add_argument("--duration", type=float, default=12.0)
+    a = p.parse_args(argv)
+    if a.mode == "false-alarms":
+        return _false_alarms(a)
+    rows = []
+    for leg in a.legs.split(","):
+        for seed in range(a.seed0, a.seed0 + a.seeds):
+            if a.mode == "stand":
+                case = RecoveryCase(leg=leg, seed=seed)
+            else:
+                case = RecoveryCase(
+                    leg=leg,
+                    seed=seed,
+                    mode="trot",
+                    planner=a.planner,
+                    terrain=a.terrain,
+                    difficulty=a.difficulty,
+                    vx=a.vx,
+                    fault_window=(4.0, 8.0),
+                    duration=a.duration,
+                )
+            row = run_case(case)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print(_summary(rows), file=sys.stderr)
+    return 0
+
+
+def _false_alarms(a: argparse.Namespace) -> int:
+    rows = []
+    for planner in a.planners.split(","):
+        for item in a.terrains.split(","):
+            terrain, diff = item.split(":")
+            for seed in range(a.seed0, a.seed0 + a.seeds):
+                spec = TrialSpec(
+                    planner=planner,
+                    terrain=terrain,
+                    difficulty=float(diff),
+                    seed=seed,
+                    duration=a.duration,
+                    vx=0.5,
+                )
+                row = false_alarm_row(spec)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    n_fa = sum(r["false_alarm"] for r in rows)
+    worst = max(r["max_abs_residual_nm"] for r in rows)
+    print(
+        f"false alarms: {n_fa}/{len(rows)} trials; largest residual {worst:.2f} N m",
+        file=sys.stderr,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

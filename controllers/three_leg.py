@@ -1,0 +1,179 @@
+"""Three-legged stance after a lost calf motor: a peg leg, the COM shift, the leg tucked up.
+
+Entered once the detector (controllers.fault_detect) declares a calf failed. From the 4-foot
+stand the COM sits almost on the diagonal of the remaining three feet (6 mm ahead of the
+feet's centre on the Go2), so three feet alone cannot move it inside: with the COM on an edge
+of the support polygon every admissible centre of pressure pushes it outward (ẍ = ω² (x − p)),
+and bracing on the failed foot where it stands gives next to nothing (its load line through
+the knee is 51° from vertical, outside the friction cone: measured 0-7 N). The failed leg is
+therefore used as a PEG: the thigh swings it back (the calf, limp, ends up hanging nearly
+vertical) and lowers it to the ground ~0.2 m behind where it stood; a vertical calf carries
+load through the knee with zero calf torque, so the WBC holds it as a contact with the calf
+torque bound to zero (measured 80-110 N on it), the polygon of the four feet holds the COM
+with ~7 cm of margin, and the COM reference moves to the incentre of the healthy feet's
+triangle. Then the leg is tucked up and the robot stands on three feet.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.fault_detect import DetectedFault
+from controllers.wbc import LegPosture
+
+PHASES = ("lift", "plant", "brace", "stand")
+"""Phases of the recovery, in order (see ThreeLegStance)."""
+
+
+@dataclass(frozen=True)
+class ThreeLegConfig:
+    """Three-legged stance parameters."""
+
+    lift_time: float = 0.12
+    """Time the failed leg's thigh swings back and up after the detection [s]."""
+    lift_q: tuple[float, float, float] = (0.15, 1.6, -1.6)
+    """Hip (outward), thigh, calf targets of the swing back [rad] (calf limp: unused)."""
+    plant_q: tuple[float, float, float] = (0.15, 1.2, -1.2)
+    """Targets that lower the hanging calf onto the ground as a peg [rad]."""
+    plant_timeout: float = 0.35
+    """Longest plant phase before standing on three feet regardless [s]."""
+    brace_min: float = 0.4
+    """Shortest brace on the peg [s]."""
+    brace_max: float = 1.2
+    """Longest brace on the peg [s]."""
+    lift_margin: float = 0.03
+    """COM margin in the three feet's triangle that ends the brace [m]."""
+    shift_time: float = 0.6
+    """Time the COM reference takes from where it is to the support target [s]."""
+    com_height: float = 0.25
+    """COM height above the three feet's ground in three-legged stance [m]."""
+    tuck_q: tuple[float, float, float] = (0.3, 2.0, -2.0)
+    """Hip (outward), thigh, calf targets of the leg held up in three-legged stance [rad]."""
+    leg_weight: tuple[float, float, float] = (2.0, 2.0, 0.0)
+    """Task weights of the failed leg's joints in the joint-space phases (COM task: 1)."""
+    leg_kp: float = 200.0
+    """Stiffness of the failed leg's joint targets [1/s²]."""
+    leg_kd: float = 25.0
+    """Damping [1/s]."""
+
+
+def incenter(tri: np.ndarray) -> np.ndarray:
+    """Incentre (2,) of a triangle (3, 2): the point farthest from all three edges [m]."""
+    a = np.linalg.norm(tri[1] - tri[2])
+    b = np.linalg.norm(tri[0] - tri[2])
+    c = np.linalg.norm(tri[0] - tri[1])
+    return (a * tri[0] + b * tri[1] + c * tri[2]) / (a + b + c)
+
+
+def support_margin(point: np.ndarray, polygon: np.ndarray) -> float:
+    """Signed distance of `point` (2,) to the edges of a convex polygon (n, 2) [m]: > 0 inside
+    (the smallest distance to an edge), < 0 outside (seed 002's stability margin)."""
+    n = len(polygon)
+    c = polygon.mean(axis=0)
+    best = math.inf
+    for i in range(n):
+        p, q = polygon[i], polygon[(i + 1) % n]
+        e = q - p
+        normal = np.array([-e[1], e[0]]) / (np.linalg.norm(e) + 1e-12)
+        if normal @ (c - p) < 0:
+            normal = -normal
+        best = min(best, float(normal @ (point - p)))
+    return best
+
+
+def _smoothstep(s: float) -> tuple[float, float]:
+    """b(s) = 3s² − 2s³ on [0, 1] and its derivative."""
+    s = min(1.0, max(0.0, s))
+    return (3.0 - 2.0 * s) * s * s, 6.0 * s * (1.0 - s)
+
+
+class ThreeLegStance:
+    """The recovery of one failed calf, from the detection on.
+
+    Phases: ``lift`` (the thigh swings the leg back and up; the limp calf ends up hanging
+    nearly vertical), ``plant`` (the thigh lowers it until the foot touches: a peg whose load
+    line passes through the knee, so it carries weight with no calf torque), ``brace`` (the
+    peg is a contact of the WBC, calf torque zero, and of the MPC, while the COM reference moves
+    into the three healthy feet's triangle), ``stand`` (the leg is tucked up; three feet).
+    """
+
+    def __init__(
+        self,
+        cfg: ThreeLegConfig,
+        fault: DetectedFault,
+        t: float,
+        com: np.ndarray,
+        feet: np.ndarray,
+        foot_radius: float,
+    ) -> None:
+        self.cfg = cfg
+        self.fault = fault
+        self.leg = fault.leg
+        self.t0 = float(t)
+        self.healthy = np.ones(4, dtype=bool)
+        self.healthy[self.leg] = False
+        self.feet = np.array(feet, dtype=float)
+        tri = self.feet[self.healthy, 0:2]
+        self.com0 = np.array(com, dtype=float)
+        ground = float(self.feet[self.healthy, 2].mean()) - foot_radius
+        self.target = np.array([*incenter(tri), ground + cfg.com_height])
+        self.phase = "lift"
+        self.phase_t = self.t0
+        self._side = 1.0 if self.leg in (0, 2) else -1.0  # FL, RL on the left: outward +hip
+
+    def posture(self, q: tuple[float, float, float]) -> LegPosture:
+        """Joint-space target of the failed leg (hip mirrored to the outside)."""
+        cfg = self.cfg
+        return LegPosture(
+            leg=self.leg,
+            q=(self._side * q[0], q[1], q[2]),
+            weight=cfg.leg_weight,
+            kp=cfg.leg_kp,
+            kd=cfg.leg_kd,
+        )
+
+    @property
+    def support(self) -> np.ndarray:
+        """The three feet's support triangle (3, 2), world xy [m]."""
+        return self.feet[self.healthy, 0:2]
+
+    def update(self, t: float, com: np.ndarray, foot_contact: np.ndarray) -> str:
+        """Advance the phase from the measured COM (3,) and foot contacts (4,); the phase."""
+        cfg = self.cfg
+        dt_phase = t - self.phase_t
+        nxt = self.phase
+        if self.phase == "lift" and dt_phase >= cfg.lift_time:
+            nxt = "plant"
+        elif self.phase == "plant":
+            if foot_contact[self.leg]:
+                nxt = "brace"
+            elif dt_phase >= cfg.plant_timeout:
+                nxt = "stand"
+        elif self.phase == "brace" and dt_phase >= cfg.brace_min:
+            inside = support_margin(com[0:2], self.support) >= cfg.lift_margin
+            if inside or dt_phase >= cfg.brace_max:
+                nxt = "stand"
+        if nxt != self.phase:
+            self.phase, self.phase_t = nxt, t
+        return self.phase
+
+    def leg_posture(self) -> LegPosture | None:
+        """The failed leg's joint target in this phase (None: it is a contact)."""
+        q = {"lift": self.cfg.lift_q, "plant": self.cfg.plant_q, "stand": self.cfg.tuck_q}
+        return self.posture(q[self.phase]) if self.phase in q else None
+
+    def wbc_stance(self) -> np.ndarray:
+        """Feet the WBC holds in place (4,) bool."""
+        stance = self.healthy.copy()
+        stance[self.leg] = self.phase == "brace"
+        return stance
+
+    def com_reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """COM position and velocity reference (3,), (3,) [m], [m/s]."""
+        T = self.cfg.shift_time
+        b, db = _smoothstep((t - self.t0) / T)
+        delta = self.target - self.com0
+        return self.com0 + b * delta, (db / T) * delta

@@ -1,0 +1,87 @@
+"""Three-legged stance: support geometry, the phase sequence, and the WBC's limp joint."""
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.fault_detect import DetectedFault
+from controllers.three_leg import ThreeLegConfig, ThreeLegStance, incenter, support_margin
+from controllers.wbc import LegPosture, WBCReference, WholeBodyController
+from sim.robot import load_pinocchio
+from sim.state import quat_wxyz_to_rot
+
+
+def test_incenter_of_a_right_triangle_is_its_inradius_from_each_edge():
+    tri = np.array([[0.0, 0.0], [0.38, 0.0], [0.0, 0.28]])
+    c = incenter(tri)
+    r = (0.38 + 0.28 - np.hypot(0.38, 0.28)) / 2
+    assert np.allclose(c, [r, r])
+    assert abs(support_margin(c, tri) - r) < 1e-12
+    assert support_margin(np.array([0.3, 0.3]), tri) < 0  # outside
+
+
+def _stance(leg=0):
+    feet = np.array(
+        [[0.19, 0.14, 0.02], [0.19, -0.14, 0.02], [-0.19, 0.14, 0.02], [-0.19, -0.14, 0.02]]
+    )
+    fault = DetectedFault(joint=3 * leg + 2, onset=1.0, time=1.012, capacity=0.0)
+    return ThreeLegStance(ThreeLegConfig(), fault, 1.012, np.zeros(3), feet, 0.022)
+
+
+def test_phases_lift_plant_brace_stand():
+    s = _stance(0)
+    cfg = s.cfg
+    none = np.array([False, True, True, True])
+    assert s.update(1.05, np.zeros(3), none) == "lift"
+    assert not s.wbc_stance()[0] and s.leg_posture() is not None
+    assert s.update(1.012 + cfg.lift_time, np.zeros(3), none) == "plant"
+    assert s.update(1.2, np.zeros(3), np.ones(4, dtype=bool)) == "brace"
+    assert s.wbc_stance().all() and s.leg_posture() is None
+    inside = np.array([*s.target[0:2], 0.27])
+    assert s.update(1.3, inside, np.ones(4, dtype=bool)) == "brace"  # brace_min not yet
+    assert s.update(1.2 + cfg.brace_min, inside, np.ones(4, dtype=bool)) == "stand"
+    p = s.leg_posture()
+    assert p is not None and p.q[0] > 0  # left leg: the hip turns outward (+)
+    assert not s.wbc_stance()[0]
+
+
+def test_com_reference_ends_at_the_incentre():
+    s = _stance(3)
+    pos, vel = s.com_reference(5.0)
+    assert np.allclose(pos[0:2], incenter(s.support)) and np.allclose(vel, 0.0)
+    assert abs(pos[2] - (0.02 - 0.022 + s.cfg.com_height)) < 1e-12
+
+
+def test_wbc_holds_a_limp_calf_at_zero_torque():
+    robot = load_pinocchio("go2")
+    wbc = WholeBodyController(robot)
+    q = robot.neutral_stand(0.28)
+    v = np.zeros(robot.model.nv)
+    cap = np.ones(12)
+    cap[2] = 0.0
+    wbc.set_capacity(cap)
+    wbc.set_leg_posture(LegPosture(leg=0, q=(0.15, 1.6, -1.6), weight=(2.0, 2.0, 0.0)))
+    d = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, d, q)
+    feet = np.array([d.oMf[f].translation for f in robot.foot_frames])
+    pin.centerOfMass(robot.model, d, q)
+    stance = np.array([False, True, True, True])
+    forces = np.zeros((4, 3))
+    forces[1:, 2] = robot.mass * 9.81 / 3
+    ref = WBCReference(
+        com_pos=d.com[0].copy(),
+        com_vel=np.zeros(3),
+        com_acc=np.zeros(3),
+        R=np.eye(3),
+        omega=np.zeros(3),
+        ang_acc=np.zeros(3),
+        stance=stance,
+        forces=forces,
+        foot_pos=feet,
+        foot_vel=np.zeros((4, 3)),
+        foot_acc=np.zeros((4, 3)),
+    )
+    out = wbc.compute(q, v, ref, feet, quat_wxyz_to_rot(np.array([1.0, 0, 0, 0])))
+    assert out.ok
+    assert abs(out.tau[2]) <= 0.05 + 1e-6  # the lost calf
+    assert np.allclose(out.forces[0], 0.0)  # the lifted foot carries nothing
+    assert out.qdd[robot.v_idx[1]] > 0  # the thigh accelerates towards its lift target
