@@ -111,7 +111,8 @@ class ActuatorFaultDetector:
         self.residual = np.zeros(12)
         """Residual of the last observed tick (12,) [N m]."""
         self.max_abs_residual = np.zeros(12)
-        """Largest |residual| seen per joint [N m] (false-alarm margins)."""
+        """Largest |residual| seen per joint on the ticks it judges (away from its limits,
+        only feet touching) [N m]: the margin to `r_min`."""
         self.detected: DetectedFault | None = None
         """The first detection (None while every joint looks healthy)."""
 
@@ -158,7 +159,7 @@ class ActuatorFaultDetector:
         qdd = (v - self._v) / self.dt
         r = self._Mj @ qdd + self._hj - self._JjT @ foot_force.reshape(12) - self._tau
         self.residual = r
-        np.maximum(self.max_abs_residual, np.abs(r), out=self.max_abs_residual)
+        np.maximum(self.max_abs_residual, np.abs(r) * self._free, out=self.max_abs_residual)
         cfg = self.cfg
         tau = self._tau
         big = np.abs(r) > cfg.r_min

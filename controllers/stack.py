@@ -122,6 +122,7 @@ class LocomotionStack:
         self._capacity = np.ones(12)
         self._yaw3 = 0.0
         self._phase3 = ""
+        self._footholds = np.zeros((4, 3))
 
     @property
     def failing_ticks(self) -> int:
@@ -163,6 +164,7 @@ class LocomotionStack:
         the stack switches to its three-legged mode (`_step_three_legs`) for good."""
         feet_only = not state.nonfoot_contact
         fault = self.detector.observe(state.v_pin, state.foot_force, feet_only)
+        self._footholds = footholds
         if fault is not None and self.three is None and self._enter_three_legs(state, fault):
             self.counters.fault_detected_t = fault.time
         if self.three is not None:
@@ -293,7 +295,15 @@ class LocomotionStack:
         if fault.kind != "calf":
             return False
         self.three = ThreeLegStance(
-            self.cfg.three_leg, fault, state.t, state.com, state.foot_pos, self.foot_radius
+            self.cfg.three_leg,
+            fault,
+            state.t,
+            state.com,
+            state.foot_pos,
+            self.foot_radius,
+            contact=state.foot_contact,
+            footholds=self._footholds,
+            capture=self._capture_foothold(state, fault.leg),
         )
         cap = np.ones(12)
         cap[fault.joint] = fault.capacity if fault.capacity > 0.15 else 0.0
@@ -303,6 +313,23 @@ class LocomotionStack:
         self._phase3 = ""
         return True
 
+    def _capture_foothold(self, state: RobotState, leg: int) -> np.ndarray | None:
+        """Capture step of the failed leg's partner when the robot walks: on the body's
+        midline beyond the partner's hip, led by the COM velocity (None when standing: the
+        peg strategy)."""
+        if self.gait is self.stand:
+            return None
+        c = self.cfg.three_leg
+        partner = leg ^ 1
+        hip_x = float(self.hips_body[partner, 0])
+        x = hip_x + math.copysign(c.capture_lead, hip_x)
+        yaw = float(state.rpy[2])
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        base = state.pos[0:2] + np.array([cy * x, sy * x])
+        xy = base + c.capture_preview * state.vel[0:2]
+        z = float(self._footholds[partner, 2])
+        return np.array([xy[0], xy[1], z])
+
     def _step_three_legs(
         self, state: RobotState, footholds: np.ndarray, command: Command
     ) -> np.ndarray:
@@ -311,7 +338,7 @@ class LocomotionStack:
         three = self.three
         assert three is not None
         cfg, t = self.cfg, state.t
-        phase = three.update(t, state.com, state.foot_contact)
+        phase = three.update(t, state.com, state.foot_contact, state.foot_pos)
         if phase != self._phase3:
             self.wbc.set_leg_posture(three.leg_posture())
             self._phase3 = phase
@@ -322,6 +349,7 @@ class LocomotionStack:
         if self._tick % cfg.mpc_every == 0 or self._plan is None:
             self._run_mpc_three(state, three, rpy)
         forces = self._current_forces(stance)
+        foot_pos, foot_vel, foot_acc = three.landing(t)
         ref = WBCReference(
             com_pos=pos,
             com_vel=vel,
@@ -331,9 +359,9 @@ class LocomotionStack:
             ang_acc=self._zero3,
             stance=stance,
             forces=forces,
-            foot_pos=state.foot_pos,
-            foot_vel=self._zero43,
-            foot_acc=self._zero43,
+            foot_pos=foot_pos,
+            foot_vel=foot_vel,
+            foot_acc=foot_acc,
         )
         t0 = time.perf_counter()
         out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos, state.R)

@@ -12,6 +12,13 @@ load through the knee with zero calf torque, so the WBC holds it as a contact wi
 torque bound to zero (measured 80-110 N on it), the polygon of the four feet holds the COM
 with ~7 cm of margin, and the COM reference moves to the incentre of the healthy feet's
 triangle. Then the leg is tucked up and the robot stands on three feet.
+
+When the fault comes while the robot walks (the stack's gait is not "stand"), the peg comes
+too late and lands behind the COM (the COM runs on at the walking speed), so the CAPTURE
+strategy runs instead: the failed leg's partner on the same end of the body (FL <-> FR,
+RL <-> RR) steps to the body's midline just beyond its hip (led by the COM velocity), the
+other healthy feet in the air land on their footholds in `land_time`, the failed leg is tucked
+up at once, and the three feet make a "tricycle" triangle around the COM.
 """
 
 from __future__ import annotations
@@ -22,16 +29,29 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.fault_detect import DetectedFault
+from controllers.swing import swing_reference
 from controllers.wbc import LegPosture
 
-PHASES = ("lift", "plant", "brace", "stand")
-"""Phases of the recovery, in order (see ThreeLegStance)."""
+PHASES = ("lift", "plant", "brace", "capture", "stand")
+"""Phases of the recovery (see ThreeLegStance): lift, plant, brace, stand for the peg
+strategy; capture, stand for the capture step."""
+STRATEGIES = ("peg", "capture")
 
 
 @dataclass(frozen=True)
 class ThreeLegConfig:
     """Three-legged stance parameters."""
 
+    land_time: float = 0.08
+    """Time a healthy leg that is in the air at the detection takes to its foothold [s]."""
+    capture_time: float = 0.12
+    """Swing time of the capture step [s]."""
+    capture_apex: float = 0.05
+    """Apex of the capture step above its higher end [m]."""
+    capture_lead: float = 0.04
+    """The capture foothold lies this far beyond the partner's hip, along the body [m]."""
+    capture_preview: float = 0.15
+    """The capture foothold leads by the COM velocity times this [s]."""
     lift_time: float = 0.12
     """Time the failed leg's thigh swings back and up after the detection [s]."""
     lift_q: tuple[float, float, float] = (0.15, 1.6, -1.6)
@@ -93,11 +113,15 @@ def _smoothstep(s: float) -> tuple[float, float]:
 class ThreeLegStance:
     """The recovery of one failed calf, from the detection on.
 
-    Phases: ``lift`` (the thigh swings the leg back and up; the limp calf ends up hanging
+    Peg strategy (standing), phases: ``lift`` (the thigh swings the leg back and up; the
+    limp calf ends up hanging
     nearly vertical), ``plant`` (the thigh lowers it until the foot touches: a peg whose load
     line passes through the knee, so it carries weight with no calf torque), ``brace`` (the
     peg is a contact of the WBC, calf torque zero, and of the MPC, while the COM reference moves
     into the three healthy feet's triangle), ``stand`` (the leg is tucked up; three feet).
+    Capture strategy (walking): ``capture`` (the partner steps to the capture foothold, the
+    feet in the air land, the failed leg is tucked up) until every healthy foot is down, then
+    ``stand``.
     """
 
     def __init__(
@@ -108,7 +132,14 @@ class ThreeLegStance:
         com: np.ndarray,
         feet: np.ndarray,
         foot_radius: float,
+        contact: np.ndarray | None = None,
+        footholds: np.ndarray | None = None,
+        capture: np.ndarray | None = None,
     ) -> None:
+        """feet: foot positions (4, 3) at the detection [m]; contact: which touch the ground
+        (None: all); footholds: where the healthy feet in the air land (None: below them);
+        capture: the capture-step foothold (3,) of the failed leg's partner on the same end
+        of the body (None: the peg strategy)."""
         self.cfg = cfg
         self.fault = fault
         self.leg = fault.leg
@@ -116,13 +147,56 @@ class ThreeLegStance:
         self.healthy = np.ones(4, dtype=bool)
         self.healthy[self.leg] = False
         self.feet = np.array(feet, dtype=float)
-        tri = self.feet[self.healthy, 0:2]
+        self.lift_off = self.feet.copy()
+        """Where each foot was at the detection (start of a landing swing) [m]."""
+        self.landed = self.healthy.copy()
+        if contact is not None:
+            self.landed &= np.asarray(contact, dtype=bool)
+        if footholds is not None:
+            air = self.healthy & ~self.landed
+            self.feet[air] = np.asarray(footholds)[air]
+        self.strategy = "peg" if capture is None else "capture"
+        self.partner = self.leg ^ 1  # FL <-> FR, RL <-> RR
+        self.duration = np.full(4, cfg.land_time)
+        self.apex = np.maximum(self.lift_off[:, 2], self.feet[:, 2])
+        if capture is not None:
+            self.feet[self.partner] = capture
+            self.landed[self.partner] = False
+            self.duration[self.partner] = cfg.capture_time
+            self.apex[self.partner] = (
+                max(self.lift_off[self.partner, 2], capture[2]) + cfg.capture_apex
+            )
+        self.foot_radius = foot_radius
         self.com0 = np.array(com, dtype=float)
-        ground = float(self.feet[self.healthy, 2].mean()) - foot_radius
-        self.target = np.array([*incenter(tri), ground + cfg.com_height])
-        self.phase = "lift"
+        self.target = self._support_target()
+        self.phase = "lift" if self.strategy == "peg" else "capture"
         self.phase_t = self.t0
         self._side = 1.0 if self.leg in (0, 2) else -1.0  # FL, RL on the left: outward +hip
+
+    def _support_target(self) -> np.ndarray:
+        """COM target: the incentre of the healthy feet, `com_height` above their ground."""
+        ground = float(self.feet[self.healthy, 2].mean()) - self.foot_radius
+        return np.array([*incenter(self.support), ground + self.cfg.com_height])
+
+    def landing(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Swing references (4, 3) position, velocity, acceleration of the healthy feet still
+        in the air (rows of the others unused): controllers.swing's trajectory from where
+        they were at the detection to their foothold, ending 1 cm into the ground so that
+        they touch [m], [m/s], [m/s²]."""
+        goal = self.feet.copy()
+        goal[:, 2] -= 0.01
+        s = np.clip((t - self.t0) / self.duration, 0.0, 1.0)
+        out = [
+            swing_reference(
+                self.lift_off[i : i + 1],
+                goal[i : i + 1],
+                self.apex[i : i + 1],
+                s[i : i + 1],
+                float(self.duration[i]),
+            )
+            for i in range(4)
+        ]
+        return tuple(np.vstack([o[k] for o in out]) for k in range(3))  # type: ignore[return-value]
 
     def posture(self, q: tuple[float, float, float]) -> LegPosture:
         """Joint-space target of the failed leg (hip mirrored to the outside)."""
@@ -140,12 +214,35 @@ class ThreeLegStance:
         """The three feet's support triangle (3, 2), world xy [m]."""
         return self.feet[self.healthy, 0:2]
 
-    def update(self, t: float, com: np.ndarray, foot_contact: np.ndarray) -> str:
-        """Advance the phase from the measured COM (3,) and foot contacts (4,); the phase."""
+    def update(
+        self,
+        t: float,
+        com: np.ndarray,
+        foot_contact: np.ndarray,
+        foot_pos: np.ndarray | None = None,
+    ) -> str:
+        """Advance the phase from the measured COM (3,), foot contacts (4,) and foot positions
+        (4, 3) (a healthy foot that lands becomes a support where it touched); the phase."""
         cfg = self.cfg
+        air = self.healthy & ~self.landed
+        if air.any():
+            # a foot counts as landed from half its swing on (the capture step starts on
+            # the ground)
+            half = t - self.t0 >= 0.5 * self.duration
+            touch = air & np.asarray(foot_contact, dtype=bool) & half
+            late = t - self.t0 >= 2.0 * float(self.duration.max())
+            if late:
+                touch = air
+            if touch.any():
+                if foot_pos is not None:
+                    self.feet[touch] = np.asarray(foot_pos)[touch]
+                self.landed |= touch
+                self.target = self._support_target()
         dt_phase = t - self.phase_t
         nxt = self.phase
-        if self.phase == "lift" and dt_phase >= cfg.lift_time:
+        if self.phase == "capture" and self.landed[self.healthy].all():
+            nxt = "stand"
+        elif self.phase == "lift" and dt_phase >= cfg.lift_time:
             nxt = "plant"
         elif self.phase == "plant":
             if foot_contact[self.leg]:
@@ -162,12 +259,13 @@ class ThreeLegStance:
 
     def leg_posture(self) -> LegPosture | None:
         """The failed leg's joint target in this phase (None: it is a contact)."""
-        q = {"lift": self.cfg.lift_q, "plant": self.cfg.plant_q, "stand": self.cfg.tuck_q}
+        cfg = self.cfg
+        q = {"lift": cfg.lift_q, "plant": cfg.plant_q, "capture": cfg.tuck_q, "stand": cfg.tuck_q}
         return self.posture(q[self.phase]) if self.phase in q else None
 
     def wbc_stance(self) -> np.ndarray:
         """Feet the WBC holds in place (4,) bool."""
-        stance = self.healthy.copy()
+        stance = self.healthy & self.landed
         stance[self.leg] = self.phase == "brace"
         return stance
 

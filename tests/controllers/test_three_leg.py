@@ -85,3 +85,30 @@ def test_wbc_holds_a_limp_calf_at_zero_torque():
     assert abs(out.tau[2]) <= 0.05 + 1e-6  # the lost calf
     assert np.allclose(out.forces[0], 0.0)  # the lifted foot carries nothing
     assert out.qdd[robot.v_idx[1]] > 0  # the thigh accelerates towards its lift target
+
+
+def test_capture_step_goes_to_the_midline_and_ends_in_stand():
+    feet = np.array(
+        [[0.19, 0.14, 0.02], [0.19, -0.14, 0.05], [-0.19, 0.14, 0.02], [-0.19, -0.14, 0.02]]
+    )
+    fault = DetectedFault(joint=2, onset=1.0, time=1.012, capacity=0.0)  # FL calf
+    contact = np.array([True, True, False, True])  # RL in the air
+    footholds = feet.copy()
+    footholds[2, 0] += 0.05
+    capture = np.array([0.25, 0.0, 0.02])
+    s = ThreeLegStance(
+        ThreeLegConfig(), fault, 1.0, np.zeros(3), feet, 0.022, contact, footholds, capture
+    )
+    assert s.strategy == "capture" and s.phase == "capture" and s.partner == 1
+    assert np.allclose(s.feet[1], capture) and np.allclose(s.feet[2], footholds[2])
+    assert not s.wbc_stance()[1] and not s.wbc_stance()[2]  # partner and RL not supports yet
+    pos, vel, acc = s.landing(1.0 + s.cfg.capture_time / 2)
+    assert pos[1, 2] > capture[2] + 0.01  # the capture step lifts the foot
+    end, _, _ = s.landing(1.0 + 1.0)
+    assert np.allclose(end[1], capture - [0, 0, 0.01])
+    down = np.ones(4, dtype=bool)
+    assert s.update(1.01, np.zeros(3), down) == "capture"  # too early to count as landed
+    landed = feet.copy()
+    landed[1] = capture
+    assert s.update(1.0 + s.cfg.capture_time, np.zeros(3), down, landed) == "stand"
+    assert support_margin(np.zeros(2), s.support) > 0.05  # the tricycle holds the COM
