@@ -8,8 +8,9 @@ the trial seed in `fault_window`, and the trial runs `after` seconds past the fa
 passes when the robot does not fall and its base height is back within `tolerance` of the
 three-legged stand height (the base height of the three-legged stance the stack commands:
 COM height + the COM's offset below the base) within `recovery_limit` of the fault, and stays
-there. A `trot` trial trots at `vx` and the fault comes in `fault_window`; it counts survival
-to the end and the distance walked after the fault.
+there for 0.5 s (`recovery_time`). A `trot` trial trots at `vx` and the fault comes in
+`fault_window`; it counts survival to the end and the distance walked after the fault (the
+stack walks on three legs at up to 0.1 m/s once the three-legged stance has settled).
 
     python -m bench.three_leg false-alarms --planners raibert,quadsdk --seeds 3 --duration 15
 
@@ -73,6 +74,32 @@ def stand_height_three(cfg: StackConfig) -> float:
     return cfg.three_leg.com_height - float(com_offset[2])
 
 
+HOLD = 0.5
+"""A height back in the band counts as recovered once it stays there this long [s]."""
+
+
+def recovery_time(
+    t: np.ndarray, z: np.ndarray, t_fault: float, z3: float, tolerance: float
+) -> float | None:
+    """Time from the fault until the base height z(t) [m] is within `tolerance` of `z3` and
+    stays there for `HOLD` (or to the end of the trial, if sooner) [s]; 0 if it never left;
+    None if it never settles."""
+    inside = np.abs(z - z3) <= tolerance
+    idx = np.flatnonzero(t >= t_fault)
+    if idx.size == 0:
+        return None
+    start = None
+    for i in idx:
+        if not inside[i]:
+            start = None
+            continue
+        if start is None:
+            start = i
+        if t[i] - t[start] >= HOLD or i == len(t) - 1:
+            return max(0.0, float(t[start] - t_fault)) if start != idx[0] else 0.0
+    return None
+
+
 def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[str, Any]:
     """Run one trial; its row (`stack_cfg` gives the detector and three-leg settings)."""
     stack_cfg = stack_cfg or StackConfig()
@@ -83,6 +110,7 @@ def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[s
         gait=gait,
         detector=stack_cfg.detector,
         three_leg=stack_cfg.three_leg,
+        three_leg_gait=stack_cfg.three_leg_gait,
     )
     terrain = make_terrain(case.terrain, case.difficulty, case.seed)
     ep = Episode(
@@ -135,16 +163,8 @@ def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[s
         "distance_after_fault_m": float(st.pos[0] - x_at_fault) if x_at_fault is not None else None,
         "wbc_fail": counters.wbc_fail,
     }
-    out = np.abs(z - z3) > case.tolerance
-    after = t >= t_fault
-    if fell or not after.any():
-        rec = None
-    else:
-        bad = np.flatnonzero(out & after)
-        rec = 0.0 if bad.size == 0 else float(t[bad[-1]] - t_fault + ep.world.dt)
-        if bad.size and bad[-1] == len(t) - 1:
-            rec = None  # still outside the band at the end
-    row["recovery_time_s"] = rec
+    row["recovery_time_s"] = None if fell else recovery_time(t, z, t_fault, z3, case.tolerance)
+    rec = row["recovery_time_s"]
     row["recovered"] = rec is not None and rec <= case.recovery_limit
     return row
 

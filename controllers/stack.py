@@ -10,6 +10,13 @@ Fallback chain (each fallback tick counted in `counters`):
 - WBC failure: hold the last good torques for `hold_ticks` ticks ("hold_torque"), then joint
   damping ("damping") until the WBC solves again.
 Torques are always finite and inside the actuator limits.
+
+Fault mode: a torque-residual detector (controllers.fault_detect) watches every tick and only
+reads. Once it declares a calf failed, `step` runs `_step_three_legs` for good: the
+three-legged recovery of controllers.three_leg (a peg leg when standing, a capture step when
+walking), then the three-legged walk of controllers.three_leg_gait when the command asks for
+motion. In a fault-free trial none of that code runs and the torques are bit for bit those of
+the nominal path.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ from controllers.mpc import ConvexMPC, MPCConfig, MPCSolution
 from controllers.reference import BodyReference, BodyTarget, ReferenceConfig
 from controllers.swing import SwingConfig, swing_apex, swing_reference
 from controllers.three_leg import ThreeLegConfig, ThreeLegStance
+from controllers.three_leg_gait import ThreeLegGait, TripodGaitConfig
 from controllers.wbc import WBCConfig, WBCReference, WholeBodyController
 from sim.robot import PinRobot, body_inertia, hip_positions_body
 from sim.state import Command, RobotState, rpy_to_rot
@@ -57,6 +65,8 @@ class StackConfig:
     """Actuator fault detector (controllers.fault_detect)."""
     three_leg: ThreeLegConfig = field(default_factory=ThreeLegConfig)
     """Three-legged mode after a calf failure (controllers.three_leg)."""
+    three_leg_gait: TripodGaitConfig = field(default_factory=TripodGaitConfig)
+    """Three-legged walk (controllers.three_leg_gait)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +133,7 @@ class LocomotionStack:
         self._yaw3 = 0.0
         self._phase3 = ""
         self._footholds = np.zeros((4, 3))
+        self._walk3: ThreeLegGait | None = None
 
     @property
     def failing_ticks(self) -> int:
@@ -323,9 +334,10 @@ class LocomotionStack:
         partner = leg ^ 1
         hip_x = float(self.hips_body[partner, 0])
         x = hip_x + math.copysign(c.capture_lead, hip_x)
+        y = c.capture_side * float(self.hips_body[partner, 1])
         yaw = float(state.rpy[2])
         cy, sy = math.cos(yaw), math.sin(yaw)
-        base = state.pos[0:2] + np.array([cy * x, sy * x])
+        base = state.pos[0:2] + np.array([cy * x - sy * y, sy * x + cy * y])
         xy = base + c.capture_preview * state.vel[0:2]
         z = float(self._footholds[partner, 2])
         return np.array([xy[0], xy[1], z])
@@ -344,12 +356,19 @@ class LocomotionStack:
             self._phase3 = phase
             self._plan = None
         stance = three.wbc_stance()
-        pos, vel = three.com_reference(t)
+        walk = self._walk_three(state, three, command)
         rpy = np.array([0.0, 0.0, self._yaw3])
+        if walk is None:
+            pos, vel = three.com_reference(t)
+            foot_pos, foot_vel, foot_acc = three.landing(t)
+        else:
+            walk.update(t, state.foot_pos, state.foot_contact, state.com)
+            stance = walk.contact(t, three.healthy, walk.touched)
+            pos, vel = walk.com_reference(t)
+            foot_pos, foot_vel, foot_acc = walk.swing(t)
         if self._tick % cfg.mpc_every == 0 or self._plan is None:
-            self._run_mpc_three(state, three, rpy)
+            self._run_mpc_three(state, three, rpy, walk)
         forces = self._current_forces(stance)
-        foot_pos, foot_vel, foot_acc = three.landing(t)
         ref = WBCReference(
             com_pos=pos,
             com_vel=vel,
@@ -380,19 +399,53 @@ class LocomotionStack:
             return self._last_tau.copy()
         return np.clip(-cfg.damping_kd * state.dq, -lim, lim)
 
-    def _run_mpc_three(self, state: RobotState, three: ThreeLegStance, rpy: np.ndarray) -> None:
-        """MPC with the three healthy feet in stance over the whole horizon."""
+    def _walk_three(
+        self, state: RobotState, three: ThreeLegStance, command: Command
+    ) -> ThreeLegGait | None:
+        """The three-legged walk once the stance has settled and the command asks for motion
+        (None while standing)."""
+        if self._walk3 is not None:
+            return self._walk3
+        gcfg = self.cfg.three_leg_gait
+        settled = three.phase == "stand" and state.t - three.phase_t >= gcfg.settle
+        if not settled or abs(command.vx) < gcfg.min_speed:
+            return None
+        healthy = [i for i in range(4) if three.healthy[i]]
+        partner = three.leg ^ 1
+        first, second = (i for i in healthy if i != partner)
+        if (first ^ three.leg) & 1 == 0:  # the leg on the side opposite the failed one first
+            first, second = second, first
+        order = (first, second, partner)
+        com, _ = three.com_reference(state.t)
+        self._walk3 = ThreeLegGait(
+            gcfg, order, state.t, com, state.foot_pos, self._yaw3, command.vx
+        )
+        return self._walk3
+
+    def _run_mpc_three(
+        self,
+        state: RobotState,
+        three: ThreeLegStance,
+        rpy: np.ndarray,
+        walk: ThreeLegGait | None = None,
+    ) -> None:
+        """MPC with the three healthy feet in stance over the whole horizon, or on the walk's
+        step schedule."""
         mcfg = self.cfg.mpc
         n, dt = mcfg.horizon, mcfg.dt
         x0 = np.concatenate([state.rpy, state.com, state.omega, state.vel, [-GRAVITY]])
         x_ref = np.zeros((n, 12))
         for k in range(n):
-            p, v = three.com_reference(state.t + (k + 1) * dt)
+            tk = state.t + (k + 1) * dt
+            p, v = three.com_reference(tk) if walk is None else walk.com_reference(tk)
             x_ref[k, 0:3] = rpy
             x_ref[k, 3:6] = p
             x_ref[k, 9:12] = v
-        contact = np.tile(three.wbc_stance(), (n, 1))
-        feet = np.tile(state.foot_pos, (n, 1, 1))
+        if walk is None:
+            contact = np.tile(three.wbc_stance(), (n, 1))
+            feet = np.tile(state.foot_pos, (n, 1, 1))
+        else:
+            contact, feet = walk.horizon(state.t, n, dt, three.healthy, state.foot_pos)
         t0 = time.perf_counter()
         sol = self.mpc.solve(x0, x_ref, feet, contact)
         self.counters.mpc_ms.append((time.perf_counter() - t0) * 1e3)

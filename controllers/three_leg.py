@@ -16,7 +16,7 @@ triangle. Then the leg is tucked up and the robot stands on three feet.
 When the fault comes while the robot walks (the stack's gait is not "stand"), the peg comes
 too late and lands behind the COM (the COM runs on at the walking speed), so the CAPTURE
 strategy runs instead: the failed leg's partner on the same end of the body (FL <-> FR,
-RL <-> RR) steps to the body's midline just beyond its hip (led by the COM velocity), the
+RL <-> RR) steps towards the body's midline just beyond its hip (led by the COM velocity), the
 other healthy feet in the air land on their footholds in `land_time`, the failed leg is tucked
 up at once, and the three feet make a "tricycle" triangle around the COM.
 """
@@ -50,6 +50,10 @@ class ThreeLegConfig:
     """Apex of the capture step above its higher end [m]."""
     capture_lead: float = 0.04
     """The capture foothold lies this far beyond the partner's hip, along the body [m]."""
+    capture_side: float = 0.35
+    """Lateral place of the capture foothold as a fraction of the partner's hip offset from
+    the midline (0: on the midline). On the midline the partner's adducted thigh touched
+    rough ground while walking (4/10 of a hard rough 0.5 set survived; 0.35: 6/10) [-]."""
     capture_preview: float = 0.15
     """The capture foothold leads by the COM velocity times this [s]."""
     lift_time: float = 0.12

@@ -26,3 +26,18 @@ def test_trotting_recovery_of_a_front_leg():
     assert row["survived"], row
     assert row["detected_joint"] == "FR_calf"
     assert row["recovered"]
+
+
+def test_recovery_time_is_the_start_of_the_first_hold_in_the_band():
+    import numpy as np
+
+    from bench.three_leg import recovery_time
+
+    t = np.arange(0.0, 3.0, 0.01)
+    z = np.full_like(t, 0.26)
+    assert recovery_time(t, z, 1.0, 0.26, 0.05) == 0.0  # never left
+    z[(t >= 1.0) & (t < 1.4)] = 0.15  # a dip after the fault
+    z[(t >= 1.6) & (t < 1.7)] = 0.15  # and a second, shorter one
+    assert abs(recovery_time(t, z, 1.0, 0.26, 0.05) - 0.7) < 1e-9
+    z[t >= 2.0] = 0.15  # never settles again
+    assert recovery_time(t, z, 1.0, 0.26, 0.05) is None
