@@ -28,16 +28,18 @@ import json
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bench.schema import read_csv, spec_from_row
 from bench.spec import TrialSpec
 from bench.trial import run_trial
 from controllers.stack import StackConfig
 from episode import Episode
 from planners import make_planner
-from sim.faults import FaultInjector, JointFault
+from sim.faults import WEAK_SCALE, FaultInjector, JointFault
 from sim.robot import LEGS, body_inertia, load_pinocchio
 from sim.start import stream_rng
 from sim.state import Command
@@ -52,6 +54,10 @@ class RecoveryCase:
     seed: int
     mode: str = "stand"
     """"stand" or "trot"."""
+    joint: str = "calf"
+    """Failing joint (sim.robot.JOINT_KINDS)."""
+    fault_mode: str = "zero"
+    """sim.faults.MODES: zero, weak (WEAK_SCALE of the command), lock."""
     planner: str = "raibert"
     terrain: str = "flat"
     difficulty: float = 0.0
@@ -121,7 +127,11 @@ def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[s
         command=Command(case.vx, 0.0, 0.0),
         stack_cfg=cfg,
     )
-    ep.faults = FaultInjector([JointFault("calf_loss", case.leg, "calf", "zero", t_fault)])
+    scale = WEAK_SCALE if case.fault_mode == "weak" else 0.0
+    fault = JointFault(
+        f"{case.joint}_{case.fault_mode}", case.leg, case.joint, case.fault_mode, t_fault, scale
+    )
+    ep.faults = FaultInjector([fault])
     times: list[float] = []
     heights: list[float] = []
     x_at_fault: float | None = None
@@ -143,6 +153,7 @@ def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[s
     row: dict[str, Any] = {
         "mode": case.mode,
         "leg": case.leg,
+        "fault": f"{case.joint}_{case.fault_mode}",
         "seed": case.seed,
         "planner": case.planner,
         "terrain": case.terrain,
@@ -181,6 +192,8 @@ def false_alarm_row(spec: TrialSpec) -> dict[str, Any]:
     f = det.detected
     return {
         "trial_id": row["trial_id"],
+        "planner": row["planner"],
+        "terrain": row["terrain"],
         "outcome": row["outcome"],
         "duration_s": row["duration_s"],
         "false_alarm": f is not None,
@@ -223,6 +236,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--difficulty", type=float, default=0.0)
     p.add_argument("--vx", type=float, default=0.3)
     p.add_argument("--duration", type=float, default=12.0)
+    p.add_argument("--joint", default="calf", help="hip, thigh or calf")
+    p.add_argument(
+        "--grid", default=None, help="false-alarms: run the trials of DIR/trials.csv instead"
+    )
+    p.add_argument("--shard", default="0/1", help="false-alarms --grid: K/N, every N-th from K")
+    p.add_argument("--fault-mode", default="zero", help="zero, weak or lock")
     a = p.parse_args(argv)
     if a.mode == "false-alarms":
         return _false_alarms(a)
@@ -230,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for leg in a.legs.split(","):
         for seed in range(a.seed0, a.seed0 + a.seeds):
             if a.mode == "stand":
-                case = RecoveryCase(leg=leg, seed=seed)
+                case = RecoveryCase(leg=leg, seed=seed, joint=a.joint, fault_mode=a.fault_mode)
             else:
                 case = RecoveryCase(
                     leg=leg,
@@ -242,6 +261,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     vx=a.vx,
                     fault_window=(4.0, 8.0),
                     duration=a.duration,
+                    joint=a.joint,
+                    fault_mode=a.fault_mode,
                 )
             row = run_case(case)
             rows.append(row)
@@ -250,8 +271,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def _grid_specs(directory: str, shard: str) -> list[TrialSpec]:
+    """The fault-free trials of a results directory, every N-th from K ("K/N")."""
+    k, n = (int(x) for x in shard.split("/"))
+    df = read_csv(Path(directory) / "trials.csv")
+    specs = [spec_from_row(r) for r in df.to_dict("records")]
+    return [s for i, s in enumerate(specs) if i % n == k and not s.faults]
+
+
 def _false_alarms(a: argparse.Namespace) -> int:
     rows = []
+    if a.grid is not None:
+        for spec in _grid_specs(a.grid, a.shard):
+            row = false_alarm_row(spec)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+        return _false_alarm_summary(rows)
     for planner in a.planners.split(","):
         for item in a.terrains.split(","):
             terrain, diff = item.split(":")
@@ -267,6 +302,10 @@ def _false_alarms(a: argparse.Namespace) -> int:
                 row = false_alarm_row(spec)
                 rows.append(row)
                 print(json.dumps(row), flush=True)
+    return _false_alarm_summary(rows)
+
+
+def _false_alarm_summary(rows: list[dict[str, Any]]) -> int:
     n_fa = sum(r["false_alarm"] for r in rows)
     worst = max(r["max_abs_residual_nm"] for r in rows)
     print(

@@ -45,6 +45,11 @@ class DetectorConfig:
     """Largest applied fraction of the command ĉ that counts as a fault tick."""
     persist: int = 5
     """Consecutive fault ticks before the detection."""
+    lock_spread: float = 0.1
+    """A failed joint whose applied fraction ĉ changed by more than this over the run is
+    reported as locked: a brake's torque grows with its deflection, so ĉ rises tick by tick
+    (calf lock, standing: 0.12 → 0.39 over 4 ticks), while a lost or weak motor's stays put
+    (0.005, 0.305)."""
     limit_margin: float = 0.05
     """A joint this close to a position limit is skipped: the limit's torque is not in the
     model [rad]."""
@@ -63,6 +68,8 @@ class DetectedFault:
     """Time the detection was made [s]."""
     capacity: float
     """Measured applied fraction of the command, median over the run (0: lost)."""
+    locked: bool = False
+    """The joint did not move during the run (a brake, not a lost motor)."""
 
     @property
     def leg(self) -> int:
@@ -75,6 +82,8 @@ class DetectedFault:
         return JOINT_KINDS[self.joint % 3]
 
     def describe(self) -> str:
+        if self.locked:
+            return f"{LEGS[self.leg]} {self.kind}: locked, detected at {self.time:.3f} s"
         return (
             f"{LEGS[self.leg]} {self.kind}: {self.capacity:.0%} of the command applied, "
             f"detected at {self.time:.3f} s (onset {self.onset:.3f} s)"
@@ -108,6 +117,7 @@ class ActuatorFaultDetector:
         self._run = np.zeros(12, dtype=int)
         self._run_start = np.zeros(12)
         self._caps: list[list[float]] = [[] for _ in range(12)]
+
         self.residual = np.zeros(12)
         """Residual of the last observed tick (12,) [N m]."""
         self.max_abs_residual = np.zeros(12)
@@ -183,5 +193,6 @@ class ActuatorFaultDetector:
                     onset=float(self._run_start[j]),
                     time=self._t + self.dt,
                     capacity=float(np.clip(np.median(self._caps[j]), 0.0, 1.0)),
+                    locked=bool(np.ptp(self._caps[j]) > cfg.lock_spread),
                 )
         return self.detected

@@ -301,9 +301,12 @@ class LocomotionStack:
 
     # -- three-legged mode (only after a detected calf failure) ------------------------------
     def _enter_three_legs(self, state: RobotState, fault: DetectedFault) -> bool:
-        """Start the three-legged stance for a failed calf; False for other joints (the
-        stack then goes on as before: the detection is only reported)."""
-        if fault.kind != "calf":
+        """Start the three-legged stance for a failed calf, or a failed thigh while walking
+        (the capture step; the peg needs the thigh); False otherwise, and for a locked joint
+        (the stack then goes on as before: the detection is only reported)."""
+        capture = self._capture_foothold(state, fault.leg)
+        thigh_ok = fault.kind == "thigh" and capture is not None
+        if fault.locked or not (fault.kind == "calf" or thigh_ok):
             return False
         self.three = ThreeLegStance(
             self.cfg.three_leg,
@@ -314,7 +317,7 @@ class LocomotionStack:
             self.foot_radius,
             contact=state.foot_contact,
             footholds=self._footholds,
-            capture=self._capture_foothold(state, fault.leg),
+            capture=capture,
         )
         cap = np.ones(12)
         cap[fault.joint] = fault.capacity if fault.capacity > 0.15 else 0.0

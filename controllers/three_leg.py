@@ -76,6 +76,11 @@ class ThreeLegConfig:
     """COM height above the three feet's ground in three-legged stance [m]."""
     tuck_q: tuple[float, float, float] = (0.3, 2.0, -2.0)
     """Hip (outward), thigh, calf targets of the leg held up in three-legged stance [rad]."""
+    thigh_tuck_q: tuple[float, float, float] = (0.3, 0.0, -2.6)
+    """Hip (outward), thigh, calf targets of a leg whose THIGH failed: the calf folds the leg
+    short under the limp thigh (thigh entry unused) [rad]."""
+    thigh_weight: tuple[float, float, float] = (2.0, 0.0, 2.0)
+    """Task weights of that leg's joints (the limp thigh has none)."""
     leg_weight: tuple[float, float, float] = (2.0, 2.0, 0.0)
     """Task weights of the failed leg's joints in the joint-space phases (COM task: 1)."""
     leg_kp: float = 200.0
@@ -208,7 +213,7 @@ class ThreeLegStance:
         return LegPosture(
             leg=self.leg,
             q=(self._side * q[0], q[1], q[2]),
-            weight=cfg.leg_weight,
+            weight=cfg.thigh_weight if self.fault.kind == "thigh" else cfg.leg_weight,
             kp=cfg.leg_kp,
             kd=cfg.leg_kd,
         )
@@ -264,7 +269,8 @@ class ThreeLegStance:
     def leg_posture(self) -> LegPosture | None:
         """The failed leg's joint target in this phase (None: it is a contact)."""
         cfg = self.cfg
-        q = {"lift": cfg.lift_q, "plant": cfg.plant_q, "capture": cfg.tuck_q, "stand": cfg.tuck_q}
+        tuck = cfg.thigh_tuck_q if self.fault.kind == "thigh" else cfg.tuck_q
+        q = {"lift": cfg.lift_q, "plant": cfg.plant_q, "capture": tuck, "stand": tuck}
         return self.posture(q[self.phase]) if self.phase in q else None
 
     def wbc_stance(self) -> np.ndarray:

@@ -41,3 +41,29 @@ def test_recovery_time_is_the_start_of_the_first_hold_in_the_band():
     assert abs(recovery_time(t, z, 1.0, 0.26, 0.05) - 0.7) < 1e-9
     z[t >= 2.0] = 0.15  # never settles again
     assert recovery_time(t, z, 1.0, 0.26, 0.05) is None
+
+
+def test_a_lost_thigh_while_trotting_is_carried_on_three_legs():
+    row = run_case(
+        RecoveryCase(
+            leg="RR",
+            seed=0,
+            mode="trot",
+            vx=0.3,
+            fault_window=(1.0, 1.2),
+            duration=2.6,
+            joint="thigh",
+        )
+    )
+    assert row["detected_joint"] == "RR_thigh"
+    assert row["three_leg_since_s"] is not None
+    assert row["survived"], row
+
+
+def test_a_locked_calf_is_reported_and_the_robot_stays_on_four_legs():
+    row = run_case(
+        RecoveryCase(leg="FL", seed=0, fault_window=(0.5, 0.6), after=1.0, fault_mode="lock")
+    )
+    assert row["detected_joint"] == "FL_calf"
+    assert row["three_leg_since_s"] is None
+    assert row["survived"]

@@ -15,14 +15,15 @@ DT = 0.002
 
 
 def _feed(det, tau, applied, ticks, t0=0.0):
-    """A unit-inertia joint model: q̈ = applied torque; one record / observe per tick."""
+    """A unit-inertia joint model: q̈ = applied torque; one record / observe per tick.
+    `applied` may be a function of the tick index."""
     M = np.zeros((12, 18))
     M[:, 6:18] = np.eye(12)
     v = np.zeros(18)
     for k in range(ticks):
         det.record(t0 + k * DT, v, M, np.zeros(12), np.zeros((12, 18)), tau)
         v = v.copy()
-        v[6:18] += applied * DT
+        v[6:18] += (applied(k) if callable(applied) else applied) * DT
         det.observe(v, np.zeros((4, 3)))
     return det
 
@@ -46,6 +47,22 @@ def test_lost_joint_detected_after_persist_ticks_with_its_capacity():
     assert f is not None and f.joint == 5 and f.kind == "calf" and f.leg == 1
     assert abs(f.capacity - 0.3) < 1e-9
     assert f.onset == 0.0 and abs(f.time - 5 * DT) < 1e-12
+
+
+def test_a_brake_whose_torque_grows_is_reported_locked():
+    tau = np.full(12, 8.0)
+
+    def applied(k):
+        a = tau.copy()
+        a[2] = (0.1 + 0.08 * k) * tau[2]  # FL calf: a brake winding up
+        return a
+
+    f = _feed(ActuatorFaultDetector(DT), tau, applied, 6).detected
+    assert f is not None and f.joint == 2 and f.locked
+    weak = tau.copy()
+    weak[2] = 0.3 * tau[2]
+    f = _feed(ActuatorFaultDetector(DT), tau, weak, 6).detected
+    assert f is not None and not f.locked
 
 
 def test_small_commands_do_not_trigger():
