@@ -301,12 +301,12 @@ class LocomotionStack:
 
     # -- three-legged mode (only after a detected calf failure) ------------------------------
     def _enter_three_legs(self, state: RobotState, fault: DetectedFault) -> bool:
-        """Start the three-legged stance for a failed calf, or a failed thigh while walking
-        (the capture step; the peg needs the thigh); False otherwise, and for a locked joint
-        (the stack then goes on as before: the detection is only reported)."""
+        """Start the three-legged stance for a failed calf, or a failed thigh or hip while
+        walking (the capture step; the peg needs hip and thigh); False otherwise, and for a
+        locked joint (the stack then goes on as before: the detection is only reported)."""
         capture = self._capture_foothold(state, fault.leg)
-        thigh_ok = fault.kind == "thigh" and capture is not None
-        if fault.locked or not (fault.kind == "calf" or thigh_ok):
+        other_ok = fault.kind in ("thigh", "hip") and capture is not None
+        if fault.locked or not (fault.kind == "calf" or other_ok):
             return False
         self.three = ThreeLegStance(
             self.cfg.three_leg,

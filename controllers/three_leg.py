@@ -81,6 +81,10 @@ class ThreeLegConfig:
     short under the limp thigh (thigh entry unused) [rad]."""
     thigh_weight: tuple[float, float, float] = (2.0, 0.0, 2.0)
     """Task weights of that leg's joints (the limp thigh has none)."""
+    hip_tuck_q: tuple[float, float, float] = (0.0, 1.6, -2.6)
+    """Targets of a leg whose HIP failed: thigh up, calf folded (hip entry unused) [rad]."""
+    hip_weight: tuple[float, float, float] = (0.0, 2.0, 2.0)
+    """Task weights of that leg's joints (the limp hip has none)."""
     leg_weight: tuple[float, float, float] = (2.0, 2.0, 0.0)
     """Task weights of the failed leg's joints in the joint-space phases (COM task: 1)."""
     leg_kp: float = 200.0
@@ -213,7 +217,9 @@ class ThreeLegStance:
         return LegPosture(
             leg=self.leg,
             q=(self._side * q[0], q[1], q[2]),
-            weight=cfg.thigh_weight if self.fault.kind == "thigh" else cfg.leg_weight,
+            weight={"thigh": cfg.thigh_weight, "hip": cfg.hip_weight}.get(
+                self.fault.kind, cfg.leg_weight
+            ),
             kp=cfg.leg_kp,
             kd=cfg.leg_kd,
         )
@@ -269,7 +275,7 @@ class ThreeLegStance:
     def leg_posture(self) -> LegPosture | None:
         """The failed leg's joint target in this phase (None: it is a contact)."""
         cfg = self.cfg
-        tuck = cfg.thigh_tuck_q if self.fault.kind == "thigh" else cfg.tuck_q
+        tuck = {"thigh": cfg.thigh_tuck_q, "hip": cfg.hip_tuck_q}.get(self.fault.kind, cfg.tuck_q)
         q = {"lift": cfg.lift_q, "plant": cfg.plant_q, "capture": tuck, "stand": tuck}
         return self.posture(q[self.phase]) if self.phase in q else None
 
