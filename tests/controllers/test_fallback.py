@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from controllers.fault_detect import DetectorConfig
 from controllers.qp import QPResult
 from controllers.stack import LocomotionStack, StackConfig
 from controllers.wbc import WBCConfig
@@ -40,7 +41,10 @@ def test_infeasible_wbc_qp_holds_then_damps():
 
 
 def test_nan_wbc_solution_is_caught_and_last_torques_held(monkeypatch):
-    world, state, stack, feet = _setup()
+    # This test feeds the same state tick after tick (no physics in between): the fault
+    # detector would read that as joints that do not move under their torques, so it is
+    # switched off (an unreachable threshold).
+    world, state, stack, feet = _setup(StackConfig(detector=DetectorConfig(r_min=1e9)))
     for _ in range(5):  # some good ticks first
         tau_good = stack.step(state, feet, Command())
         world.step(tau_good)
