@@ -301,11 +301,13 @@ class LocomotionStack:
 
     # -- three-legged mode (only after a detected calf failure) ------------------------------
     def _enter_three_legs(self, state: RobotState, fault: DetectedFault) -> bool:
-        """Start the three-legged stance for a failed calf, or a failed thigh or hip while
-        walking (the capture step; the peg needs hip and thigh); False otherwise, and for a
-        locked joint (the stack then goes on as before: the detection is only reported)."""
+        """Start the three-legged stance for a failed calf, or a failed thigh or lost hip
+        while walking (the capture step; the peg needs hip and thigh); False otherwise, and for
+        a locked joint (the stack then goes on as before: the detection is only reported)."""
         capture = self._capture_foothold(state, fault.leg)
-        other_ok = fault.kind in ("thigh", "hip") and capture is not None
+        # a weak hip (30 %) trotted on on four legs (10/10 survived, detected): only a lost one
+        lost_hip = fault.kind == "hip" and fault.capacity <= 0.15
+        other_ok = (fault.kind == "thigh" or lost_hip) and capture is not None
         if fault.locked or not (fault.kind == "calf" or other_ok):
             return False
         self.three = ThreeLegStance(
