@@ -34,6 +34,11 @@ typecheck: ## mypy on the packages (configuration in pyproject.toml [tool.mypy])
 perf: ## Print control-stack timings (MPC / WBC per backend, mj_step, real-time factor)
 	$(PY) -m bench.perf
 
+three-leg: ## Lost-calf recovery figures: standing (4 legs x 10 seeds), trotting flat + rough 0.5 (~8 min)
+	$(PY) -m bench.three_leg stand --seeds 10
+	$(PY) -m bench.three_leg trot --seeds 10 --duration 12
+	$(PY) -m bench.three_leg trot --seeds 10 --duration 12 --terrain rough --difficulty 0.5
+
 bench-smoke: ## Smoke benchmark: small grid, invariants checked (<= 5 min)
 	$(PY) -m bench.compare --smoke
 

@@ -272,10 +272,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _grid_specs(directory: str, shard: str) -> list[TrialSpec]:
-    """The fault-free trials of a results directory, every N-th from K ("K/N")."""
+    """The fault-free trials of a results directory in a fixed shuffled order (a run cut
+    short is still a sample of the whole grid), every N-th from K ("K/N")."""
     k, n = (int(x) for x in shard.split("/"))
     df = read_csv(Path(directory) / "trials.csv")
     specs = [spec_from_row(r) for r in df.to_dict("records")]
+    order = np.random.default_rng(0).permutation(len(specs))
+    specs = [specs[i] for i in order]
     return [s for i, s in enumerate(specs) if i % n == k and not s.faults]
 
 
