@@ -10,6 +10,13 @@ Fallback chain (each fallback tick counted in `counters`):
 - WBC failure: hold the last good torques for `hold_ticks` ticks ("hold_torque"), then joint
   damping ("damping") until the WBC solves again.
 Torques are always finite and inside the actuator limits.
+
+Fault mode: a torque-residual detector (controllers.fault_detect) watches every tick and only
+reads. Once it declares a calf failed, `step` runs `_step_three_legs` for good: the
+three-legged recovery of controllers.three_leg (a peg leg when standing, a capture step when
+walking), then the three-legged walk of controllers.three_leg_gait when the command asks for
+motion. In a fault-free trial none of that code runs and the torques are bit for bit those of
+the nominal path.
 """
 
 from __future__ import annotations
@@ -20,10 +27,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers.fault_detect import ActuatorFaultDetector, DetectedFault, DetectorConfig
 from controllers.gait import Gait, make_gait
 from controllers.mpc import ConvexMPC, MPCConfig, MPCSolution
 from controllers.reference import BodyReference, BodyTarget, ReferenceConfig
 from controllers.swing import SwingConfig, swing_apex, swing_reference
+from controllers.three_leg import ThreeLegConfig, ThreeLegStance
+from controllers.three_leg_gait import ThreeLegGait, TripodGaitConfig
 from controllers.wbc import WBCConfig, WBCReference, WholeBodyController
 from sim.robot import PinRobot, body_inertia, hip_positions_body
 from sim.state import Command, RobotState, rpy_to_rot
@@ -51,6 +61,12 @@ class StackConfig:
     """MPC failures bridged by the last force plan."""
     damping_kd: float = 2.0
     """Joint damping of the last fallback [N m s / rad]."""
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    """Actuator fault detector (controllers.fault_detect)."""
+    three_leg: ThreeLegConfig = field(default_factory=ThreeLegConfig)
+    """Three-legged mode after a calf failure (controllers.three_leg)."""
+    three_leg_gait: TripodGaitConfig = field(default_factory=TripodGaitConfig)
+    """Three-legged walk (controllers.three_leg_gait)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +89,8 @@ class StackCounters:
     fallback_ticks: int = 0
     mpc_ms: list[float] = field(default_factory=list)
     wbc_us: list[float] = field(default_factory=list)
+    fault_detected_t: float | None = None
+    """Time the three-legged mode started [s] (None: never)."""
 
 
 class LocomotionStack:
@@ -106,6 +124,16 @@ class LocomotionStack:
         self.last_target: BodyTarget | None = None
         self._zero3 = np.zeros(3)
         self._zero43 = np.zeros((4, 3))
+        qi = np.asarray(robot.q_idx)
+        q_limits = (robot.model.lowerPositionLimit[qi], robot.model.upperPositionLimit[qi])
+        self.detector = ActuatorFaultDetector(dt, cfg.detector, q_limits)
+        self.three: ThreeLegStance | None = None
+        """The three-legged stance, once a calf failure has been detected."""
+        self._capacity = np.ones(12)
+        self._yaw3 = 0.0
+        self._phase3 = ""
+        self._footholds = np.zeros((4, 3))
+        self._walk3: ThreeLegGait | None = None
 
     @property
     def failing_ticks(self) -> int:
@@ -141,7 +169,27 @@ class LocomotionStack:
 
     # -- control -----------------------------------------------------------------------------
     def step(self, state: RobotState, footholds: np.ndarray, command: Command) -> np.ndarray:
-        """Joint torques (12, canonical order) [N m] for this tick."""
+        """Joint torques (12, canonical order) [N m] for this tick.
+
+        The fault detector watches every tick (it only reads); once it declares a calf failed
+        the stack switches to its three-legged mode (`_step_three_legs`) for good."""
+        feet_only = not state.nonfoot_contact
+        fault = self.detector.observe(state.v_pin, state.foot_force, feet_only)
+        self._footholds = footholds
+        if fault is not None and self.three is None and self._enter_three_legs(state, fault):
+            self.counters.fault_detected_t = fault.time
+        if self.three is not None:
+            tau = self._step_three_legs(state, footholds, command)
+        else:
+            tau = self._step_nominal(state, footholds, command)
+        Mj, hj, Jc = self.wbc.joint_terms(state.v_pin)
+        self.detector.record(state.t, state.v_pin, Mj, hj, Jc, tau, feet_only, state.q)
+        return tau
+
+    def _step_nominal(
+        self, state: RobotState, footholds: np.ndarray, command: Command
+    ) -> np.ndarray:
+        """The fault-free tick: gait, MPC, swing, WBC."""
         cfg = self.cfg
         t = state.t
         gait, tau_g = self._gait_at(t)
@@ -250,3 +298,167 @@ class LocomotionStack:
             foot_vel=vel,
             foot_acc=acc,
         )
+
+    # -- three-legged mode (only after a detected calf failure) ------------------------------
+    def _enter_three_legs(self, state: RobotState, fault: DetectedFault) -> bool:
+        """Start the three-legged stance for a failed calf, or a failed thigh or lost hip
+        while walking (the capture step; the peg needs hip and thigh); False otherwise, and for
+        a locked joint (the stack then goes on as before: the detection is only reported)."""
+        capture = self._capture_foothold(state, fault.leg)
+        # a weak hip (30 %) trotted on on four legs (10/10 survived, detected): only a lost one
+        lost_hip = fault.kind == "hip" and fault.capacity <= 0.15
+        other_ok = (fault.kind == "thigh" or lost_hip) and capture is not None
+        if fault.locked or not (fault.kind == "calf" or other_ok):
+            return False
+        self.three = ThreeLegStance(
+            self.cfg.three_leg,
+            fault,
+            state.t,
+            state.com,
+            state.foot_pos,
+            self.foot_radius,
+            contact=state.foot_contact,
+            footholds=self._footholds,
+            capture=capture,
+        )
+        cap = np.ones(12)
+        cap[fault.joint] = fault.capacity if fault.capacity > 0.15 else 0.0
+        self.wbc.set_capacity(cap)
+        self._capacity = cap
+        self._yaw3 = float(state.rpy[2])
+        self._phase3 = ""
+        return True
+
+    def _capture_foothold(self, state: RobotState, leg: int) -> np.ndarray | None:
+        """Capture step of the failed leg's partner when the robot walks: on the body's
+        midline beyond the partner's hip, led by the COM velocity (None when standing: the
+        peg strategy)."""
+        if self.gait is self.stand:
+            return None
+        c = self.cfg.three_leg
+        partner = leg ^ 1
+        hip_x = float(self.hips_body[partner, 0])
+        x = hip_x + math.copysign(c.capture_lead, hip_x)
+        y = c.capture_side * float(self.hips_body[partner, 1])
+        yaw = float(state.rpy[2])
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        base = state.pos[0:2] + np.array([cy * x - sy * y, sy * x + cy * y])
+        xy = base + c.capture_preview * state.vel[0:2]
+        z = float(self._footholds[partner, 2])
+        return np.array([xy[0], xy[1], z])
+
+    def _step_three_legs(
+        self, state: RobotState, footholds: np.ndarray, command: Command
+    ) -> np.ndarray:
+        """A tick of the three-legged stance: MPC on the three healthy feet, WBC with the
+        failed leg bracing (limp calf) and then lifted."""
+        three = self.three
+        assert three is not None
+        cfg, t = self.cfg, state.t
+        phase = three.update(t, state.com, state.foot_contact, state.foot_pos)
+        if phase != self._phase3:
+            self.wbc.set_leg_posture(three.leg_posture())
+            self._phase3 = phase
+            self._plan = None
+        stance = three.wbc_stance()
+        walk = self._walk_three(state, three, command)
+        rpy = np.array([0.0, 0.0, self._yaw3])
+        if walk is None:
+            pos, vel = three.com_reference(t)
+            foot_pos, foot_vel, foot_acc = three.landing(t)
+        else:
+            walk.update(t, state.foot_pos, state.foot_contact, state.com)
+            stance = walk.contact(t, three.healthy, walk.touched)
+            pos, vel = walk.com_reference(t)
+            foot_pos, foot_vel, foot_acc = walk.swing(t)
+        if self._tick % cfg.mpc_every == 0 or self._plan is None:
+            self._run_mpc_three(state, three, rpy, walk)
+        forces = self._current_forces(stance)
+        ref = WBCReference(
+            com_pos=pos,
+            com_vel=vel,
+            com_acc=self._zero3,
+            R=rpy_to_rot(rpy),
+            omega=self._zero3,
+            ang_acc=self._zero3,
+            stance=stance,
+            forces=forces,
+            foot_pos=foot_pos,
+            foot_vel=foot_vel,
+            foot_acc=foot_acc,
+        )
+        t0 = time.perf_counter()
+        out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos, state.R)
+        self.counters.wbc_us.append((time.perf_counter() - t0) * 1e6)
+        self._tick += 1
+        lim = self.tau_max * np.minimum(self._capacity, 1.0)
+        if out.ok and math.isfinite(out.tau.sum()):
+            self._wbc_bad = 0
+            tau = np.clip(out.tau, -lim, lim)
+            self._last_tau = tau
+            return tau
+        self.counters.wbc_fail += 1
+        self.counters.fallback_ticks += 1
+        self._wbc_bad += 1
+        if self._wbc_bad <= cfg.hold_ticks:
+            return self._last_tau.copy()
+        return np.clip(-cfg.damping_kd * state.dq, -lim, lim)
+
+    def _walk_three(
+        self, state: RobotState, three: ThreeLegStance, command: Command
+    ) -> ThreeLegGait | None:
+        """The three-legged walk once the stance has settled and the command asks for motion
+        (None while standing)."""
+        if self._walk3 is not None:
+            return self._walk3
+        gcfg = self.cfg.three_leg_gait
+        settled = three.phase == "stand" and state.t - three.phase_t >= gcfg.settle
+        if not settled or abs(command.vx) < gcfg.min_speed:
+            return None
+        healthy = [i for i in range(4) if three.healthy[i]]
+        partner = three.leg ^ 1
+        first, second = (i for i in healthy if i != partner)
+        if (first ^ three.leg) & 1 == 0:  # the leg on the side opposite the failed one first
+            first, second = second, first
+        order = (first, second, partner)
+        com, _ = three.com_reference(state.t)
+        self._walk3 = ThreeLegGait(
+            gcfg, order, state.t, com, state.foot_pos, self._yaw3, command.vx
+        )
+        return self._walk3
+
+    def _run_mpc_three(
+        self,
+        state: RobotState,
+        three: ThreeLegStance,
+        rpy: np.ndarray,
+        walk: ThreeLegGait | None = None,
+    ) -> None:
+        """MPC with the three healthy feet in stance over the whole horizon, or on the walk's
+        step schedule."""
+        mcfg = self.cfg.mpc
+        n, dt = mcfg.horizon, mcfg.dt
+        x0 = np.concatenate([state.rpy, state.com, state.omega, state.vel, [-GRAVITY]])
+        x_ref = np.zeros((n, 12))
+        for k in range(n):
+            tk = state.t + (k + 1) * dt
+            p, v = three.com_reference(tk) if walk is None else walk.com_reference(tk)
+            x_ref[k, 0:3] = rpy
+            x_ref[k, 3:6] = p
+            x_ref[k, 9:12] = v
+        if walk is None:
+            contact = np.tile(three.wbc_stance(), (n, 1))
+            feet = np.tile(state.foot_pos, (n, 1, 1))
+        else:
+            contact, feet = walk.horizon(state.t, n, dt, three.healthy, state.foot_pos)
+        t0 = time.perf_counter()
+        sol = self.mpc.solve(x0, x_ref, feet, contact)
+        self.counters.mpc_ms.append((time.perf_counter() - t0) * 1e3)
+        self.counters.mpc_solves += 1
+        if sol.ok and np.all(np.isfinite(sol.forces_horizon)):
+            self._plan = sol
+            self._plan_tick = self._tick
+            self._mpc_bad = 0
+        else:
+            self.counters.mpc_fail += 1
+            self._mpc_bad += 1
