@@ -242,6 +242,12 @@ class LocomotionStack:
                 lifted |= contact[k - 1] & ~contact[k]
             lifted_or_swing = lifted | ~contact[0]
             feet[k] = np.where(lifted_or_swing[:, None], footholds, state.foot_pos)
+        self._solve_mpc(x0, x_ref, feet, contact)
+
+    def _solve_mpc(
+        self, x0: np.ndarray, x_ref: np.ndarray, feet: np.ndarray, contact: np.ndarray
+    ) -> None:
+        """Solve the MPC; keep the plan if it is finite, else count the failure."""
         t0 = time.perf_counter()
         sol = self.mpc.solve(x0, x_ref, feet, contact)
         self.counters.mpc_ms.append((time.perf_counter() - t0) * 1e3)
@@ -451,14 +457,4 @@ class LocomotionStack:
             feet = np.tile(state.foot_pos, (n, 1, 1))
         else:
             contact, feet = walk.horizon(state.t, n, dt, three.healthy, state.foot_pos)
-        t0 = time.perf_counter()
-        sol = self.mpc.solve(x0, x_ref, feet, contact)
-        self.counters.mpc_ms.append((time.perf_counter() - t0) * 1e3)
-        self.counters.mpc_solves += 1
-        if sol.ok and np.all(np.isfinite(sol.forces_horizon)):
-            self._plan = sol
-            self._plan_tick = self._tick
-            self._mpc_bad = 0
-        else:
-            self.counters.mpc_fail += 1
-            self._mpc_bad += 1
+        self._solve_mpc(x0, x_ref, feet, contact)
