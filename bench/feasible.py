@@ -44,7 +44,6 @@ one any). An LP that fails numerically is counted, not raised.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -173,30 +172,6 @@ def feasible_margin_lp(p: StaticProblem, com_xy: np.ndarray, n_dirs: int = 8) ->
 
 
 # -- from a robot state ----------------------------------------------------------------------
-def _ground(t: Heightfield, x: float, y: float) -> tuple[float, float, float, float]:
-    """(`Heightfield.normal`, `Heightfield.height`) at one point in Python floats (their
-    triangle, clamping and arithmetic, in their order): ~3 µs instead of ~50 µs in numpy."""
-    ny, nx = t.heights.shape
-    res, (ox, oy) = t.resolution, t.origin
-    u, v = (x - ox) / res, (y - oy) / res
-    uc, vc = min(max(u, 0.0), nx - 1.0), min(max(v, 0.0), ny - 1.0)
-    i, j = min(int(uc), nx - 2), min(int(vc), ny - 2)
-    fu, fv = uc - i, vc - j
-    h = t.heights
-    h00, h11 = float(h[j, i]), float(h[j + 1, i + 1])
-    if fu >= fv:
-        h01 = float(h[j, i + 1])
-        gx, gy = h01 - h00, h11 - h01
-        z = h00 + (h01 - h00) * fu + (h11 - h01) * fv
-    else:
-        h10 = float(h[j + 1, i])
-        gx, gy = h11 - h10, h10 - h00
-        z = h00 + (h10 - h00) * fv + (h11 - h10) * fu
-    gx, gy = gx * float(u == uc) / res, gy * float(v == vc) / res
-    norm = math.sqrt(gx * gx + gy * gy + 1.0)
-    return -gx / norm, -gy / norm, 1.0 / norm, z
-
-
 class ProblemBuilder:
     """Builds the StaticProblem of a robot state: contact points, normals, Jacobians, limits."""
 
@@ -216,7 +191,7 @@ class ProblemBuilder:
     def _ground(self, feet: list[list[float]]) -> list[tuple[float, ...]]:
         """(normal, height) of the ground below each foot [(x, y, z), ...]."""
         if self._heightfield:
-            return [_ground(self.terrain, f[0], f[1]) for f in feet]
+            return [self.terrain.ground_at(f[0], f[1]) for f in feet]
         xs, ys = [f[0] for f in feet], [f[1] for f in feet]
         normals, heights = self.terrain.normal(xs, ys), self.terrain.height(xs, ys)
         return [(*n, z) for n, z in zip(normals.tolist(), heights.tolist(), strict=True)]

@@ -208,6 +208,30 @@ class Heightfield:
         n = np.concatenate([-g, np.ones(g.shape[:-1] + (1,))], axis=-1)
         return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
+    def ground_at(self, x: float, y: float) -> tuple[float, float, float, float]:
+        """(:meth:`normal`, :meth:`height`) at one point, in Python floats: the same triangle,
+        clamping and arithmetic in the same order, ~3 µs instead of ~50 µs through numpy (the
+        feasible-region observer asks it for every foot at 50 Hz)."""
+        ny, nx = self.heights.shape
+        res, (ox, oy) = self.resolution, self.origin
+        u, v = (x - ox) / res, (y - oy) / res
+        uc, vc = min(max(u, 0.0), nx - 1.0), min(max(v, 0.0), ny - 1.0)
+        i, j = min(int(uc), nx - 2), min(int(vc), ny - 2)
+        fu, fv = uc - i, vc - j
+        h = self.heights
+        h00, h11 = float(h[j, i]), float(h[j + 1, i + 1])
+        if fu >= fv:
+            h01 = float(h[j, i + 1])
+            gx, gy = h01 - h00, h11 - h01
+            z = h00 + (h01 - h00) * fu + (h11 - h01) * fv
+        else:
+            h10 = float(h[j + 1, i])
+            gx, gy = h11 - h10, h10 - h00
+            z = h00 + (h10 - h00) * fv + (h11 - h10) * fu
+        gx, gy = gx * float(u == uc) / res, gy * float(v == vc) / res
+        norm = math.sqrt(gx * gx + gy * gy + 1.0)
+        return -gx / norm, -gy / norm, 1.0 / norm, z
+
     def patch(self, x: float, y: float, half_size: float, n: int, yaw: float = 0.0) -> FloatArray:
         """Heights in [m] on an n x n grid centred at world (x, y), rotated by yaw [rad].
 

@@ -297,15 +297,3 @@ def test_observer_state_does_not_leak_between_trials(stairs_run):
     _, fresh = _trial_problems(STAIRS, every=10**9)
     for key in FEASIBLE_COLUMNS:
         assert reused[key] == pytest.approx(fresh[key], abs=1e-12, nan_ok=True), key
-
-
-def test_ground_lookup_equals_the_heightfield():
-    from bench.feasible import _ground
-
-    t = make_terrain("rough", 0.7, 4, TerrainConfig())
-    (x0, x1, y0, y1) = t.extent
-    rng = np.random.default_rng(2)
-    xs, ys = rng.uniform(x0 - 0.3, x1 + 0.3, 200), rng.uniform(y0 - 0.3, y1 + 0.3, 200)
-    got = np.array([_ground(t, x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)])
-    assert np.array_equal(got[:, 0:3], t.normal(xs, ys))
-    assert np.array_equal(got[:, 3], t.height(xs, ys))

@@ -264,3 +264,13 @@ def test_periodic_courses_vary_with_the_seed(name: str) -> None:
     row = _course(make_terrain(name, 0.6, 3))[0]
     first = int(np.argmax(np.abs(row) > 1e-9)) * RES
     assert 0.0 <= first <= CFG.feature_offset + RES
+
+
+def test_ground_lookup_equals_the_heightfield():
+    t = make_terrain("rough", 0.7, 4, TerrainConfig())
+    (x0, x1, y0, y1) = t.extent
+    rng = np.random.default_rng(2)
+    xs, ys = rng.uniform(x0 - 0.3, x1 + 0.3, 200), rng.uniform(y0 - 0.3, y1 + 0.3, 200)
+    got = np.array([t.ground_at(x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)])
+    assert np.array_equal(got[:, 0:3], t.normal(xs, ys))
+    assert np.array_equal(got[:, 3], t.height(xs, ys))
