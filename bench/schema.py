@@ -90,6 +90,11 @@ COLUMNS: tuple[Column, ...] = (
     _c("checkpoint", "str", "residual-policy checkpoint"),
     _c("faults", "str", "comma-joined TrialSpec.faults; empty for none"),
     _c("robot", "str", "robot registry name (sim.robot.ROBOTS); go2 in files written before it"),
+    _c(
+        "disturbance_desc",
+        "str",
+        "the terrain family's pushes that took effect (sim.disturbances), '; '-joined",
+    ),
     _c("fault_desc", "str", "the drawn fault events (sim.faults), '; '-joined; empty for none"),
     _c("fault_time_s", "float", "onset of the first fault that took effect [s]; empty if none"),
     _c("faults_occurred", "int", "fault events that took effect before the trial ended"),

@@ -38,6 +38,7 @@ from episode import (
 from planners import LEARNED_PLANNERS, make_planner, planner_names
 from planners.exceptions import PlannerError
 from sim.exceptions import ConfigError, StepbenchError
+from sim.disturbances import disturbances_for
 from sim.faults import FAULTS
 from sim.robot import ROBOTS
 from sim.state import Command
@@ -124,6 +125,7 @@ def run_trial(
         stack_cfg=stack_cfg or StackConfig(gait=spec.gait),
         world_cfg=WorldConfig(robot=spec.robot),
         faults=spec.faults,
+        disturbances=disturbances_for(spec.terrain, spec.difficulty, spec.rng, spec.duration),
         rng_for=spec.rng,
         drive=drive,
     )

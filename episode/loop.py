@@ -30,7 +30,7 @@ from controllers.stack import LocomotionStack, StackConfig
 from episode.course import CommandCourse
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext, make_context
 from planners.exceptions import PlannerError
-from sim.faults import Course, FaultInjector
+from sim.faults import Course, FaultInjector, Push
 from sim.start import start_pose
 from sim.state import Command, RobotState
 from sim.terrain import Heightfield
@@ -118,6 +118,7 @@ class Episode:
         stack_cfg: StackConfig | None = None,
         world_cfg: WorldConfig | None = None,
         faults: Sequence[str] = (),
+        disturbances: Sequence[Push] = (),
         rng_for: Callable[[str], np.random.Generator] | None = None,
         limits: Limits = Limits(),
         drive: Callable[[Command], Command] | None = None,
@@ -136,6 +137,7 @@ class Episode:
             rng_for or _no_rng,
             Course(tuple(self.state.pos[0:2]), terrain.extent),
             self.world.dt,
+            disturbances,
         )
         self.faults.start(self.world)
         self.stack_cfg = stack_cfg or StackConfig()

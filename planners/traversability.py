@@ -11,7 +11,8 @@ Computed once per terrain on the heightfield's own vertex grid (0.04 m here; Qua
 - ``z_smooth``: the mean of ``z_inp`` within ``smooth_radius``;
 - slope: ``acos(n_z)`` of the least-squares plane through ``z_inp`` within ``normal_radius``;
 - roughness: ``|z_inp - z_smooth|``;
-- ``trav = 0.5 (1 - roughness / 0.1) + 0.5 (1 - slope / 0.4)``, clipped at 0, times the hole
+- ``trav = 0.5 (1 - roughness / 0.1) + 0.5 (1 - slope / 0.5)`` (Quad-SDK: / 0.4, see
+  ``slope_scale``), clipped at 0, times the hole
   mask and an edge band (vertices within ``edge_radius`` of a vertex whose 3 x 3
   neighbourhood spans more than ``edge_height``: step edges and the rims of holes), which
   it multiplies by ``edge_factor`` (0), clipped at 1.
@@ -47,8 +48,13 @@ class TraversabilityConfig:
     """Radius of the plane fit giving the surface normals [m]."""
     roughness_scale: float = 0.1
     """Roughness at which the roughness half of trav reaches 0 [m]."""
-    slope_scale: float = 0.4
-    """Slope at which the slope half of trav reaches 0 [rad]."""
+    slope_scale: float = 0.5
+    """Slope at which the slope half of trav reaches 0 [rad]. Quad-SDK's filter uses 0.4;
+    with the mask at 0.5 that rejects every cell of a clean ramp steeper than 0.4 rad (22.9
+    deg), while this low level walks ramps up to about 26 deg (raibert 3/3 at 25.5 deg, 0/3
+    at 27 deg, validation seeds 500-502). At 0.4 the planner fell on 3/3 seeds at 24 and
+    25.5 deg (slopes 0.8 / 0.85 of a 0-30 deg axis), at 0.5 it walked 3/3 at 21, 24 and 25.5
+    deg. 0.5 rad (28.6 deg) is the measured limit of the stack, rounded up."""
     roughness_weight: float = 0.5
     """Weight of the roughness term (the slope term gets 1 - weight)."""
     hole_depth: float = 0.2

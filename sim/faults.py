@@ -236,8 +236,18 @@ def draw_faults(
 class FaultInjector:
     """Applies a trial's fault events to the world and the joint torques, tick by tick."""
 
-    def __init__(self, events: Sequence[FaultEvent] = (), dt: float = 0.002) -> None:
-        self.events = tuple(events)
+    def __init__(
+        self,
+        events: Sequence[FaultEvent] = (),
+        dt: float = 0.002,
+        disturbances: Sequence[Push] = (),
+    ) -> None:
+        self.faults = tuple(events)
+        """The trial's fault events (what the fault columns of its row describe)."""
+        self.disturbances = tuple(disturbances)
+        """The terrain family's pushes (sim.disturbances): applied like faults, not counted
+        as faults. A push that starts while another is on replaces it."""
+        self.events = self.faults + self.disturbances
         self.dt = float(dt)
         self.onsets: dict[str, float] = {}
         """Fault name -> time it took effect [s], for the faults that did."""
@@ -253,8 +263,9 @@ class FaultInjector:
         rng_for: Callable[[str], np.random.Generator],
         course: Course,
         dt: float,
+        disturbances: Sequence[Push] = (),
     ) -> FaultInjector:
-        return cls(draw_faults(names, rng_for, course), dt)
+        return cls(draw_faults(names, rng_for, course), dt, disturbances)
 
     def start(self, world: World) -> None:
         """Put the static scenarios (ice) into the world; call once after reset."""
@@ -327,21 +338,30 @@ class FaultInjector:
             mu = np.where(ice.patch.contains(x, y), ice.patch.mu, mu)
         return mu
 
-    def describe(self) -> str:
-        parts = [e.describe(self.dt) if isinstance(e, Push) else e.describe() for e in self.events]
+    def describe(self, events: Sequence[FaultEvent] | None = None) -> str:
+        """The fault events (or ``events``), '; '-joined."""
+        parts = [
+            e.describe(self.dt) if isinstance(e, Push) else e.describe()
+            for e in (self.faults if events is None else events)
+        ]
         return "; ".join(parts)
 
     def summary(self, t_end: float, success: bool) -> dict[str, Any]:
-        """Row columns: what was drawn, when it took effect, and how long the robot lasted."""
-        first = min(self.onsets.values()) if self.onsets else None
-        last_name = max(self.onsets, key=self.onsets.__getitem__) if self.onsets else None
+        """Row columns: what was drawn, when it took effect, and how long the robot lasted
+        (faults only), and the disturbances that took effect."""
+        names = {e.name for e in self.faults}
+        onsets = {k: t for k, t in self.onsets.items() if k in names}
+        first = min(onsets.values()) if onsets else None
+        last_name = max(onsets, key=onsets.__getitem__) if onsets else None
         after = None
         if not success and last_name is not None:
-            after = float(t_end - self.onsets[last_name])
+            after = float(t_end - onsets[last_name])
+        pushed = [e for e in self.disturbances if e.name in self.onsets]
         return {
+            "disturbance_desc": self.describe(pushed) or None,
             "fault_desc": self.describe() or None,
             "fault_time_s": first,
-            "faults_occurred": len(self.onsets),
+            "faults_occurred": len(onsets),
             "fault_last": last_name,
             "time_to_failure_after_fault_s": after,
         }

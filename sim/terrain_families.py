@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from numbers import Integral, Real
 
 import numpy as np
@@ -52,7 +52,12 @@ class TerrainConfig:
     """Range from which rough feature widths are drawn in [m] (not difficulty-scaled)."""
     rough_layers: int = 2
     """Number of smoothed-noise layers summed for rough ground, each with its own width."""
-    slope_deg: Range = (0.0, 25.0)
+    rough_block_height: Range = (0.0, 0.18)
+    """Rough ground's steps: the noise sits on square blocks whose heights are drawn from
+    U(-h/2, h/2), so two neighbouring blocks differ by up to h [m], (easy, hard)."""
+    rough_block_size: float = 0.3
+    """Side of rough ground's blocks in [m] (not difficulty-scaled)."""
+    slope_deg: Range = (0.0, 36.0)
     """Ramp angle in [deg], (easy, hard)."""
     slope_ramp: float = 2.5
     """Horizontal length of each ramp in [m]."""
@@ -60,7 +65,7 @@ class TerrainConfig:
     """Length of the plateau between the up and the down ramp in [m]."""
     slope_flat: float = 1.5
     """Length of the flat at 0 after the down ramp in [m]."""
-    stair_height: Range = (0.02, 0.16)
+    stair_height: Range = (0.02, 0.18)
     """Step rise in [m], (easy, hard)."""
     stair_tread: Range = (0.35, 0.25)
     """Step run in [m], (easy, hard)."""
@@ -74,14 +79,16 @@ class TerrainConfig:
     seed of these families is the same trial)."""
     stone_size: Range = (0.5, 0.2)
     """Side of the square stones in [m], (easy, hard)."""
-    stone_gap: Range = (0.05, 0.25)
+    stone_gap: Range = (0.0, 0.25)
     """Gap between neighbouring stones in [m], (easy, hard)."""
     stone_jitter: float = 0.02
     """Max random offset of stone positions (capped at gap / 4) and heights in [m]."""
-    trench_width: Range = (0.05, 0.35)
+    trench_width: Range = (0.05, 0.45)
     """Width of each trench along x in [m], (easy, hard)."""
     trench_spacing: Range = (1.0, 1.5)
     """Range from which the solid ground between trenches is drawn in [m]."""
+    mixed_segment: float = 2.5
+    """Length of each segment of the mixed family in [m]."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -89,7 +96,16 @@ class TerrainConfig:
             values = value if isinstance(value, tuple) else (value,)
             if not all(math.isfinite(float(v)) for v in values):
                 raise ConfigError(f"TerrainConfig.{f.name} must be finite, got {value}")
-        positive = ("resolution", "width", "length", "blend", "gap_depth", "slope_ramp")
+        positive = (
+            "resolution",
+            "width",
+            "length",
+            "blend",
+            "gap_depth",
+            "slope_ramp",
+            "rough_block_size",
+            "mixed_segment",
+        )
         if self.feature_offset < 0.0:
             raise ConfigError(
                 f"TerrainConfig.feature_offset must be >= 0, got {self.feature_offset}"
@@ -97,11 +113,14 @@ class TerrainConfig:
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"TerrainConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("stone_gap", "rough_block_height"):
+            if min(getattr(self, name)) < 0.0:
+                raise ConfigError(f"TerrainConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not self.pad_start < 0.0 < self.pad_end:
             raise ConfigError("TerrainConfig needs pad_start < 0 < pad_end (spawn at x = 0)")
         if self.rough_layers < 1 or self.stair_steps < 1:
             raise ConfigError("TerrainConfig.rough_layers and stair_steps must be >= 1")
-        for name in ("stair_tread", "stone_size", "stone_gap", "trench_width", "rough_scale"):
+        for name in ("stair_tread", "stone_size", "trench_width", "rough_scale"):
             if min(getattr(self, name)) <= 0.0:
                 raise ConfigError(f"TerrainConfig.{name} must be > 0, got {getattr(self, name)}")
 
@@ -152,11 +171,15 @@ def _smoothing_matrix(n: int, sigma_cells: float) -> FloatArray:
 
 
 def rough(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
-    """Smoothed random ground, max |h| = rough_amplitude, features rough_scale wide.
+    """Smoothed random ground with steps in it: noise of max |h| = rough_amplitude, features
+    rough_scale wide, on blocks up to rough_block_height apart.
 
-    A sum of ``rough_layers`` Gaussian-smoothed white-noise layers, each with a feature width
-    L drawn from ``rough_scale`` (std L / 4, so +-2 std spans L), blended in over ``blend``
-    after the pad and rescaled so that max |h| equals the amplitude.
+    The noise is a sum of ``rough_layers`` Gaussian-smoothed white-noise layers, each with a
+    feature width L drawn from ``rough_scale`` (std L / 4, so +-2 std spans L), blended in over
+    ``blend`` after the pad and rescaled so that max |h| equals the amplitude. The blocks are a
+    lattice of squares of side ``rough_block_size`` from ``pad_end`` on, the lattice shifted by
+    U(0, side) along x and y, each block raised by U(-h/2, h/2): vertical steps of up to h
+    between two vertices, where a blind foothold slips or stubs a toe.
     """
     xs, ys, origin = _grid(cfg)
     amp = _lerp(cfg.rough_amplitude, difficulty)
@@ -169,7 +192,22 @@ def rough(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> He
     field *= smoothstep((xs - cfg.pad_end) / cfg.blend)[None, :]
     peak = float(np.max(np.abs(field)))
     scale = amp / peak if peak > 0.0 else 0.0
-    return Heightfield(field * scale + 0.0, cfg.resolution, origin)  # + 0.0: no -0.0
+    field = field * scale + _blocks(xs, ys, _lerp(cfg.rough_block_height, difficulty), rng, cfg)
+    return Heightfield(field + 0.0, cfg.resolution, origin)  # + 0.0: no -0.0
+
+
+def _blocks(
+    xs: FloatArray, ys: FloatArray, height: float, rng: np.random.Generator, cfg: TerrainConfig
+) -> FloatArray:
+    """(ny, nx) heights of a lattice of square blocks beyond pad_end, each U(-h/2, h/2)."""
+    side = cfg.rough_block_size
+    shift = rng.uniform(0.0, side, 2)
+    ix = np.floor((xs - cfg.pad_end + shift[0]) / side).astype(np.intp)
+    iy = np.floor((ys - ys[0] + shift[1]) / side).astype(np.intp)
+    tops = rng.uniform(-0.5 * height, 0.5 * height, (int(iy[-1]) + 1, int(ix[-1]) + 1))
+    out = tops[iy[:, None], np.maximum(ix, 0)[None, :]]
+    out[:, xs <= cfg.pad_end] = 0.0
+    return out
 
 
 def _start_offset(rng: np.random.Generator, cfg: TerrainConfig) -> float:
@@ -242,7 +280,8 @@ def stones(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> H
     Stone columns (along x) and rows (along y) are offset by up to min(stone_jitter, gap / 4),
     and each stone's top by up to stone_jitter. A stone is centred on y = 0 before jitter;
     the first column starts one gap after the pad. At least one gap vertex always separates
-    two stones, and the pad, whatever the jitter.
+    two stones, and the pad, whatever the jitter; a gap narrower than half the resolution (the
+    easy end, gap 0) is not a pit but ground at 0 between the stones' jittered tops.
     """
     xs, ys, origin = _grid(cfg)
     size = _lerp(cfg.stone_size, difficulty)
@@ -265,7 +304,9 @@ def stones(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> H
     heights = np.where(
         on_stone, tops[np.maximum(row, 0)[:, None], np.maximum(col - 1, 0)[None, :]], 0.0
     )
-    heights = np.where(on_stone | pad[None, :], heights, -cfg.gap_depth)
+    # a gap narrower than half a vertex spacing is below what the grid resolves: no pit
+    depth = cfg.gap_depth if gap >= 0.5 * cfg.resolution else 0.0
+    heights = np.where(on_stone | pad[None, :], heights, -depth)
     return Heightfield(heights, cfg.resolution, origin)
 
 
@@ -291,6 +332,63 @@ def gaps(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Hei
     return _from_profile(profile, ys.size, origin, cfg)
 
 
+MIXED_FROM: tuple[str, ...] = ("rough", "slopes", "stairs", "stones", "gaps")
+"""The families the mixed family draws its segments from."""
+_LEVEL_CARRIED = ("slopes", "stairs")
+"""Families whose height at a segment's end is the level the next segment starts from (the
+others end at their base level, 0: rough ground blends in from 0 and its blocks are its own
+steps, stones and trenches are cut into the ground at 0)."""
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One segment of a mixed course."""
+
+    family: str
+    x0: float
+    """Start along x [m] (the segment's builder has its pad end here)."""
+    x1: float
+    """End along x [m]."""
+    level: float
+    """Height the segment starts from [m] (added to its family's heights)."""
+
+
+def mixed_segments(
+    difficulty: float, rng: np.random.Generator, cfg: TerrainConfig
+) -> tuple[list[Segment], FloatArray]:
+    """The segments of a mixed course and its heights (ny, nx): see :func:`mixed`."""
+    xs, ys, origin = _grid(cfg)
+    heights = np.zeros((ys.size, xs.size))
+    segments: list[Segment] = []
+    x0, level = cfg.pad_end, 0.0
+    while x0 < cfg.x_end - 1e-9:
+        name = MIXED_FROM[int(rng.integers(len(MIXED_FROM)))]
+        x1 = min(x0 + cfg.mixed_segment, cfg.x_end)
+        seg_cfg = replace(cfg, pad_end=x0, length=cfg.x_end - x0)  # the same vertex grid
+        part = TERRAINS[name](difficulty, rng, seg_cfg).heights
+        cols = (xs >= x0 - 1e-9) & (xs < x1 - 1e-9) if x1 < cfg.x_end else xs >= x0 - 1e-9
+        heights[:, cols] = part[:, cols] + level
+        segments.append(Segment(name, x0, x1, level))
+        if name in _LEVEL_CARRIED:
+            level += float(part[ys.size // 2, np.flatnonzero(cols)[-1]])
+        x0 = x1
+    return segments, heights
+
+
+def mixed(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
+    """A course of ``mixed_segment``-long segments, each a family of :data:`MIXED_FROM` drawn
+    from the seed, at the same difficulty (real courses mix them).
+
+    Segment k is its family's heightfield built with its pad ending at the segment's start
+    (so its features start there), cut to the segment and raised to the level where the
+    previous slope or stair segment ended: the course is continuous at a segment boundary
+    except for what a rough, stone or trench segment has of its own steps.
+    """
+    _, ys, origin = _grid(cfg)
+    _, heights = mixed_segments(difficulty, rng, cfg)
+    return Heightfield(heights, cfg.resolution, origin)
+
+
 TERRAINS: dict[str, TerrainFamily] = {
     "flat": flat,
     "rough": rough,
@@ -298,6 +396,7 @@ TERRAINS: dict[str, TerrainFamily] = {
     "stairs": stairs,
     "stones": stones,
     "gaps": gaps,
+    "mixed": mixed,
 }
 """Terrain families by name (the procedural ones; the fixed worlds of Quad-SDK are in
 :data:`sim.quadsdk_worlds.WORLDS`, see :func:`terrain_family`)."""
