@@ -97,8 +97,10 @@ def rates_table(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def render(df: pd.DataFrame, title: str = "calibration") -> str:
+    from bench.axes import axes
     from bench.report import md_table
 
+    axis = axes()
     t = calibration_table(df)
     rates = rates_table(df)
     planners = list(rates.columns)
@@ -110,10 +112,18 @@ def render(df: pd.DataFrame, title: str = "calibration") -> str:
         f"planner ≤ {HARD:.0%}; the best planner's 50 % point in [{MIDPOINT[0]}, "
         f"{MIDPOINT[1]}].\n",
         md_table(
-            ["terrain", "easy: worst planner", "hard: best planner", "50 % point", "calibrated"],
+            [
+                "terrain",
+                "difficulty 0 → 1",
+                "easy: worst planner",
+                "hard: best planner",
+                "50 % point",
+                "calibrated",
+            ],
             [
                 [
                     r.terrain,
+                    axis.get(r.terrain, ""),
                     f"{r.easy_worst} {r.easy_min:.0%} {'ok' if r.easy_ok else 'FAILS'}",
                     f"{r.best} {r.hard_best:.0%} {'ok' if r.hard_ok else 'FAILS'}",
                     f"{r.half_point:.2f} {'ok' if r.mid_ok else 'FAILS'}",

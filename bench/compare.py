@@ -92,7 +92,7 @@ def parser() -> OneLineParser:
     p.add_argument(
         "--terrain",
         default="rough",
-        help="a family or world, a comma list, 'all' (the six families) or 'quadsdk_worlds' "
+        help="a family or world, a comma list, 'all' (the seven families) or 'quadsdk_worlds' "
         f"(Quad-SDK's test worlds, one difficulty each): {', '.join(terrain_names())} "
         "(default rough)",
     )

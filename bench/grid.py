@@ -5,7 +5,7 @@ exactly the same terrains and commands (paired by seed) and the pairs sit side b
 grid order is the row order of the final trials.csv.
 
 Terrain names are families (sim.terrain_families.TERRAINS), Quad-SDK's fixed worlds
-(sim.quadsdk_worlds.WORLDS) or a group (TERRAIN_GROUPS: ``all``, the six families;
+(sim.quadsdk_worlds.WORLDS) or a group (TERRAIN_GROUPS: ``all``, the seven families;
 ``quadsdk_worlds``, every world). A world is one fixed terrain, so it gets one difficulty,
 0.0, whatever `difficulties` says (its trial ids read d0.00): repeating it once per
 difficulty would run the same trial under several names.
@@ -27,7 +27,7 @@ DEFAULT_SEEDS = 10
 DEFAULT_DURATION = 20.0
 """[s]."""
 TERRAIN_GROUPS: dict[str, tuple[str, ...]] = {"all": tuple(TERRAINS), WORLD_GROUP: tuple(WORLDS)}
-"""Names that stand for several terrains (``all`` is the six procedural families only)."""
+"""Names that stand for several terrains (``all``: the seven procedural families only)."""
 WORLD_DIFFICULTY = 0.0
 """The one difficulty of a fixed world's trials."""
 

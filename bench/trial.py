@@ -37,8 +37,8 @@ from episode import (
 )
 from planners import LEARNED_PLANNERS, make_planner, planner_names
 from planners.exceptions import PlannerError
-from sim.exceptions import ConfigError, StepbenchError
 from sim.disturbances import disturbances_for
+from sim.exceptions import ConfigError, StepbenchError
 from sim.faults import FAULTS
 from sim.robot import ROBOTS
 from sim.state import Command

@@ -42,10 +42,11 @@ class QuadSDKConfig:
     """A cell is valid when its traversability exceeds this. Quad-SDK's planner uses 0.6 and
     its traversability filter's mask 0.5 (filter_chain.yaml), a comment there saying the two
     must match; the mask's value is used. Measured reason (with Quad-SDK's slope scale 0.4):
-    with trav = 0.5 (1 - rough/0.1) + 0.5 (1 - slope/0.4), 0.6 rejects every cell of a clean ramp steeper than 18.3 deg (0.32
-    rad), 0.5 every one steeper than 22.9 deg; at 0.6 every search on a 20 deg ramp failed and
-    the planner fell on 4 of 4 validation seeds (slopes 0.8, seeds 500-503), at 0.5 it walked
-    4 of 4; stones 0.4 / 0.6 and gaps 0.8 (seeds 500-502) gave the same outcomes at both."""
+    with trav = 0.5 (1 - rough/0.1) + 0.5 (1 - slope/0.4), 0.6 rejects every cell of a clean
+    ramp steeper than 18.3 deg (0.32 rad), 0.5 every one steeper than 22.9 deg; at 0.6 every
+    search on a 20 deg ramp failed and the planner fell on 4 of 4 validation seeds (slopes
+    0.8, seeds 500-503), at 0.5 it walked 4 of 4; stones 0.4 / 0.6 and gaps 0.8 (seeds
+    500-502) gave the same outcomes at both."""
     prev_weight: float = 0.5
     """Weight of the distance to the previous plan's foothold in the search cost."""
     gravity: float = 9.81

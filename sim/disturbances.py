@@ -73,7 +73,10 @@ class PushTrain:
 
 Disturbance = Callable[[float, np.random.Generator, float], tuple[Push, ...]]
 
-DISTURBANCES: dict[str, Disturbance] = {"flat": PushTrain().draw}
+FLAT_PUSHES = PushTrain()
+"""The push train of the flat family."""
+
+DISTURBANCES: dict[str, Disturbance] = {"flat": FLAT_PUSHES.draw}
 """Terrain family -> its difficulty-graded disturbance (families not listed have none)."""
 
 
@@ -85,4 +88,4 @@ def disturbances_for(
     return () if draw is None else draw(difficulty, rng_for("disturbances"), duration)
 
 
-__all__ = ["DISTURBANCES", "PushTrain", "disturbances_for"]
+__all__ = ["DISTURBANCES", "FLAT_PUSHES", "PushTrain", "disturbances_for"]

@@ -58,10 +58,10 @@ def test_cli_subset_group_and_all() -> None:
     worlds = _grid(["--terrain", "quadsdk_worlds", "--difficulties", "0.2,0.4"])
     assert worlds.terrains == tuple(WORLDS)
     assert len(build_grid(worlds)) == len(WORLDS) * 10 * len(available_planners())
-    # `all` is exactly the six procedural families, as the committed reference grid ran it
+    # `all` is exactly the seven procedural families, as the committed reference grid ran it
     every = _grid(["--terrain", "all"])
     assert every.terrains == tuple(TERRAINS)
-    assert every.terrains == ("flat", "rough", "slopes", "stairs", "stones", "gaps")
+    assert every.terrains == ("flat", "rough", "slopes", "stairs", "stones", "gaps", "mixed")
     assert compare.default_out(compare.parser().parse_args(["--terrain", "quadsdk_worlds"])) == (
         compare.Path("results/quadsdk_worlds")
     )

@@ -96,7 +96,7 @@ def test_map_slope_and_roughness_terms():
     tmap = compute_traversability(hf)
     inner = tmap.slope[10:-10, 10:-10]
     assert np.allclose(inner, 0.2, atol=1e-9)
-    assert np.allclose(tmap.trav[10:-10, 10:-10], 0.5 + 0.5 * (1 - 0.2 / 0.4), atol=1e-6)
+    assert np.allclose(tmap.trav[10:-10, 10:-10], 0.5 + 0.5 * (1 - 0.2 / 0.5), atol=1e-6)
 
 
 # ----------------------------------------------------------------------------- planner
@@ -279,16 +279,16 @@ def test_registry_and_trial_cli(capsys):
     assert row["mpc_fail"] == 0 and row["wbc_fail"] == 0 and row["fallback_ticks"] == 0
 
 
-@pytest.mark.parametrize("degrees, walkable", [(10.0, True), (20.0, True), (25.0, False)])
-def test_a_clean_ramp_is_valid_up_to_22_9_degrees(degrees, walkable):
-    """trav = 0.5 + 0.5 (1 - slope / 0.4) on a clean ramp: above the 0.5 threshold up to
-    0.4 rad (22.9 deg); Quad-SDK's planner threshold 0.6 would stop at 18.3 deg."""
+@pytest.mark.parametrize("degrees, walkable", [(10.0, True), (25.0, True), (30.0, False)])
+def test_a_clean_ramp_is_valid_up_to_28_6_degrees(degrees, walkable):
+    """trav = 0.5 + 0.5 (1 - slope / 0.5) on a clean ramp: above the 0.5 threshold up to
+    0.5 rad (28.6 deg); Quad-SDK's slope scale 0.4 would stop at 22.9 deg."""
     xs = np.arange(101) * RES
     hf = _field(np.tile(np.tan(np.radians(degrees)) * xs, (51, 1)))
     plan = QuadSDKPlanner().plan(
         _ctx(hf, pos=(0.0, 0.0, 0.29 + 2.0 * math.tan(math.radians(degrees))))
     )
     tmap = traversability_map(hf)
-    slope_term = 0.5 * (1.0 - math.radians(degrees) / 0.4)
+    slope_term = 0.5 * (1.0 - math.radians(degrees) / 0.5)
     assert np.median(tmap.trav[10:-10, 10:-10]) == pytest.approx(0.5 + slope_term, abs=0.01)
     assert (plan.counters["search_failures"] == 0) is walkable

@@ -15,7 +15,7 @@ from sim.terrain_families import DEFAULT_CONFIG, TERRAINS, TerrainConfig, make_t
 CFG = DEFAULT_CONFIG
 RES = CFG.resolution
 
-GAPS_HASH = "327356a908888b41859e6c8ae2d258f25b6744ecccaabc2985fbad120a57d384"
+GAPS_HASH = "377e253c9deef2fc35b50bb06972edd6e3c3984e0408a9c82bacdbcef1000ae6"
 """sha256 of make_terrain("gaps", 0.5, 0): a change of generator must be deliberate."""
 
 
@@ -129,7 +129,7 @@ def test_patch_shape_and_centre() -> None:
 
 def test_normal_on_slope_and_unit_length() -> None:
     hf = make_terrain("slopes", 1.0, 0)
-    theta = math.radians(25.0)
+    theta = math.radians(36.0)
     n = hf.normal(CFG.pad_end + 1.0, 0.1)
     np.testing.assert_allclose(n, [-math.sin(theta), 0.0, math.cos(theta)], atol=1e-9)
     rough = make_terrain("rough", 1.0, 0)
@@ -162,11 +162,29 @@ def test_different_seeds_differ(name: str) -> None:
 
 def test_rough_amplitude() -> None:
     assert np.max(np.abs(make_terrain("rough", 0.0, 4).heights)) == 0.0
-    assert np.max(np.abs(make_terrain("rough", 1.0, 4).heights)) == pytest.approx(0.10)
-    assert np.max(np.abs(make_terrain("rough", 0.5, 4).heights)) == pytest.approx(0.05)
+    noise = TerrainConfig(rough_block_height=(0.0, 0.0))
+    assert np.max(np.abs(make_terrain("rough", 1.0, 4, noise).heights)) == pytest.approx(0.10)
+    assert np.max(np.abs(make_terrain("rough", 0.5, 4, noise).heights)) == pytest.approx(0.05)
 
 
-@pytest.mark.parametrize(("difficulty", "rise"), [(0.0, 0.02), (1.0, 0.16)])
+def test_rough_blocks_are_squares_with_vertical_steps() -> None:
+    """Without the noise the field is the block lattice: constant on 0.3 m squares (7 or 8
+    vertices a side), tops within +-h/2, vertical steps of up to h between two vertices."""
+    cfg = TerrainConfig(rough_amplitude=(0.0, 0.0))
+    H = _course(make_terrain("rough", 1.0, 6, cfg))
+    h = cfg.rough_block_height[1]
+    assert np.max(np.abs(H)) <= 0.5 * h
+    steps = np.abs(np.diff(H, axis=1))
+    assert 0.5 * h < np.max(steps) <= h
+    runs = _runs(steps[H.shape[0] // 2] < 1e-12)  # flat stretches between two steps
+    assert np.all(runs[1:-1] + 1 >= round(cfg.rough_block_size / RES) - 1)
+    assert np.all(runs[1:-1] + 1 <= round(cfg.rough_block_size / RES) + 1)
+    # the noise on top keeps its amplitude: the whole field differs from the blocks by it
+    full = _course(make_terrain("rough", 1.0, 6))
+    assert 0.0 < np.max(np.abs(full - H)) <= 0.10 + 1e-12
+
+
+@pytest.mark.parametrize(("difficulty", "rise"), [(0.0, 0.02), (1.0, 0.18)])
 def test_stairs_step_height(difficulty: float, rise: float) -> None:
     H = make_terrain("stairs", difficulty, 0).heights
     steps = np.diff(H, axis=1)
@@ -175,7 +193,7 @@ def test_stairs_step_height(difficulty: float, rise: float) -> None:
     assert np.all(np.isclose(steps, 0.0) | np.isclose(np.abs(steps), rise))  # vertical risers
 
 
-@pytest.mark.parametrize(("difficulty", "width"), [(0.0, 0.05), (1.0, 0.35)])
+@pytest.mark.parametrize(("difficulty", "width"), [(0.0, 0.05), (1.0, 0.45)])
 def test_gap_width(difficulty: float, width: float) -> None:
     hf = make_terrain("gaps", difficulty, 9)
     row = _course(hf)[0]
@@ -188,12 +206,20 @@ def test_gap_width(difficulty: float, width: float) -> None:
 
 def test_slopes_max_gradient() -> None:
     H = make_terrain("slopes", 1.0, 0).heights
-    assert np.max(np.abs(np.diff(H, axis=1))) / RES == pytest.approx(math.tan(math.radians(25)))
-    assert np.min(np.diff(H, axis=1)) / RES == pytest.approx(-math.tan(math.radians(25)))
+    assert np.max(np.abs(np.diff(H, axis=1))) / RES == pytest.approx(math.tan(math.radians(36)))
+    assert np.min(np.diff(H, axis=1)) / RES == pytest.approx(-math.tan(math.radians(36)))
     assert np.max(np.abs(make_terrain("slopes", 0.0, 0).heights)) == 0.0
 
 
-@pytest.mark.parametrize(("difficulty", "size", "gap"), [(0.0, 0.5, 0.05), (1.0, 0.2, 0.25)])
+def test_stones_without_a_gap_have_no_pit() -> None:
+    """Difficulty 0: gap 0, below the grid's resolution: jittered stone tops, ground at 0
+    between them, nothing deeper than the jitter."""
+    H = _course(make_terrain("stones", 0.0, 2))
+    assert np.min(H) >= -CFG.stone_jitter and np.max(H) <= CFG.stone_jitter
+    assert np.unique(H).size > 20  # the tops differ stone by stone
+
+
+@pytest.mark.parametrize(("difficulty", "size", "gap"), [(0.25, 0.425, 0.0625), (1.0, 0.2, 0.25)])
 def test_stones_size_and_gap(difficulty: float, size: float, gap: float) -> None:
     hf = make_terrain("stones", difficulty, 2)
     row = _course(hf)[hf.shape[0] // 2]
