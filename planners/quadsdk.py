@@ -68,10 +68,14 @@ class QuadSDKConfig:
     same_touchdown_tol: float = 0.02
     """Two plans aim at the same touchdown when their touchdown times differ less [s]."""
     freeze_after: float = 0.5
-    """Swing progress in [0, 1] after which a swinging leg's foothold is held. Quad-SDK
-    replans every touchdown on every solve (1.0); the stack's swing reference moves with the
-    foothold weighted by the swing progress, so a late jump across a gap drags the foot into
-    it. 0.5 holds the foothold over the second half of the swing."""
+    """Swing progress in [0, 1] after which a swinging leg's foothold is held while the map
+    rejects a cell of its search disk. Quad-SDK replans every touchdown on every solve (1.0);
+    the stack's swing reference moves with the foothold weighted by the swing progress, so a
+    late jump across a gap drags the foot into it. 0.5 holds the foothold over the second
+    half of the swing, but only near a hazard: held everywhere, the footholds stop answering
+    a push late in the swing, and the flat family's pushes (validation seeds 500-504,
+    difficulty 0.6, 18 N s) put the planner off its course on 3 of 5 seeds, none when it
+    replans (Raibert, which replans every tick, 5 of 5)."""
     replan_period: float = 0.01
     """A full replan runs at most this often [s]; calls in between (a 500 Hz caller) return
     the last footholds (the base moves ~4 mm in 10 ms at 0.4 m/s) unless a leg's touchdown
@@ -280,18 +284,7 @@ class QuadSDKPlanner(FootstepPlanner):
         With ``ctx`` and guard_search, cells the side / workspace guards would move are skipped.
         Needs :meth:`traversability` to have been called for the terrain.
         """
-        tmap = self._map
-        assert tmap is not None
-        res, (ox, oy) = tmap.resolution, tmap.origin
-        ny, nx = tmap.shape
-        r = self._rc
-        i0 = np.rint((p_nom[:, 0] - ox) / res).astype(np.intp)
-        j0 = np.rint((p_nom[:, 1] - oy) / res).astype(np.intp)
-        i0 = np.minimum(np.maximum(i0, -r - 1), nx + r)
-        j0 = np.minimum(np.maximum(j0, -r - 1), ny + r)
-        pad = self._pad
-        jj = j0[:, None] + (self._dj + pad)
-        ii = i0[:, None] + (self._di + pad)
+        jj, ii = self._disk(p_nom)
         valid = self._trav_pad[jj, ii] > self.cfg.trav_threshold
         rel = self._off[None, :, :] + (p_nom - p_prev)[:, None, :]  # c - p_prev
         cost = self._off_norm[None, :] + self.cfg.prev_weight * np.hypot(rel[..., 0], rel[..., 1])
@@ -311,6 +304,27 @@ class QuadSDKPlanner(FootstepPlanner):
         found = valid[rows, k]
         best = np.where(found[:, None], p_nom + self._off[k], p_nom)
         return best, found, masked
+
+    def _disk(self, p_nom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Row and column indices (4, K) into the padded maps of the search disk of each
+        foothold of ``p_nom`` (4, 2). Needs :meth:`traversability` to have been called."""
+        tmap = self._map
+        assert tmap is not None
+        res, (ox, oy) = tmap.resolution, tmap.origin
+        ny, nx = tmap.shape
+        r = self._rc
+        i0 = np.rint((p_nom[:, 0] - ox) / res).astype(np.intp)
+        j0 = np.rint((p_nom[:, 1] - oy) / res).astype(np.intp)
+        i0 = np.minimum(np.maximum(i0, -r - 1), nx + r)
+        j0 = np.minimum(np.maximum(j0, -r - 1), ny + r)
+        pad = self._pad
+        return j0[:, None] + (self._dj + pad), i0[:, None] + (self._di + pad)
+
+    def hazard_near(self, p_nom: np.ndarray) -> np.ndarray:
+        """Whether the search disk of each foothold of ``p_nom`` (4, 2) holds a cell the map
+        rejects (4,): a hole, a step edge, too steep or too rough."""
+        jj, ii = self._disk(p_nom)
+        return np.any(self._trav_pad[jj, ii] <= self.cfg.trav_threshold, axis=1)
 
     def swing_apex(self, z_lo, z_td, hip_z, toe_radius: float = 0.022) -> np.ndarray:
         """:func:`swing_apex_quadsdk` with this planner's clearances [m] (for a swing generator
@@ -346,7 +360,7 @@ class QuadSDKPlanner(FootstepPlanner):
         tmap = self.traversability(ctx.terrain)
         p_nom = self._nominal_xy(ctx, tmap)
         p_prev = np.where(same[:, None], self._prev, p_nom)
-        hold = same & late_swing(ctx, self.cfg.freeze_after)
+        hold = same & late_swing(ctx, self.cfg.freeze_after) & self.hazard_near(p_nom)
         xy, found, masked = self.search(p_nom, p_prev, ctx)
         xy[hold] = self._prev[hold]
         found |= hold
