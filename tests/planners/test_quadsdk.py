@@ -212,15 +212,19 @@ def test_no_valid_cell_keeps_nominal_and_counts_failures():
 
 def test_previous_foothold_term_and_late_swing_hold():
     h = _flat()
+    xs = -2.0 + RES * np.arange(h.shape[1])
+    h[:, (xs > 0.35) & (xs < 0.45)] = -0.3  # a trench in the front feet's search disks
     hf = _field(h)
     planner = QuadSDKPlanner(QuadSDKConfig(replan_period=0.0))
     first = planner.plan(_ctx(hf, t=1.0, ttd=(0.1, 0.25, 0.25, 0.1))).footholds
-    # FL, in swing past half its swing (0.04 s of 0.15 left), is held even though the base
-    # jumped 0.1 m; the stance legs' targets move with it.
+    # FL, in swing past half its swing (0.04 s of 0.15 left) next to the trench, is held
+    # even though the base jumped 0.1 m; RR swings on clean ground and the stance legs'
+    # targets move with the base.
     later = planner.plan(
         _ctx(hf, t=1.06, pos=(0.1, 0.0, 0.29), ttd=(0.04, 0.19, 0.19, 0.04))
     ).footholds
-    np.testing.assert_allclose(later[[0, 3]], first[[0, 3]])
+    np.testing.assert_allclose(later[0], first[0])
+    assert later[3, 0] == pytest.approx(first[3, 0] + 0.1)
     assert later[1, 0] == pytest.approx(first[1, 0] + 0.1)
 
 
@@ -292,3 +296,27 @@ def test_a_clean_ramp_is_valid_up_to_28_6_degrees(degrees, walkable):
     slope_term = 0.5 * (1.0 - math.radians(degrees) / 0.5)
     assert np.median(tmap.trav[10:-10, 10:-10]) == pytest.approx(0.5 + slope_term, abs=0.01)
     assert (plan.counters["search_failures"] == 0) is walkable
+
+
+@pytest.mark.parametrize("trench", [False, True])
+def test_late_swing_foothold_is_held_only_near_a_hazard(trench):
+    """A push in the second half of a swing (the base suddenly at 0.5 m/s sideways): on
+    clean ground the planner replans the swinging feet as Quad-SDK does (the capture term
+    moves them ~8 cm sideways); with a trench in their search disks it holds them."""
+    h = _flat()
+    if trench:
+        xs = -2.0 + RES * np.arange(h.shape[1])
+        h[:, (xs > 0.35) & (xs < 0.45)] = -0.3  # ahead of the front feet, inside their disks
+    hf = _field(h)
+    planner = QuadSDKPlanner(QuadSDKConfig(guards=False))
+    ttd = np.array([0.05, 0.25, 0.25, 0.05])  # legs 0 and 3 swing, 2/3 of the way
+    first = planner.plan(_ctx(hf, t=1.0, ttd=ttd)).footholds.copy()
+    pushed = planner.plan(_ctx(hf, t=1.02, ttd=ttd - 0.02, vel=(0.0, 0.5, 0.0))).footholds
+    near = planner.hazard_near(first[:, 0:2])
+    assert near[0] == trench and not near[3]
+    moved = np.abs(pushed[:, 1] - first[:, 1])
+    assert moved[3] > 0.05  # the rear swing foot answers the push either way
+    if trench:
+        np.testing.assert_array_equal(pushed[0], first[0])
+    else:
+        assert moved[0] > 0.05
