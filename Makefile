@@ -1,6 +1,6 @@
 .DEFAULT_GOAL := help
 # constraints.txt is the lock: every installed package at an exact version (`make lock` rewrites it).
-.PHONY: lock help setup test test-slow lint typecheck check perf bench bench-smoke train
+.PHONY: lock help setup test test-slow lint typecheck check perf bench heldout calibrate bench-smoke train three-leg
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PYTHON ?= python3
@@ -42,8 +42,15 @@ three-leg: ## Lost-calf recovery figures: standing (4 legs x 10 seeds), trotting
 bench-smoke: ## Smoke benchmark: small grid, invariants checked (<= 5 min)
 	$(PY) -m bench.compare --smoke
 
-bench: ## Full reference benchmark: every planner x 6 families x 4 difficulties x 10 seeds
-	$(PY) -m bench.compare --terrain all --difficulties 0.2,0.4,0.6,0.8 --seeds 10 --duration 15 --out results/reference --resume
+bench: ## Full reference benchmark: every planner x 7 families x 5 difficulties x 10 seeds
+	$(PY) -m bench.compare --terrain all --difficulties 0,0.25,0.5,0.75,1 --seeds 10 --duration 15 --out results/reference --resume
+
+heldout: ## The reference grid on held-out seeds 1000-1009 (never tuned or selected on)
+	$(PY) -m bench.compare --terrain all --difficulties 0,0.25,0.5,0.75,1 --seeds 10 --first-seed 1000 --duration 15 --out results/heldout --resume
+
+calibrate: ## Difficulty calibration on validation seeds 500-504, then its table
+	$(PY) -m bench.compare --terrain all --difficulties 0,0.2,0.4,0.6,0.8,1 --seeds 5 --first-seed 500 --duration 15 --out results/calibration --resume
+	$(PY) -m bench.calibrate results/calibration
 
 train: ## DAgger warm start + PPO into policies/checkpoints/residual_v4 (resumable)
 	$(PY) -m policies.train --total-steps 60000 --seed 0

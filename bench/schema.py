@@ -337,6 +337,9 @@ def validate_frame(df: pd.DataFrame) -> pd.DataFrame:
     if "robot" not in df.columns:  # written before the robot column: every trial was go2
         df = df.assign(robot=DEFAULT_ROBOT)
         df.attrs["where"] = where
+    if "disturbance_desc" not in df.columns:  # written before the flat family's pushes
+        df = df.assign(disturbance_desc="")
+        df.attrs["where"] = where
     cols = list(df.columns)
     if sorted(cols) != sorted(NAMES):
         missing = [n for n in NAMES if n not in cols]

@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 from bench import calibrate
+from bench.axes import axes
 from bench.schema import complete_row, write_csv
 from bench.spec import TrialSpec
 
@@ -54,7 +55,7 @@ def test_a_calibrated_family_and_the_three_ways_to_fail():
     assert not t.loc["hard_start", "easy_ok"] and t.loc["hard_start", "easy_worst"] == "a"
     assert t.loc["hard_start", "best"] == "b" and not t.loc["hard_start", "calibrated"]
     text = calibrate.render(df)
-    assert "| good | b 90% ok | a 10% ok | 0.60 ok | yes |" in text
+    assert "| good |  | b 90% ok | a 10% ok | 0.60 ok | yes |" in text  # no axis: unknown family
 
 
 def _write(path, df: pd.DataFrame) -> None:
@@ -81,5 +82,6 @@ def test_cli_writes_the_report_for_validation_seeds(tmp_path, capsys):
     _write(tmp_path / "trials.csv", grid({("raibert", "rough"): [1.0, 0.5, 0.0]}))
     assert calibrate.main([str(tmp_path)]) == 0
     text = (tmp_path / calibrate.REPORT).read_text()
-    assert "| rough | raibert 100% ok | raibert 0% ok | 0.50 ok | yes |" in text
+    axis = axes()["rough"]
+    assert f"| rough | {axis} | raibert 100% ok | raibert 0% ok | 0.50 ok | yes |" in text
     assert text in capsys.readouterr().out
