@@ -107,6 +107,22 @@ COLUMNS: tuple[Column, ...] = (
         "float",
         "duration_s - onset of fault_last when not success; empty when success or no fault",
     ),
+    _c(
+        "detection_time_s",
+        "float",
+        "when the stack's fault detector declared a fault [s]; empty: no fault or none declared",
+    ),
+    _c("detection_latency_s", "float", "detection_time_s - fault_time_s [s]"),
+    _c(
+        "recovery_time_s",
+        "float",
+        "fault to a stable three-legged stand (bench.fault_metrics) [s]; empty: none",
+    ),
+    _c(
+        "distance_after_fault_m",
+        "float",
+        "distance along the commanded course or path from fault_time_s to the end [m]",
+    ),
     _c("duration_s", "float", "simulated time reached [s]", **_D),
     _c("distance_m", "float", "distance covered along the commanded course or path [m]", **_D),
     _c("progress", "float", "distance_m / commanded distance so far (<= 1; < 0 backwards)", **_D),
@@ -127,6 +143,16 @@ COLUMNS: tuple[Column, ...] = (
     _c("zmp_cop_dist_mean", "float", "mean distance between the filtered ZMP and the COP [m]"),
     _c("cop_ip_tilt_max", "float", "max tilt of the COP-COM inverted pendulum [rad]"),
     _c("cop_ip_angacc_max", "float", "max COM angular acceleration about the COP [rad/s^2]"),
+    _c(
+        "cop_ip_tilt_max_after_fault",
+        "float",
+        "cop_ip_tilt_max over [fault_time_s, + MetricsConfig.fault_window] [rad]",
+    ),
+    _c(
+        "zmp_cop_dist_max_after_fault",
+        "float",
+        "zmp_cop_dist_max over [fault_time_s, + MetricsConfig.fault_window] [m]",
+    ),
     _c("stability_samples", "int", "samples behind the margins (100 Hz)", **_D),
     _c("zmp_samples", "int", "samples with a defined (load-gated) ZMP"),
     _c("foot_slip_m", "float", "sliding distance of the feet's contact points, summed [m]", **_D),
@@ -161,6 +187,16 @@ SCHEMA: dict[str, Column] = {c.name: c for c in COLUMNS}
 NAMES: tuple[str, ...] = tuple(SCHEMA)
 TIMING_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS if c.timing)
 DUE_COLUMNS: tuple[str, ...] = tuple(c.name for c in COLUMNS if c.due)
+FAULT_COLUMNS: tuple[str, ...] = (
+    "detection_time_s",
+    "detection_latency_s",
+    "recovery_time_s",
+    "distance_after_fault_m",
+    "cop_ip_tilt_max_after_fault",
+    "zmp_cop_dist_max_after_fault",
+)
+"""The per-trial fault columns (bench.fault_metrics, bench.stability): empty in a trial where
+no fault took effect, and in files written before them."""
 SPEC_COLUMNS: tuple[str, ...] = tuple(f for f in TrialSpec.__dataclass_fields__)
 PAIR_COLUMNS: tuple[str, ...] = tuple(c for c in SPEC_COLUMNS if c not in ("planner", "checkpoint"))
 """What two planners' trials share when they are the same trial (pairing key)."""
@@ -340,6 +376,10 @@ def validate_frame(df: pd.DataFrame) -> pd.DataFrame:
     if "disturbance_desc" not in df.columns:  # written before the flat family's pushes
         df = df.assign(disturbance_desc="")
         df.attrs["where"] = where
+    missing_fault = [n for n in FAULT_COLUMNS if n not in df.columns]
+    if missing_fault:  # written before the per-trial fault columns: empty
+        df = df.assign(**dict.fromkeys(missing_fault, ""))
+        df.attrs["where"] = where
     cols = list(df.columns)
     if sorted(cols) != sorted(NAMES):
         missing = [n for n in NAMES if n not in cols]
@@ -468,6 +508,7 @@ def nan_violations(df: pd.DataFrame) -> list[str]:
 __all__ = [
     "COLUMNS",
     "DUE_COLUMNS",
+    "FAULT_COLUMNS",
     "NAMES",
     "NOT_SIMULATED",
     "OUTCOMES",

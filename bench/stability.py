@@ -28,6 +28,10 @@ Definitions (seed 002, FT-Net; REFERENCE.md §5), in the horizontal (xy) plane u
   (the point of the foot sphere touching the ground, as a point of the calf body, from its
   Jacobian), integrated over the samples at which the foot is in contact, summed over the
   feet. A foot that rolls without sliding adds nothing (its contact point is at rest).
+- cop_ip_tilt_max_after_fault, zmp_cop_dist_max_after_fault: the same two criteria's largest
+  value over the samples in [fault onset, onset + `MetricsConfig.fault_window`] (the onset is
+  the row's fault_time_s); only recorded once a fault took effect, empty in a trial where none
+  did, NaN if the window holds no sample.
 - stability_violations: JSON {criterion: time [s] of its first violation}, the thresholds in
   `VIOLATION` (the report's "what predicts a fall" table measures their lead time).
 
@@ -107,6 +111,8 @@ class MetricsConfig:
     """Ticks between the points of a margin trace (25 × 2 ms = 50 ms)."""
     trace_dir: str | None = None
     """Directory to write each trial's traces to (<trial_id>.npz); None: keep none."""
+    fault_window: float = 1.0
+    """Window after the fault onset of the *_after_fault columns [s]."""
 
 
 def _stat(values: list[float], how: str) -> float:
@@ -173,6 +179,10 @@ class StabilityObserver:
         }
         self._values.update(cop_ip_tilt=[], cop_ip_angacc=[])
         self._first: dict[str, float] = {}
+        faults = ctx.extras.get("faults")
+        self._faults = faults if faults is not None and faults.faults else None
+        self._onset: float | None = None
+        self._after: dict[str, list[float]] = {"cop_ip_tilt": [], "zmp_cop_dist": []}
         self._slip = 0.0
         self._stride = max(1, self.cfg.trace_every // max(1, self.cfg.every))
         self._samples = 0
@@ -197,6 +207,23 @@ class StabilityObserver:
         self._values[name].append(value)
         if name in VIOLATION and name not in self._first and _violated(name, value):
             self._first[name] = t
+        if self._faults is not None and name in self._after:
+            self._record_after(name, value, t)
+
+    def _record_after(self, name: str, value: float, t: float) -> None:
+        """Keep `value` if `t` lies in the window after the fault onset."""
+        if self._onset is None:
+            self._onset = self._faults.fault_onset if self._faults is not None else None
+            if self._onset is None:
+                return
+        if self._onset <= t <= self._onset + self.cfg.fault_window:
+            self._after[name].append(value)
+
+    def _after_fault(self, name: str) -> float | None:
+        """Largest `name` in the window after the fault; None when no fault took effect."""
+        if self._faults is None or self._faults.fault_onset is None:
+            return None
+        return _stat(self._after[name], "max")
 
     # -- the sample --------------------------------------------------------------------------
     def on_step(
@@ -298,6 +325,8 @@ class StabilityObserver:
             "zmp_cop_dist_mean": _stat(v["zmp_cop_dist"], "mean"),
             "cop_ip_tilt_max": _stat(v["cop_ip_tilt"], "max"),
             "cop_ip_angacc_max": _stat(v["cop_ip_angacc"], "max"),
+            "cop_ip_tilt_max_after_fault": self._after_fault("cop_ip_tilt"),
+            "zmp_cop_dist_max_after_fault": self._after_fault("zmp_cop_dist"),
             "stability_samples": len(v["margin"]),
             "zmp_samples": len(v["zmp_margin"]),
             "foot_slip_m": self._slip,

@@ -8,7 +8,8 @@ the trial seed in `fault_window`, and the trial runs `after` seconds past the fa
 passes when the robot does not fall and its base height is back within `tolerance` of the
 three-legged stand height (the base height of the three-legged stance the stack commands:
 COM height + the COM's offset below the base) within `recovery_limit` of the fault, and stays
-there for 0.5 s (`recovery_time`). A `trot` trial trots at `vx` and the fault comes in
+there for 0.5 s (`recovery_time`, in bench.fault_metrics: every benchmark trial with a fault
+gets the same recovery_time_s column). A `trot` trial trots at `vx` and the fault comes in
 `fault_window`; it counts survival to the end and the distance walked after the fault (the
 stack walks on three legs at up to 0.1 m/s once the three-legged stance has settled).
 
@@ -33,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.fault_metrics import TOLERANCE, base_height, recovery_time, stand_height_three
 from bench.schema import read_csv, spec_from_row
 from bench.spec import TrialSpec
 from bench.trial import run_trial
@@ -40,7 +42,7 @@ from controllers.stack import StackConfig
 from episode import Episode
 from planners import make_planner
 from sim.faults import WEAK_SCALE, FaultInjector, JointFault
-from sim.robot import LEGS, body_inertia, load_pinocchio
+from sim.robot import LEGS
 from sim.start import stream_rng
 from sim.state import Command
 from sim.terrain_families import make_terrain
@@ -68,42 +70,10 @@ class RecoveryCase:
     """Trial length past the fault [s] (a trot trial ends at `duration` instead)."""
     duration: float | None = None
     """Trial length [s] (None: fault time + `after`)."""
-    tolerance: float = 0.05
+    tolerance: float = TOLERANCE
     """Height band around the three-legged stand height [m]."""
     recovery_limit: float = 1.5
     """Time after the fault by which the height must be back in the band [s]."""
-
-
-def stand_height_three(cfg: StackConfig) -> float:
-    """Base height of the commanded three-legged stance on flat ground [m]."""
-    _, com_offset = body_inertia(load_pinocchio())
-    return cfg.three_leg.com_height - float(com_offset[2])
-
-
-HOLD = 0.5
-"""A height back in the band counts as recovered once it stays there this long [s]."""
-
-
-def recovery_time(
-    t: np.ndarray, z: np.ndarray, t_fault: float, z3: float, tolerance: float
-) -> float | None:
-    """Time from the fault until the base height z(t) [m] is within `tolerance` of `z3` and
-    stays there for `HOLD` (or to the end of the trial, if sooner) [s]; 0 if it never left;
-    None if it never settles."""
-    inside = np.abs(z - z3) <= tolerance
-    idx = np.flatnonzero(t >= t_fault)
-    if idx.size == 0:
-        return None
-    start = None
-    for i in idx:
-        if not inside[i]:
-            start = None
-            continue
-        if start is None:
-            start = i
-        if t[i] - t[start] >= HOLD or i == len(t) - 1:
-            return max(0.0, float(t[start] - t_fault)) if start != idx[0] else 0.0
-    return None
 
 
 def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[str, Any]:
@@ -138,8 +108,7 @@ def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[s
     while not ep.step():
         st = ep.state
         times.append(st.t)
-        ground = float(terrain.height(st.pos[0:1], st.pos[1:2])[0])
-        heights.append(float(st.pos[2]) - ground)
+        heights.append(base_height(terrain, st))
         if x_at_fault is None and st.t >= t_fault:
             x_at_fault = float(st.pos[0])
     st = ep.state

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.fault_metrics import FaultObserver
 from bench.observers import CoreMetrics, Observer
 from bench.schema import OUTCOMES
 from bench.spec import GAIT_NAMES, PATH_NAMES, TrialSpec
@@ -141,7 +142,7 @@ def run_trial(
     if setup is not None:
         setup(ctx)
     core = CoreMetrics()
-    obs: list[Observer] = [core, *observers]
+    obs: list[Observer] = [core, FaultObserver(), *observers]
     for o in obs:
         o.start(ctx, ep.state)
 

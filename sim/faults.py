@@ -255,6 +255,14 @@ class FaultInjector:
         self._push: tuple[Push, int] | None = None
         self._ice = [e for e in self.events if isinstance(e, Ice)]
         self._capacity = np.ones(12)
+        self._fault_names = frozenset(e.name for e in self.faults)
+
+    @property
+    def fault_onset(self) -> float | None:
+        """Onset of the first fault event that took effect [s]; None while none has (the
+        disturbances do not count): the row's fault_time_s."""
+        times = [t for k, t in self.onsets.items() if k in self._fault_names]
+        return min(times) if times else None
 
     @classmethod
     def for_trial(
@@ -349,9 +357,8 @@ class FaultInjector:
     def summary(self, t_end: float, success: bool) -> dict[str, Any]:
         """Row columns: what was drawn, when it took effect, and how long the robot lasted
         (faults only), and the disturbances that took effect."""
-        names = {e.name for e in self.faults}
-        onsets = {k: t for k, t in self.onsets.items() if k in names}
-        first = min(onsets.values()) if onsets else None
+        onsets = {k: t for k, t in self.onsets.items() if k in self._fault_names}
+        first = self.fault_onset
         last_name = max(onsets, key=onsets.__getitem__) if onsets else None
         after = None
         if not success and last_name is not None:
