@@ -8,8 +8,9 @@ comparisons of planners on the same trials (exact McNemar, paired bootstrap), in
 means of the stability margins (stratified bootstrap intervals), probability of improvement,
 what predicts a fall (bench.predict: ROC AUC and lead time of every stability column), failure
 modes and solver-failure totals; with faults, a faults section (success and time to
-failure after the fault per planner and fault set, the drawn faults of each seed, and the
-margin traces of a representative trial per planner from traces/<trial_id>.npz).
+failure after the fault per planner and fault set, detection latency, recovery time and
+distance after the fault, the drawn faults of each seed, and the margin traces of a
+representative trial per planner from traces/<trial_id>.npz).
 manifest.json, when present, only adds provenance.
 """
 
@@ -315,6 +316,7 @@ def _faults_section(df: pd.DataFrame, planners: list[str], traced: pd.DataFrame 
         "feasible margin min (median)",
     ]
     out.append(md_table(header, rows))
+    out.append(_fault_response(df, planners))
     multi = [fs for fs in fault_sets(df) if "," in fs]
     if multi:
         out.append("\n### Failures by the last fault before the end\n")
@@ -362,6 +364,55 @@ def _faults_section(df: pd.DataFrame, planners: list[str], traced: pd.DataFrame 
         out.append(f"No trace files ({TRACES_DIR}/<trial_id>.npz) for these trials.\n")
     out.append("\n".join(f"![{n}]({PLOTS_DIR}/{n}.png)" for n in FAULT_PLOTS) + "\n")
     return "\n".join(out)
+
+
+def _median(v: pd.Series, scale: float = 1.0, digits: int = 2) -> str:
+    v = v.dropna().to_numpy(float)
+    return _f(float(np.median(v)) * scale, digits) if len(v) else "–"
+
+
+def _fault_response(df: pd.DataFrame, planners: list[str]) -> str:
+    """Detection, recovery and distance after the fault per fault set and planner, over the
+    trials where a fault took effect (bench.fault_metrics)."""
+    rows = []
+    for fs in fault_sets(df):
+        for p in planners:
+            r = df[(df.faults == fs) & (df.planner == p) & df.fault_time_s.notna()]
+            if r.empty:
+                continue
+            n = len(r)
+            rows.append(
+                [
+                    fs,
+                    p,
+                    n,
+                    f"{int(r.detection_time_s.notna().sum())}/{n}",
+                    _median(r.detection_latency_s, 1e3, 0),
+                    f"{int(r.recovery_time_s.notna().sum())}/{n}",
+                    _median(r.recovery_time_s),
+                    _median(r.distance_after_fault_m),
+                    _median(r.cop_ip_tilt_max_after_fault),
+                    _median(r.zmp_cop_dist_max_after_fault, digits=3),
+                ]
+            )
+    header = [
+        "faults",
+        "planner",
+        "took effect",
+        "detected",
+        "detection latency [ms]",
+        "stood on 3 legs",
+        "recovery time [s]",
+        "distance after fault [m]",
+        "COP-IP tilt max, 1 s after [rad]",
+        "ZMP-COP max, 1 s after [m]",
+    ]
+    return (
+        "\n### Detection, recovery and distance after the fault\n\n"
+        "Trials where a fault took effect; medians. *stood on 3 legs*: base height back within "
+        "5 cm of the three-legged stand height and held 0.5 s (recovery time from the onset).\n\n"
+        + md_table(header, rows)
+    )
 
 
 def render(

@@ -121,6 +121,16 @@ def _fault_rows() -> list[dict]:
                 feasible_margin_mean=0.1,
                 feasible_lp_fail=0,
             )
+            if not fails_before:  # detected 10 ms x (seed + 1) after; stood up unless it fell
+                latency = 0.01 * (seed + 1)
+                row.update(
+                    detection_time_s=onset + latency,
+                    detection_latency_s=latency,
+                    recovery_time_s=None if fails_after else 0.3,
+                    distance_after_fault_m=0.1 * (seed + 1),
+                    cop_ip_tilt_max_after_fault=0.5,
+                    zmp_cop_dist_max_after_fault=0.01,
+                )
             if fails_after:
                 row.update(outcome="fall", duration_s=onset + 0.5)
                 row["time_to_failure_after_fault_s"] = 0.5
@@ -167,6 +177,10 @@ def test_report_compares_the_planners_on_the_faults(tmp_path):
     # raibert: 2/4 succeed, 1 failed before the fault, 1 after; quadsdk: 2/4, 0 before, 2 after
     assert "| calf_loss,push | raibert | 4 | 3 | 2/4 = 0.50 [0.15, 0.85] | 1 | 1 | 0.50" in text
     assert "| calf_loss,push | quadsdk | 4 | 4 | 2/4 = 0.50 [0.15, 0.85] | 0 | 2 | 0.50" in text
+    # detection latency, recovery and distance after the fault: medians over the 3 / 4 trials
+    # where the fault took effect (raibert's seed 3 failed before it)
+    assert "| calf_loss,push | raibert | 3 | 3/3 | 20 | 2/3 | 0.30 | 0.20 | 0.50 | 0.010 |" in text
+    assert "| calf_loss,push | quadsdk | 4 | 4/4 | 25 | 2/4 | 0.30 | 0.25 | 0.50 | 0.010 |" in text
     assert "calf_loss: RL calf zero torque at 5.00 s" in text  # drawn faults per seed
     assert (d / "plots" / "fault_traces.png").stat().st_size > 1000
     assert (d / "plots" / "fault_outcomes.png").stat().st_size > 1000
