@@ -51,7 +51,7 @@ def test_the_stability_criteria_after_the_fault_are_its_worst(lost_rl):
     assert all(calm[c] is None for c in FAULT_COLUMNS)
     tilt = lost_rl["cop_ip_tilt_max_after_fault"]
     assert tilt <= lost_rl["cop_ip_tilt_max"]
-    assert tilt > 1.2 * calm["cop_ip_tilt_max"]  # the lost calf tips the pendulum over
+    assert tilt > 2.0 * calm["cop_ip_tilt_max"]  # 0.80 against 0.18 rad: the pendulum tips over
     assert 0.0 < lost_rl["zmp_cop_dist_max_after_fault"] <= lost_rl["zmp_cop_dist_max"]
 
 
