@@ -86,9 +86,8 @@ VIOLATION: dict[str, tuple[str, float]] = {
     "cop_ip_angacc": (">", 20.0),
 }
 """Criterion -> (direction, threshold) of a violation: COM outside the support region, COP
-within 2 cm of its edge, ZMP outside it, ZMP more than 5 cm from the COP, COP-IP tilted more
-than 0.35 rad (20°), COM angular acceleration about the COP above 40 rad/s² (normal trotting
-stays below about a third of it, measured on flat ground)."""
+within 2 cm of its edge, ZMP outside it, ZMP more than 0.2 m from the COP, COP-IP tilted more
+than 0.6 rad (34°), COM angular acceleration about the COP above 20 rad/s²."""
 
 
 @dataclass(frozen=True)
