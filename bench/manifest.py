@@ -184,13 +184,28 @@ def warn_version_mismatches(directory: Path) -> list[str]:
     return lines
 
 
-def check_same_config(directory: Path, manifest: dict[str, Any]) -> None:
-    """Raise ConfigError (naming what differs) unless `directory` holds the same config."""
+def check_same_config(
+    directory: Path, manifest: dict[str, Any], metrics_defaults: dict[str, Any] | None = None
+) -> None:
+    """Raise ConfigError (naming what differs) unless `directory` holds the same config.
+
+    metrics_defaults: today's MetricsConfig as a dict; a metrics setting added after the
+    directory was made counts as its default there (it did not exist, so the old run did
+    what the default does)."""
     old = read_manifest(directory)
     if old is None:
         return
     if old.get("config_key") == manifest["config_key"]:
         return
+    if metrics_defaults is not None:
+        cfg = old.get("config", {})
+        filled = {
+            "grid": cfg.get("grid", {}),
+            "metrics": {**metrics_defaults, **cfg.get("metrics", {})},
+            "hashes": {k: v["sha256"] for k, v in sorted(old.get("hashes", {}).items())},
+        }
+        if config_key(filled) == manifest["config_key"]:
+            return
 
     def flat(m: dict[str, Any]) -> dict[str, Any]:
         c = m.get("config", {})

@@ -30,7 +30,7 @@ from bench.manifest import (
     read_manifest,
     write_manifest,
 )
-from bench.schema import NAMES, CsvAppender, SchemaError, read_lines, write_lines
+from bench.schema import NAMES, CsvAppender, SchemaError, header, read_lines, write_lines
 from bench.stability import MetricsConfig
 from sim.exceptions import ConfigError
 
@@ -162,12 +162,14 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
     has_results = any((out / name).exists() for name in OUTPUTS)
     done: dict[str, str] = {}
     if has_results and run.resume:
-        check_same_config(out, manifest)
+        check_same_config(out, manifest, asdict(MetricsConfig()))
         if csv_path.exists():
             try:
                 done = read_lines(csv_path)
             except SchemaError as exc:
                 raise ConfigError(f"--resume: {exc}") from None
+            if done and not csv_path.read_text(encoding="utf-8").startswith(header()):
+                write_lines(csv_path, list(done.values()))  # a file from before a new column
         unknown = set(done) - {s.trial_id for s in specs}
         if unknown:
             raise ConfigError(f"--resume: {csv_path} holds trials not in this grid")

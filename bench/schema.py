@@ -197,6 +197,13 @@ FAULT_COLUMNS: tuple[str, ...] = (
 )
 """The per-trial fault columns (bench.fault_metrics, bench.stability): empty in a trial where
 no fault took effect, and in files written before them."""
+LEGACY_FILL: dict[str, str] = {
+    "robot": DEFAULT_ROBOT,  # before the robot column every trial was go2
+    "disturbance_desc": "",  # before the flat family's pushes
+    **dict.fromkeys(FAULT_COLUMNS, ""),  # before the per-trial fault columns
+}
+"""Columns added after results were committed, and the value they read as in a file written
+before them."""
 SPEC_COLUMNS: tuple[str, ...] = tuple(f for f in TrialSpec.__dataclass_fields__)
 PAIR_COLUMNS: tuple[str, ...] = tuple(c for c in SPEC_COLUMNS if c not in ("planner", "checkpoint"))
 """What two planners' trials share when they are the same trial (pairing key)."""
@@ -328,12 +335,27 @@ def read_lines(path: Path) -> dict[str, str]:
     lines = text.splitlines(keepends=True)
     if not lines:
         return {}
+    raw = _frame_from_text(text, str(path))
     if lines[0] != header():
-        raise SchemaError(f"{path}: header does not match the schema")
-    validate_frame(_frame_from_text(text, str(path)))
+        return _upgraded_lines(raw, str(path))
+    validate_frame(raw)
     out: dict[str, str] = {}
     for line in lines[1:]:
         out[next(csv.reader([line]))[0]] = line
+    return out
+
+
+def _upgraded_lines(raw: pd.DataFrame, where: str) -> dict[str, str]:
+    """trial_id -> CSV line in today's schema of a file written before a column was added:
+    the columns `validate_frame` fills for old files take their fill value, every other field
+    is kept as written (SchemaError when the file misses any other column)."""
+    validate_frame(raw)  # raises unless only LEGACY_FILL columns are missing
+    out: dict[str, str] = {}
+    for i in range(len(raw)):
+        fields = [str(raw[n].iloc[i]) if n in raw.columns else LEGACY_FILL[n] for n in NAMES]
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(fields)
+        out[fields[0]] = buf.getvalue()
     return out
 
 
@@ -370,15 +392,9 @@ def validate_frame(df: pd.DataFrame) -> pd.DataFrame:
     str columns hold "" for missing, float columns NaN, int columns pandas Int64 (<NA>).
     """
     where = df.attrs.get("where", "frame")
-    if "robot" not in df.columns:  # written before the robot column: every trial was go2
-        df = df.assign(robot=DEFAULT_ROBOT)
-        df.attrs["where"] = where
-    if "disturbance_desc" not in df.columns:  # written before the flat family's pushes
-        df = df.assign(disturbance_desc="")
-        df.attrs["where"] = where
-    missing_fault = [n for n in FAULT_COLUMNS if n not in df.columns]
-    if missing_fault:  # written before the per-trial fault columns: empty
-        df = df.assign(**dict.fromkeys(missing_fault, ""))
+    missing_new = {n: v for n, v in LEGACY_FILL.items() if n not in df.columns}
+    if missing_new:  # written before these columns existed
+        df = df.assign(**missing_new)
         df.attrs["where"] = where
     cols = list(df.columns)
     if sorted(cols) != sorted(NAMES):
@@ -509,6 +525,7 @@ __all__ = [
     "COLUMNS",
     "DUE_COLUMNS",
     "FAULT_COLUMNS",
+    "LEGACY_FILL",
     "NAMES",
     "NOT_SIMULATED",
     "OUTCOMES",

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from bench import compare
@@ -27,7 +28,7 @@ from bench.executors import HOOK_ENV
 from bench.grid import GridConfig, build_grid
 from bench.manifest import build_manifest, write_manifest
 from bench.runner import RunConfig, run_grid
-from bench.schema import TIMING_COLUMNS, read_csv
+from bench.schema import NAMES, TIMING_COLUMNS, read_csv
 
 REPO = Path(__file__).resolve().parents[2]
 PLANNERS = "raibert,quadsdk"  # no trained checkpoint needed
@@ -161,6 +162,28 @@ def test_kill_mid_write_then_resume(baseline, tmp_path):
     assert compare.main([*TINY, "--seeds", "2", "--out", str(out), "--resume"]) == 0
     assert rows_without_timing(out / "trials.csv") == rows_without_timing(baseline / "trials.csv")
     assert (out / "trials.csv").read_text().splitlines()[1] == lines[1].rstrip("\n")
+
+
+def test_resume_of_a_folder_written_before_the_newest_columns(baseline, tmp_path):
+    """A results folder from before the fault columns and the metrics setting that came with
+    them (fault_window): --resume rewrites its rows in today's schema, the fields as written
+    and the new columns empty, accepts its configuration, and runs only the missing trial."""
+    from bench.schema import FAULT_COLUMNS, header
+
+    out = tmp_path / "old"
+    shutil.copytree(baseline, out)
+    old_cols = [c for c in NAMES if c not in FAULT_COLUMNS]
+    df = pd.read_csv(out / "trials.csv", dtype=str, keep_default_na=False)
+    df.iloc[:1][old_cols].to_csv(out / "trials.csv", index=False, lineterminator="\n")
+    manifest = json.loads((out / "manifest.json").read_text())
+    del manifest["config"]["metrics"]["fault_window"]
+    manifest["config_key"] = "made before fault_window"
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert compare.main([*TINY, "--seeds", "2", "--out", str(out), "--resume"]) == 0
+    text = (out / "trials.csv").read_text()
+    assert text.startswith(header())
+    assert rows_without_timing(out / "trials.csv") == rows_without_timing(baseline / "trials.csv")
+    assert text.splitlines()[1] == (baseline / "trials.csv").read_text().splitlines()[1]
 
 
 def _run_cli(argv, capsys) -> tuple[int, str]:
