@@ -59,7 +59,7 @@ class TraversabilityConfig:
     """Weight of the roughness term (the slope term gets 1 - weight)."""
     hole_depth: float = 0.2
     """A vertex this far below the local maximum is a hole [m]. Above the highest stair rise
-    of the terrain families (0.16 m) so that stair treads stay valid, below their gap and
+    of the terrain families (0.18 m) so that stair treads stay valid, below their gap and
     trench depth (0.3 m)."""
     hole_radius: float = 0.25
     """Radius of the local maximum of the hole test [m]; must exceed half the widest hole."""
