@@ -6,7 +6,8 @@ fault_time_s: the first fault event that took effect) and is empty in a trial wh
 took effect (a trial without faults, or one that ended before its fault):
 
 - detection_time_s: the time the stack's actuator-fault detector (controllers.fault_detect)
-  declared a fault [s]; empty if it never did. It is the stack's
+  declared a fault [s]; empty if it never did. The one column kept without a fault: there it
+  is a false alarm, so a fault-free grid counts its false alarms. It is the stack's
   `counters.fault_detected_t` whenever the stack went three-legged on it; a locked joint is
   declared too, though the stack stays on four legs.
 - detection_latency_s: detection_time_s - fault_time_s [s] (< 0: an alarm before the fault).
@@ -123,10 +124,12 @@ class FaultObserver:
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
         """Run after CoreMetrics' summary (it measures the course at the final state)."""
         onset = self._onset
-        if self._faults is None or onset is None:
-            return dict.fromkeys(COLUMNS)
         det = ctx.stack.detector.detected
         t_det = float(det.time) if det is not None else None
+        if self._faults is None or onset is None:
+            # no fault took effect: a declared fault is a false alarm, and its time is kept
+            # (so a fault-free grid counts its false alarms: detection_time_s non-empty)
+            return {**dict.fromkeys(COLUMNS), "detection_time_s": t_det}
         rec = None
         ended = ctx.episode is not None and ctx.episode.reason in ENDINGS
         if ctx.stack.counters.fault_detected_t is not None and ended:

@@ -110,7 +110,8 @@ COLUMNS: tuple[Column, ...] = (
     _c(
         "detection_time_s",
         "float",
-        "when the stack's fault detector declared a fault [s]; empty: no fault or none declared",
+        "when the stack's fault detector declared a fault [s] (without a fault_time_s: a false"
+        " alarm); empty: none declared",
     ),
     _c("detection_latency_s", "float", "detection_time_s - fault_time_s [s]"),
     _c(

@@ -82,3 +82,19 @@ def test_files_written_before_the_fault_columns_read_them_empty(tmp_path, lost_r
     df = read_csv(path)
     assert df[list(FAULT_COLUMNS)].isna().all().all()
     assert df.fault_time_s.iloc[0] == lost_rl["fault_time_s"]
+
+
+def test_a_false_alarm_in_a_fault_free_trial_keeps_its_time():
+    """A detector made hair-trigger (any residual above 0.01 N m for one tick, on a joint that
+    kept up to 99 % of its torque) declares a fault in a fault-free trot: the row keeps that
+    time with no fault_time_s (a false alarm); the other fault columns stay empty."""
+    from controllers.fault_detect import DetectorConfig
+    from controllers.stack import StackConfig
+
+    cfg = StackConfig(detector=DetectorConfig(r_min=0.01, max_capacity=0.99, persist=1))
+    row = run_trial(TrialSpec(terrain="flat", seed=3, duration=1.5, vx=0.5), stack_cfg=cfg)
+    assert row["fault_time_s"] is None and row["detection_time_s"] is not None
+    assert 0.0 < row["detection_time_s"] < 1.5
+    from bench.fault_metrics import COLUMNS
+
+    assert all(row[c] is None for c in COLUMNS if c != "detection_time_s")
