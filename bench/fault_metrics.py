@@ -1,9 +1,10 @@
 """Per-trial fault columns: when the detector declared the fault, when the robot stood again on
 three legs, and how far it walked after the fault.
 
-Every column is measured from the fault onset (`FaultInjector.fault_onset`, the row's
-fault_time_s: the first fault event that took effect) and is empty in a trial where no fault
-took effect (a trial without faults, or one that ended before its fault):
+Every column is measured from the fault onset (`FaultInjector.response_onset`: the first
+actuator fault that took effect when the trial has one, a push before it not counting; else
+the first fault event, the row's fault_time_s) and is empty in a trial where that fault did
+not take effect (a trial without faults, or one that ended before its fault):
 
 - detection_time_s: the time the stack's actuator-fault detector (controllers.fault_detect)
   declared a fault [s]; empty if it never did. The one column kept without a fault: there it
@@ -113,7 +114,7 @@ class FaultObserver:
         if self._faults is None:
             return
         if self._onset is None:
-            self._onset = self._faults.fault_onset
+            self._onset = self._faults.response_onset
             if self._onset is None:
                 return
             self._along0 = self._along(ctx)

@@ -113,7 +113,11 @@ COLUMNS: tuple[Column, ...] = (
         "when the stack's fault detector declared a fault [s] (without a fault_time_s: a false"
         " alarm); empty: none declared",
     ),
-    _c("detection_latency_s", "float", "detection_time_s - fault_time_s [s]"),
+    _c(
+        "detection_latency_s",
+        "float",
+        "detection_time_s - the onset of the trial's actuator fault (in fault_desc) [s]",
+    ),
     _c(
         "recovery_time_s",
         "float",
@@ -122,7 +126,7 @@ COLUMNS: tuple[Column, ...] = (
     _c(
         "distance_after_fault_m",
         "float",
-        "distance along the commanded course or path from fault_time_s to the end [m]",
+        "distance along the commanded course or path from the actuator fault to the end [m]",
     ),
     _c("duration_s", "float", "simulated time reached [s]", **_D),
     _c("distance_m", "float", "distance covered along the commanded course or path [m]", **_D),
@@ -147,12 +151,12 @@ COLUMNS: tuple[Column, ...] = (
     _c(
         "cop_ip_tilt_max_after_fault",
         "float",
-        "cop_ip_tilt_max over [fault_time_s, + MetricsConfig.fault_window] [rad]",
+        "cop_ip_tilt_max over [actuator fault onset, + MetricsConfig.fault_window] [rad]",
     ),
     _c(
         "zmp_cop_dist_max_after_fault",
         "float",
-        "zmp_cop_dist_max over [fault_time_s, + MetricsConfig.fault_window] [m]",
+        "zmp_cop_dist_max over [actuator fault onset, + MetricsConfig.fault_window] [m]",
     ),
     _c("stability_samples", "int", "samples behind the margins (100 Hz)", **_D),
     _c("zmp_samples", "int", "samples with a defined (load-gated) ZMP"),

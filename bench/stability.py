@@ -30,7 +30,8 @@ Definitions (seed 002, FT-Net; REFERENCE.md §5), in the horizontal (xy) plane u
   feet. A foot that rolls without sliding adds nothing (its contact point is at rest).
 - cop_ip_tilt_max_after_fault, zmp_cop_dist_max_after_fault: the same two criteria's largest
   value over the samples in [fault onset, onset + `MetricsConfig.fault_window`] (the onset is
-  the row's fault_time_s); only recorded once a fault took effect, empty in a trial where none
+  `FaultInjector.response_onset`: the actuator fault's, else the row's fault_time_s); only
+  recorded once that fault took effect, empty in a trial where none
   did, NaN if the window holds no sample.
 - stability_violations: JSON {criterion: time [s] of its first violation}, the thresholds in
   `VIOLATION` (the report's "what predicts a fall" table measures their lead time).
@@ -212,7 +213,7 @@ class StabilityObserver:
     def _record_after(self, name: str, value: float, t: float) -> None:
         """Keep `value` if `t` lies in the window after the fault onset."""
         if self._onset is None:
-            self._onset = self._faults.fault_onset if self._faults is not None else None
+            self._onset = self._faults.response_onset if self._faults is not None else None
             if self._onset is None:
                 return
         if self._onset <= t <= self._onset + self.cfg.fault_window:
@@ -220,7 +221,7 @@ class StabilityObserver:
 
     def _after_fault(self, name: str) -> float | None:
         """Largest `name` in the window after the fault; None when no fault took effect."""
-        if self._faults is None or self._faults.fault_onset is None:
+        if self._faults is None or self._faults.response_onset is None:
             return None
         return _stat(self._after[name], "max")
 

@@ -264,6 +264,18 @@ class FaultInjector:
         times = [t for k, t in self.onsets.items() if k in self._fault_names]
         return min(times) if times else None
 
+    @property
+    def response_onset(self) -> float | None:
+        """Onset of the first actuator fault that took effect when the trial has one (a push
+        before it does not count: the detector and the three-legged mode answer the motor),
+        else of the first fault [s]; None while that has not happened. The per-trial fault
+        columns (bench.fault_metrics, bench.stability) are measured from it."""
+        joints = [e.name for e in self.faults if isinstance(e, JointFault)]
+        if not joints:
+            return self.fault_onset
+        times = [self.onsets[n] for n in joints if n in self.onsets]
+        return min(times) if times else None
+
     @classmethod
     def for_trial(
         cls,

@@ -98,3 +98,14 @@ def test_a_false_alarm_in_a_fault_free_trial_keeps_its_time():
     from bench.fault_metrics import COLUMNS
 
     assert all(row[c] is None for c in COLUMNS if c != "detection_time_s")
+
+
+def test_a_push_before_the_calf_loss_does_not_start_the_clock():
+    """results/faults, seed 1: a push at 5.53 s, the RL calf lost at 7.57 s. The detection
+    latency is the calf's (10 ms), not 2 s from the push; fault_time_s stays the push's."""
+    spec = TrialSpec(terrain="flat", seed=1, duration=8.5, vx=0.5, faults=("calf_loss", "push"))
+    row = run_trial(spec)
+    assert row["fault_time_s"] == pytest.approx(5.53, abs=0.01)
+    assert "RL calf zero torque at 7.57 s" in row["fault_desc"]
+    assert 0.0 < row["detection_latency_s"] < 0.05
+    assert row["detection_time_s"] == pytest.approx(7.57 + row["detection_latency_s"], abs=0.01)
