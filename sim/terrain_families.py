@@ -384,8 +384,8 @@ def mixed(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> He
     previous slope or stair segment ended: the course is continuous at a segment boundary
     except for what a rough, stone or trench segment has of its own steps.
     """
-    _, ys, origin = _grid(cfg)
     _, heights = mixed_segments(difficulty, rng, cfg)
+    origin = _grid(cfg)[2]
     return Heightfield(heights, cfg.resolution, origin)
 
 

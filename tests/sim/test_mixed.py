@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from sim.terrain_families import (
@@ -10,7 +12,6 @@ from sim.terrain_families import (
     TERRAINS,
     make_terrain,
     mixed_segments,
-    replace,
 )
 
 CFG = DEFAULT_CONFIG
