@@ -24,7 +24,8 @@ def axes(cfg: TerrainConfig = DEFAULT_CONFIG, push: PushTrain = FLAT_PUSHES) -> 
         "rough": (
             f"noise 0–±{100 * cfg.rough_amplitude[1]:g} cm on "
             f"{100 * cfg.rough_block_size:g} cm blocks with steps of "
-            f"{_cm(cfg.rough_block_height)}"
+            f"{_cm(cfg.rough_block_height)}, "
+            f"{100 * cfg.rough_hole_fraction[0]:g}–{100 * cfg.rough_hole_fraction[1]:g} % holes"
         ),
         "slopes": f"ramps of {cfg.slope_deg[0]:g}–{cfg.slope_deg[1]:g}°",
         "stairs": f"risers {_cm(cfg.stair_height)}, treads {_cm(cfg.stair_tread)}",

@@ -33,9 +33,11 @@ from bench.stability import MetricsConfig  # noqa: E402
 from sim.exceptions import ConfigError, StepbenchError  # noqa: E402
 
 
-def _same(a: Any, b: Any) -> bool:
+def _same(a: Any, b: Any, tol: float = 0.0) -> bool:
     if isinstance(a, float) and isinstance(b, float):
-        return a == b or (math.isnan(a) and math.isnan(b))
+        if math.isnan(a) or math.isnan(b):
+            return math.isnan(a) and math.isnan(b)
+        return a == b or abs(a - b) <= tol * max(1.0, abs(a), abs(b))
     return a == b
 
 
@@ -58,8 +60,9 @@ def replay(directory: str | Path, trial_id: str, video: VideoConfig | None = Non
     return recorded, replayed
 
 
-def differences(recorded: dict, replayed: dict) -> list[str]:
-    """Non-timing columns whose values differ (typed comparison, NaN equals NaN)."""
+def differences(recorded: dict, replayed: dict, tol: float = 0.0) -> list[str]:
+    """Non-timing columns whose values differ (typed comparison, NaN equals NaN; two floats
+    count as equal within ``tol`` x max(1, |a|, |b|): 0 asks for the same bits)."""
     from bench.schema import validate_row
 
     clean = validate_row(replayed)
@@ -73,7 +76,7 @@ def differences(recorded: dict, replayed: dict) -> list[str]:
             a = a.item()
         if a is not None and type(a) is not type(b) and b is not None:
             a = type(b)(a)
-        if not _same(a, b):
+        if not _same(a, b, tol):
             out.append(f"{name}: recorded {a!r}, replayed {b!r}")
     return out
 

@@ -57,6 +57,11 @@ class TerrainConfig:
     U(-h/2, h/2), so two neighbouring blocks differ by up to h [m], (easy, hard)."""
     rough_block_size: float = 0.3
     """Side of rough ground's blocks in [m] (not difficulty-scaled)."""
+    rough_hole_fraction: Range = (0.0, 0.08)
+    """Fraction of rough ground's blocks that are holes, (easy, hard): a missing block, a pit
+    one block wide where a blind foothold drops in and a terrain-aware one steps around."""
+    rough_hole_depth: float = 0.3
+    """Depth of rough ground's holes below the lowest point of the rest of the field [m]."""
     slope_deg: Range = (0.0, 36.0)
     """Ramp angle in [deg], (easy, hard)."""
     slope_ramp: float = 2.5
@@ -104,6 +109,7 @@ class TerrainConfig:
             "gap_depth",
             "slope_ramp",
             "rough_block_size",
+            "rough_hole_depth",
             "mixed_segment",
         )
         if self.feature_offset < 0.0:
@@ -116,6 +122,9 @@ class TerrainConfig:
         for name in ("stone_gap", "rough_block_height"):
             if min(getattr(self, name)) < 0.0:
                 raise ConfigError(f"TerrainConfig.{name} must be >= 0, got {getattr(self, name)}")
+        holes = self.rough_hole_fraction
+        if not all(0.0 <= v < 1.0 for v in holes):
+            raise ConfigError(f"TerrainConfig.rough_hole_fraction must lie in [0, 1), got {holes}")
         if not self.pad_start < 0.0 < self.pad_end:
             raise ConfigError("TerrainConfig needs pad_start < 0 < pad_end (spawn at x = 0)")
         if self.rough_layers < 1 or self.stair_steps < 1:
@@ -171,15 +180,18 @@ def _smoothing_matrix(n: int, sigma_cells: float) -> FloatArray:
 
 
 def rough(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> Heightfield:
-    """Smoothed random ground with steps in it: noise of max |h| = rough_amplitude, features
-    rough_scale wide, on blocks up to rough_block_height apart.
+    """Smoothed random ground with steps and holes in it: noise of max |h| = rough_amplitude,
+    features rough_scale wide, on blocks up to rough_block_height apart, a rough_hole_fraction
+    of them missing.
 
     The noise is a sum of ``rough_layers`` Gaussian-smoothed white-noise layers, each with a
     feature width L drawn from ``rough_scale`` (std L / 4, so +-2 std spans L), blended in over
     ``blend`` after the pad and rescaled so that max |h| equals the amplitude. The blocks are a
     lattice of squares of side ``rough_block_size`` from ``pad_end`` on, the lattice shifted by
     U(0, side) along x and y, each block raised by U(-h/2, h/2): vertical steps of up to h
-    between two vertices, where a blind foothold slips or stubs a toe.
+    between two vertices, where a blind foothold slips or stubs a toe. Each block is a hole
+    with probability ``rough_hole_fraction``: its vertices drop to ``rough_hole_depth`` below
+    the lowest vertex of the rest of the field.
     """
     xs, ys, origin = _grid(cfg)
     amp = _lerp(cfg.rough_amplitude, difficulty)
@@ -192,22 +204,38 @@ def rough(difficulty: float, rng: np.random.Generator, cfg: TerrainConfig) -> He
     field *= smoothstep((xs - cfg.pad_end) / cfg.blend)[None, :]
     peak = float(np.max(np.abs(field)))
     scale = amp / peak if peak > 0.0 else 0.0
-    field = field * scale + _blocks(xs, ys, _lerp(cfg.rough_block_height, difficulty), rng, cfg)
+    height = _lerp(cfg.rough_block_height, difficulty)
+    tops, holes = _blocks(xs, ys, height, _lerp(cfg.rough_hole_fraction, difficulty), rng, cfg)
+    field = field * scale + tops
+    if np.any(holes):
+        field[holes] = float(np.min(field[~holes])) - cfg.rough_hole_depth
     return Heightfield(field + 0.0, cfg.resolution, origin)  # + 0.0: no -0.0
 
 
 def _blocks(
-    xs: FloatArray, ys: FloatArray, height: float, rng: np.random.Generator, cfg: TerrainConfig
-) -> FloatArray:
-    """(ny, nx) heights of a lattice of square blocks beyond pad_end, each U(-h/2, h/2)."""
+    xs: FloatArray,
+    ys: FloatArray,
+    height: float,
+    hole_fraction: float,
+    rng: np.random.Generator,
+    cfg: TerrainConfig,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """(ny, nx) heights of a lattice of square blocks beyond pad_end, each U(-h/2, h/2), and
+    the (ny, nx) mask of the vertices on blocks that are holes, each with probability
+    hole_fraction (none on the pad)."""
     side = cfg.rough_block_size
     shift = rng.uniform(0.0, side, 2)
     ix = np.floor((xs - cfg.pad_end + shift[0]) / side).astype(np.intp)
     iy = np.floor((ys - ys[0] + shift[1]) / side).astype(np.intp)
-    tops = rng.uniform(-0.5 * height, 0.5 * height, (int(iy[-1]) + 1, int(ix[-1]) + 1))
-    out = tops[iy[:, None], np.maximum(ix, 0)[None, :]]
-    out[:, xs <= cfg.pad_end] = 0.0
-    return out
+    shape = (int(iy[-1]) + 1, int(ix[-1]) + 1)
+    tops = rng.uniform(-0.5 * height, 0.5 * height, shape)
+    pick = iy[:, None], np.maximum(ix, 0)[None, :]
+    out = tops[pick]
+    on_pad = xs <= cfg.pad_end
+    out[:, on_pad] = 0.0
+    holes = (rng.random(shape) < hole_fraction)[pick]
+    holes[:, on_pad] = False
+    return out, holes
 
 
 def _start_offset(rng: np.random.Generator, cfg: TerrainConfig) -> float:

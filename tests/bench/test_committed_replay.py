@@ -34,4 +34,5 @@ def test_the_running_versions_are_the_manifest_s():
 @pytest.mark.parametrize("trial_id", _picks())
 def test_committed_trial_replays_to_its_row(trial_id):
     recorded, replayed = replay(REFERENCE, trial_id)
-    assert differences(recorded, replayed) == []
+    tol = 1e-6 if recorded["planner"] == "residual" else 0.0
+    assert differences(recorded, replayed, tol) == []

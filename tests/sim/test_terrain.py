@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -162,7 +163,7 @@ def test_different_seeds_differ(name: str) -> None:
 
 def test_rough_amplitude() -> None:
     assert np.max(np.abs(make_terrain("rough", 0.0, 4).heights)) == 0.0
-    noise = TerrainConfig(rough_block_height=(0.0, 0.0))
+    noise = TerrainConfig(rough_block_height=(0.0, 0.0), rough_hole_fraction=(0.0, 0.0))
     assert np.max(np.abs(make_terrain("rough", 1.0, 4, noise).heights)) == pytest.approx(0.10)
     assert np.max(np.abs(make_terrain("rough", 0.5, 4, noise).heights)) == pytest.approx(0.05)
 
@@ -170,7 +171,7 @@ def test_rough_amplitude() -> None:
 def test_rough_blocks_are_squares_with_vertical_steps() -> None:
     """Without the noise the field is the block lattice: constant on 0.3 m squares (7 or 8
     vertices a side), tops within +-h/2, vertical steps of up to h between two vertices."""
-    cfg = TerrainConfig(rough_amplitude=(0.0, 0.0))
+    cfg = TerrainConfig(rough_amplitude=(0.0, 0.0), rough_hole_fraction=(0.0, 0.0))
     H = _course(make_terrain("rough", 1.0, 6, cfg))
     h = cfg.rough_block_height[1]
     assert np.max(np.abs(H)) <= 0.5 * h
@@ -180,8 +181,35 @@ def test_rough_blocks_are_squares_with_vertical_steps() -> None:
     assert np.all(runs[1:-1] + 1 >= round(cfg.rough_block_size / RES) - 1)
     assert np.all(runs[1:-1] + 1 <= round(cfg.rough_block_size / RES) + 1)
     # the noise on top keeps its amplitude: the whole field differs from the blocks by it
-    full = _course(make_terrain("rough", 1.0, 6))
+    full = _course(make_terrain("rough", 1.0, 6, replace(cfg, rough_amplitude=(0.0, 0.1))))
     assert 0.0 < np.max(np.abs(full - H)) <= 0.10 + 1e-12
+
+
+def test_rough_holes_are_missing_blocks() -> None:
+    """A hole is a whole block dropped to rough_hole_depth below the lowest vertex of the rest;
+    the same seed without holes gives the same ground elsewhere, the pad has none, and their
+    share of the blocks follows rough_hole_fraction (none at difficulty 0)."""
+    cfg = TerrainConfig(rough_hole_fraction=(0.0, 0.3))
+    solid = replace(cfg, rough_hole_fraction=(0.0, 0.0))
+    for seed in range(3):
+        assert np.array_equal(
+            make_terrain("rough", 0.0, seed, cfg).heights,
+            make_terrain("rough", 0.0, seed, solid).heights,
+        )
+        hf = make_terrain("rough", 1.0, seed, cfg)
+        H, ref = hf.heights, make_terrain("rough", 1.0, seed, solid).heights
+        holes = H != ref
+        assert np.all(H[~holes] == ref[~holes])
+        floor = float(np.min(ref[~holes])) - cfg.rough_hole_depth
+        assert np.allclose(H[holes], floor)
+        xs = hf.xs()
+        assert not holes[:, xs <= cfg.pad_end].any()
+        # the lattice (0.3 m, 7-8 vertices a side): a hole is at least a block wide (but
+        # the first and the last, which the pad or the field's end may cut)
+        inner = _runs(holes[H.shape[0] // 2, xs > cfg.pad_end])[1:-1]
+        assert inner.size and np.all(inner >= 7)
+        share = holes[:, xs > cfg.pad_end].mean()
+        assert 0.15 < share < 0.45, share
 
 
 @pytest.mark.parametrize(("difficulty", "rise"), [(0.0, 0.02), (1.0, 0.18)])
