@@ -28,7 +28,10 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
+from itertools import repeat
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +42,7 @@ from bench.schema import read_csv, spec_from_row
 from bench.spec import TrialSpec
 from bench.trial import run_trial
 from controllers.stack import StackConfig
+from controllers.three_leg_gait import TripodGaitConfig
 from episode import Episode
 from planners import make_planner
 from sim.faults import WEAK_SCALE, FaultInjector, JointFault
@@ -211,10 +215,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--shard", default="0/1", help="false-alarms --grid: K/N, every N-th from K")
     p.add_argument("--fault-mode", default="zero", help="zero, weak or lock")
+    p.add_argument("--workers", type=int, default=1, help="stand / trot: processes")
+    p.add_argument(
+        "--plan-reach",
+        type=float,
+        default=TripodGaitConfig().plan_reach,
+        help="trot: how far the planner's footholds move the three-legged steps [m] (0: not)",
+    )
     a = p.parse_args(argv)
+    if a.workers < 1 or not a.plan_reach >= 0.0:
+        p.error(f"--workers must be >= 1 and --plan-reach >= 0, got {a.workers}, {a.plan_reach}")
     if a.mode == "false-alarms":
         return _false_alarms(a)
-    rows = []
+    cases = []
     for leg in a.legs.split(","):
         for seed in range(a.seed0, a.seed0 + a.seeds):
             if a.mode == "stand":
@@ -233,7 +246,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                     joint=a.joint,
                     fault_mode=a.fault_mode,
                 )
-            row = run_case(case)
+            cases.append(case)
+    stack_cfg = StackConfig(three_leg_gait=TripodGaitConfig(plan_reach=a.plan_reach))
+    rows = []
+    with ProcessPoolExecutor(a.workers) if a.workers > 1 else nullcontext() as pool:
+        mapped = (
+            map(run_case, cases, repeat(stack_cfg))
+            if pool is None
+            else pool.map(run_case, cases, repeat(stack_cfg))
+        )
+        for row in mapped:  # in case order either way
             rows.append(row)
             print(json.dumps(row), flush=True)
     print(_summary(rows), file=sys.stderr)

@@ -147,7 +147,13 @@ class LocomotionStack:
         return self.gait, t - self.cfg.stand_time
 
     def timing(self, t: float) -> GaitTiming:
-        """Scheduled contact and time to next touchdown at time `t` [s]."""
+        """Scheduled contact and time to next touchdown at time `t` [s] (the three-legged
+        walk's, once it walks)."""
+        if self._walk3 is not None:
+            contact, ttd = self._walk3.timing(t)
+            return GaitTiming(
+                contact, ttd, self._walk3.stance_time, self.cfg.three_leg_gait.swing_time
+            )
         gait, tau = self._gait_at(t)
         ttd = gait.time_to_touchdown(tau)
         if gait is self.stand:
@@ -158,6 +164,19 @@ class LocomotionStack:
             stance_time=self.gait.stance_time,
             swing_time=self.gait.swing_time,
         )
+
+    @property
+    def plan_hips_body(self) -> np.ndarray:
+        """(4, 3) nominal foot points around the base the planners are shown: under the hips,
+        or, on the three-legged walk, where its feet stand around the base."""
+        return self.hips_body if self._walk3 is None else self._walk3.hips_body
+
+    def plan_command(self, command: Command) -> Command:
+        """The command the stack follows, as the planners are shown it: `command`, or on the
+        three-legged walk its forward speed alone, reduced to what three legs walk."""
+        if self._walk3 is None:
+            return command
+        return Command(self._walk3.speed, 0.0, 0.0)
 
     def _contact_table(self, t: float, n: int, dt: float) -> np.ndarray:
         times = t + dt * np.arange(n)
@@ -373,6 +392,7 @@ class LocomotionStack:
             pos, vel = three.com_reference(t)
             foot_pos, foot_vel, foot_acc = three.landing(t)
         else:
+            walk.set_plan(footholds)
             walk.update(t, state.foot_pos, state.foot_contact, state.com)
             stance = walk.contact(t, three.healthy, walk.touched)
             pos, vel = walk.com_reference(t)
@@ -429,7 +449,7 @@ class LocomotionStack:
         order = (first, second, partner)
         com, _ = three.com_reference(state.t)
         self._walk3 = ThreeLegGait(
-            gcfg, order, state.t, com, state.foot_pos, self._yaw3, command.vx
+            gcfg, order, state.t, com, state.foot_pos, self._yaw3, command.vx, state.pos
         )
         return self._walk3
 

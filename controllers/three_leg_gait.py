@@ -8,6 +8,12 @@ Each foot keeps its offset from the COM reference of the stance it started from:
 the COM reference of its touchdown + that offset + half a cycle of travel, so on average the
 feet stay where they were around the COM. During a swing two feet hold the robot; the swing is
 short (a capture step of the same length recovered the robot from a lost leg mid-trot).
+
+The footstep planner keeps planning through the same interface: the stack shows it this
+walk's timing (`timing`), its feet around the base (`hips_body`) and its speed, and a
+planner's foothold for a healthy leg (`set_plan`) moves that leg's next step, at most
+`plan_reach` from the walk's own foothold (the guard that keeps the COM over the triangle),
+and gives it the planner's height.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.swing import swing_reference
+from sim.exceptions import ConfigError
 
 
 @dataclass(frozen=True)
@@ -44,9 +51,23 @@ class TripodGaitConfig:
     """Largest planar distance of the COM reference ahead of the measured COM [m] (a robot
     that lags slows the reference instead of being pulled)."""
     reach: float = 0.03
-    """The swing aims this far below where the foot stood, so that a foot over lower ground
+    """The swing aims this far below its target height, so that a foot over lower ground
     still reaches it; a foot that touches in the second half of its swing is a support from
     then on [m]."""
+    plan_reach: float = 0.08
+    """Largest planar distance a planner's foothold moves a step from the walk's own foothold
+    [m]; 0 ignores the planner (the walk's footholds alone). The guard is needed: Raibert's
+    neutral-point term (T_stance / 2) v sees the sway of this walk as velocity (its footholds
+    wander 4-15 cm from the walk's on flat ground). Trotting at 0.3 m/s into a lost calf, FL
+    and RL, rough 0.25, validation seeds 500-509, survival to 12 s for reach 0 / 0.04 / 0.1:
+    raibert 12 / 10 / 9 of 20, quadsdk 11 / 10 / 10 (no difference significant; most falls
+    come in the capture step or as the base sinks on three feet, not from a foothold); on
+    flat, seeds 0-4, every leg: raibert 19 / 20 of 20 for reach 0 / 0.08. 0.08 lets a
+    planner move a foot off an edge or a hole's rim."""
+
+    def __post_init__(self) -> None:
+        if not self.plan_reach >= 0.0:
+            raise ConfigError(f"TripodGaitConfig.plan_reach must be >= 0, got {self.plan_reach}")
 
 
 class ThreeLegGait:
@@ -61,10 +82,14 @@ class ThreeLegGait:
         feet: np.ndarray,
         yaw: float,
         speed: float,
+        base: np.ndarray | None = None,
     ) -> None:
         """order: the healthy legs in stepping order; com: COM reference at t0 (3,) [m];
         feet: foot positions (4, 3) at t0 [m]; yaw: heading [rad]; speed: commanded forward
-        speed [m/s] (reduced to cfg.max_speed)."""
+        speed [m/s] (reduced to cfg.max_speed); base: base position at t0 (3,) [m] (the COM
+        when not given)."""
+        if base is None:
+            base = com
         self.cfg = cfg
         self.order = order
         self.t0 = float(t0)
@@ -77,6 +102,19 @@ class ThreeLegGait:
         self.stance_pos = np.array(feet, dtype=float)
         """Where each foot stands (its last touchdown) [m]."""
         self.lift_off = self.stance_pos.copy()
+        c, s = math.cos(yaw), math.sin(yaw)
+        rel = self.stance_pos[:, 0:2] - np.asarray(base, dtype=float)[None, 0:2]
+        self.hips_body = np.zeros((4, 3))
+        """The feet around the base at the start, base-yaw frame (z 0): what the planner is
+        shown as the nominal foot points under the hips [m]."""
+        self.hips_body[:, 0] = c * rel[:, 0] + s * rel[:, 1]
+        self.hips_body[:, 1] = -s * rel[:, 0] + c * rel[:, 1]
+        self.speed = v
+        """Forward speed of the walk [m/s] (the command reduced to max_speed)."""
+        self._plan: np.ndarray | None = None
+        self._held = np.full((4, 3), np.nan)
+        """The plan's foothold of each leg as it was at the leg's lift-off (nan: none)."""
+        self._k_now = 0
         self._p = self.com0.copy()
         self._t = self.t0
         self._k_lift = -1
@@ -137,14 +175,59 @@ class ThreeLegGait:
         """The foot of the current swing has touched the ground in its second half."""
         return self._touched
 
+    def timing(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """What a planner is shown at t: scheduled contact (4,) (the failed leg in the air) and
+        the time (4,) to each leg's next touchdown [s] (the failed leg: a period)."""
+        contact = np.zeros(4, dtype=bool)
+        contact[list(self.order)] = True
+        leg, _ = self.swinging(t)
+        if leg >= 0:
+            contact[leg] = False
+        ttd = np.full(4, self.period)
+        k_now = max(self._slot(t)[0], 0)
+        for k in range(k_now, k_now + 3):
+            ttd[self.order[k % 3]] = self.t0 + (k + 1) * self.slot - t
+        return contact, ttd
+
+    @property
+    def stance_time(self) -> float:
+        """How long a healthy foot stays down in a cycle [s]."""
+        return self.period - self.cfg.swing_time
+
+    def set_plan(self, footholds: np.ndarray | None) -> None:
+        """The planner's footholds (4, 3) [m]: each healthy leg's next touchdown (see
+        `foothold`); None: the walk's own."""
+        self._plan = None if footholds is None else np.array(footholds, dtype=float)
+
     def foothold(self, k: int) -> np.ndarray:
-        """Touchdown point (3,) of the step in slot k [m] (z: where the foot stood)."""
+        """Touchdown point (3,) of the step in slot k [m] (z: where the foot stood). When the
+        step is its leg's next one and a plan is set, the planner's foothold moved to within
+        `plan_reach` of it, at the planner's height."""
         leg = self.order[k % 3]
         t_td = self.t0 + (k + 1) * self.slot
         p, _ = self.com_reference(t_td)  # from the last update on
         out = p + self.offset[leg] + 0.5 * self.period * self.vel
         out[2] = self.stance_pos[leg, 2]
+        reach = self.cfg.plan_reach
+        plan = self._plan_for(k)
+        if plan is not None:
+            d = plan[0:2] - out[0:2]
+            n = float(np.hypot(d[0], d[1]))
+            out[0:2] += d * min(1.0, reach / n) if n > 0.0 else 0.0
+            out[2] = plan[2]
         return out
+
+    def _plan_for(self, k: int) -> np.ndarray | None:
+        """The planner's foothold (3,) for the step of slot k: held from its lift-off once the
+        step swings, the latest plan before; None when the step is not its leg's next one."""
+        if self._plan is None or self.cfg.plan_reach <= 0.0:
+            return None
+        if not self._k_now <= k < self._k_now + 3:
+            return None
+        leg = self.order[k % 3]
+        if k == self._k_lift and np.isfinite(self._held[leg, 0]):
+            return self._held[leg]
+        return self._plan[leg]
 
     def update(
         self,
@@ -165,12 +248,16 @@ class ThreeLegGait:
             if d > self.cfg.max_lead:
                 self._p[0:2] = com[0:2] + lead * (self.cfg.max_lead / d)
         k, within = self._slot(t)
+        self._k_now = max(k, 0)
         if k < 0:
             return
         if within >= self.cfg.stance_time and self._k_lift != k:
             self._k_lift = k
             leg = self.order[k % 3]
             self.lift_off[leg] = foot_pos[leg]
+            self._held[leg] = np.nan
+            if self._plan is not None:
+                self._held[leg] = self._plan[leg]
             self._touched = False
         leg, s = self.swinging(t)
         if leg >= 0 and s >= 0.5 and foot_contact is not None and foot_contact[leg]:

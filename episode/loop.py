@@ -179,9 +179,9 @@ class Episode:
         return make_context(
             st,
             self.terrain,
-            self.driven,
+            self.stack.plan_command(self.driven),
             self.stack.timing(st.t),
-            self.stack.hips_body,
+            self.stack.plan_hips_body,
             self.stack_cfg.reference.com_height,
             self.stack.foot_radius,
             self.world.cfg.robot,

@@ -65,3 +65,42 @@ def test_sway_moves_towards_the_line_of_the_two_supports():
     assert abs(moved - 0.5 * dist) < 1e-9
     p0, _ = g.com_reference(0.0)
     assert np.allclose(p0, 0.0)  # the sway ramps in from zero
+
+
+def test_timing_shown_to_planners_follows_the_step_order():
+    """Each healthy leg's time to touchdown is the end of its next slot (the swinging leg's:
+    of this one); the lost leg is in the air with a finite time; the feet around the base
+    are where they stand."""
+    g = _gait(0.1)
+    cfg = g.cfg
+    t = cfg.stance_time + 0.5 * cfg.swing_time  # FR swings in slot 0
+    contact, ttd = g.timing(t)
+    assert contact.tolist() == [True, False, True, False]
+    assert np.allclose(ttd[[1, 2, 0]], [g.slot - t, 2 * g.slot - t, 3 * g.slot - t])
+    assert np.isfinite(ttd[3]) and ttd[3] > 0
+    contact, ttd = g.timing(g.slot + 0.01)  # slot 1 (RL next), all three down
+    assert contact.tolist() == [True, True, True, False]
+    assert np.allclose(ttd[[2, 0, 1]], g.slot - 0.01 + np.array([0, 1, 2]) * g.slot)
+    assert np.allclose(g.hips_body[:, 0:2], FEET[:, 0:2])  # base at the origin, yaw 0
+    assert g.stance_time == g.period - cfg.swing_time
+
+
+def test_a_planned_foothold_moves_the_next_step_within_plan_reach():
+    g = _gait(0.1)
+    own = g.foothold(0)  # FR's next step
+    plan = np.tile(own, (4, 1))
+    plan[1] = own + [0.03, -0.02, 0.05]  # inside the reach: taken as it is, height too
+    g.set_plan(plan)
+    assert np.allclose(g.foothold(0), plan[1])
+    plan[1] = own + [0.3, 0.4, 0.0]  # 0.5 m away: moved plan_reach towards it
+    g.set_plan(plan)
+    f = g.foothold(0)
+    assert np.allclose(f[0:2], own[0:2] + g.cfg.plan_reach * np.array([0.6, 0.8]))
+    assert np.allclose(g.foothold(3), _gait(0.1).foothold(3))  # a later cycle: the walk's own
+    g.set_plan(None)
+    assert np.allclose(g.foothold(0), own)
+    off = ThreeLegGait(
+        TripodGaitConfig(sway=0.0, plan_reach=0.0), (1, 2, 0), 0.0, np.zeros(3), FEET, 0.0, 0.1
+    )
+    off.set_plan(plan)
+    assert np.allclose(off.foothold(0), own)
