@@ -194,6 +194,11 @@ def _summary(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def _run_with_reach(case: RecoveryCase, plan_reach: float) -> dict[str, Any]:
+    """run_case with the three-legged walk's plan_reach (a worker's task: picklable args)."""
+    return run_case(case, StackConfig(three_leg_gait=TripodGaitConfig(plan_reach=plan_reach)))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m bench.three_leg", description=__doc__.split("\n")[0]
@@ -247,13 +252,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                     fault_mode=a.fault_mode,
                 )
             cases.append(case)
-    stack_cfg = StackConfig(three_leg_gait=TripodGaitConfig(plan_reach=a.plan_reach))
     rows = []
     with ProcessPoolExecutor(a.workers) if a.workers > 1 else nullcontext() as pool:
         mapped = (
-            map(run_case, cases, repeat(stack_cfg))
+            map(_run_with_reach, cases, repeat(a.plan_reach))
             if pool is None
-            else pool.map(run_case, cases, repeat(stack_cfg))
+            else pool.map(_run_with_reach, cases, repeat(a.plan_reach))
         )
         for row in mapped:  # in case order either way
             rows.append(row)
