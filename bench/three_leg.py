@@ -134,6 +134,7 @@ def run_case(case: RecoveryCase, stack_cfg: StackConfig | None = None) -> dict[s
         "vx": case.vx,
         "reason": reason,
         "survived": not fell,
+        "fell_before_fault": fell and float(st.t) < t_fault,
         "t_end": float(st.t),
         "fault_time_s": t_fault,
         "detection_time_s": det.time if det is not None else None,
@@ -176,17 +177,25 @@ def false_alarm_row(spec: TrialSpec) -> dict[str, Any]:
 
 
 def _summary(rows: list[dict[str, Any]]) -> str:
+    """Per leg, then over all legs: survival (and how many fell before their fault came, on
+    four legs), recovery, detection latency, recovery time, distance after the fault."""
     lines = []
-    for leg in dict.fromkeys(r["leg"] for r in rows):
-        rs = [r for r in rows if r["leg"] == leg]
+    groups = {
+        leg: [r for r in rows if r["leg"] == leg] for leg in dict.fromkeys(r["leg"] for r in rows)
+    }
+    if len(groups) > 1:
+        groups["all"] = rows
+    for name, rs in groups.items():
         n = len(rs)
         surv = sum(r["survived"] for r in rs)
+        early = sum(r.get("fell_before_fault", False) for r in rs)
         rec = sum(r["recovered"] for r in rs)
         lat = [r["detection_latency_s"] for r in rs if r["detection_latency_s"] is not None]
         rt = [r["recovery_time_s"] for r in rs if r["recovery_time_s"] is not None]
         dist = [r["distance_after_fault_m"] for r in rs if r["survived"]]
         lines.append(
-            f"{leg}: survived {surv}/{n}, recovered {rec}/{n}, detection latency median "
+            f"{name}: survived {surv}/{n} ({early} fell before the fault), recovered {rec}/{n}, "
+            f"detection latency median "
             f"{np.median(lat) * 1e3 if lat else float('nan'):.0f} ms, recovery time median "
             f"{np.median(rt) if rt else float('nan'):.2f} s, distance after fault median "
             f"{np.median(dist) if dist else float('nan'):.2f} m"
