@@ -62,8 +62,8 @@ class TripodGaitConfig:
     and RL, rough 0.25, validation seeds 500-509, survival to 12 s for reach 0 / 0.04 / 0.1:
     raibert 12 / 10 / 9 of 20, quadsdk 11 / 10 / 10 (no difference significant; most falls
     come in the capture step or as the base sinks on three feet, not from a foothold); on
-    flat, seeds 0-4, every leg: raibert 19 / 20 of 20 for reach 0 / 0.08. 0.08 lets a
-    planner move a foot off an edge or a hole's rim."""
+    flat, the same seeds, every leg: raibert 40 / 40 / 40 of 40 for reach 0 / 0.04 / 0.08.
+    0.08 lets a planner move a foot off an edge or a hole's rim."""
 
     def __post_init__(self) -> None:
         if not self.plan_reach >= 0.0:
@@ -196,8 +196,9 @@ class ThreeLegGait:
 
     def set_plan(self, footholds: np.ndarray | None) -> None:
         """The planner's footholds (4, 3) [m]: each healthy leg's next touchdown (see
-        `foothold`); None: the walk's own."""
-        self._plan = None if footholds is None else np.array(footholds, dtype=float)
+        `foothold`; kept, not copied: the plan of a tick is not changed after); None: the
+        walk's own."""
+        self._plan = None if footholds is None else np.asarray(footholds, dtype=float)
 
     def foothold(self, k: int) -> np.ndarray:
         """Touchdown point (3,) of the step in slot k [m] (z: where the foot stood). When the
@@ -208,12 +209,11 @@ class ThreeLegGait:
         p, _ = self.com_reference(t_td)  # from the last update on
         out = p + self.offset[leg] + 0.5 * self.period * self.vel
         out[2] = self.stance_pos[leg, 2]
-        reach = self.cfg.plan_reach
         plan = self._plan_for(k)
         if plan is not None:
             d = plan[0:2] - out[0:2]
             n = float(np.hypot(d[0], d[1]))
-            out[0:2] += d * min(1.0, reach / n) if n > 0.0 else 0.0
+            out[0:2] += d * min(1.0, self.cfg.plan_reach / n) if n > 0.0 else 0.0
             out[2] = plan[2]
         return out
 
