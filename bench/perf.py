@@ -50,6 +50,9 @@ from sim.world import World
 MPC_BACKENDS = ("quadprog", "daqp", "proxsuite", "osqp", "casadi", "qpsolvers:daqp")
 WBC_BACKENDS = ("daqp", "proxsuite", "qpsolvers:quadprog", "osqp")
 
+LOOP_REPEATS = 3
+"""Closed-loop runs timed per variant (plain, suite observers); the median is reported."""
+
 WBC_REPLAY_TICKS = 600
 """Consecutive recorded ticks replayed per WBC backend (warm starts see a real sequence)."""
 
@@ -303,12 +306,22 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
     def mark_start(ctx) -> None:
         marks["loop_start"] = time.perf_counter()
 
+    # A short warm-up trial first: the first calls of a process load the compiled kernels
+    # (numba's cache) and the solvers' libraries, which no later trial pays again.
+    run_trial(replace(spec, duration=0.5), stack_cfg=stack_cfg, observers=suite_observers())
     # The clean closed loop: no recording; the clock starts once world, stack and planner exist.
-    row_clean = run_trial(spec, stack_cfg=stack_cfg, setup=mark_start)
-    loop_wall = time.perf_counter() - marks["loop_start"]
-    # The same with the benchmark suite's observers (what every grid trial runs).
-    row_suite = run_trial(spec, stack_cfg=stack_cfg, observers=suite_observers(), setup=mark_start)
-    suite_wall = time.perf_counter() - marks["loop_start"]
+    # LOOP_REPEATS runs each, with and without the suite's observers, alternated: medians.
+    loop_walls, suite_walls = [], []
+    for _ in range(LOOP_REPEATS):
+        row_clean = run_trial(spec, stack_cfg=stack_cfg, setup=mark_start)
+        loop_walls.append(time.perf_counter() - marks["loop_start"])
+        # The same with the benchmark suite's observers (what every grid trial runs).
+        row_suite = run_trial(
+            spec, stack_cfg=stack_cfg, observers=suite_observers(), setup=mark_start
+        )
+        suite_walls.append(time.perf_counter() - marks["loop_start"])
+    loop_wall = float(np.median(loop_walls))
+    suite_wall = float(np.median(suite_walls))
     parts = breakdown(spec, stack_cfg)
     holder: dict[str, Any] = {}
 

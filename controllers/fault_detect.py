@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from sim.robot import JOINT_KINDS, LEGS
 
@@ -115,6 +116,8 @@ class ActuatorFaultDetector:
         self._have = False
         self._feet_only = True
         self._run = np.zeros(12, dtype=int)
+        self._running = False
+        """Some joint is in a run of fault ticks (`_run.any()`, kept as a bool)."""
         self._run_start = np.zeros(12)
         self._caps: list[list[float]] = [[] for _ in range(12)]
 
@@ -163,18 +166,28 @@ class ActuatorFaultDetector:
             return self.detected
         if not (feet_only and self._feet_only):
             self._run[:] = 0
+            self._running = False
             for caps in self._caps:
                 caps.clear()
             return None
         qdd = (v - self._v) / self.dt
-        r = self._Mj @ qdd + self._hj - self._JjT @ foot_force.reshape(12) - self._tau
+        r = np.empty(12)
+        any_big = _residual(
+            self._Mj.dot(qdd),
+            self._hj,
+            self._JjT.dot(foot_force.reshape(12)),
+            self._tau,
+            self._free,
+            self.cfg.r_min,
+            r,
+            self.max_abs_residual,
+        )
         self.residual = r
-        np.maximum(self.max_abs_residual, np.abs(r) * self._free, out=self.max_abs_residual)
+        if not any_big and not self._running:
+            return None
         cfg = self.cfg
         tau = self._tau
         big = np.abs(r) > cfg.r_min
-        if not big.any() and not self._run.any():
-            return None
         with np.errstate(divide="ignore", invalid="ignore"):
             cap = np.where(np.abs(tau) > 1e-9, 1.0 + r / tau, np.inf)
         bad = big & (cap < cfg.max_capacity) & self._free
@@ -195,4 +208,24 @@ class ActuatorFaultDetector:
                     capacity=float(np.clip(np.median(self._caps[j]), 0.0, 1.0)),
                     locked=bool(np.ptp(self._caps[j]) > cfg.lock_spread),
                 )
+        self._running = bool(self._run.any())
         return self.detected
+
+
+@njit(cache=True, nogil=True)
+def _residual(Mq, hj, Jf, tau, free, r_min, r, max_abs):  # pragma: no cover - compiled
+    """r = M_j q̈ + h_j − J_jᵀ f − τ from the two products (the numpy expression's operations
+    in its order), the running max of |r| on the free joints (np.maximum's NaN rule) and
+    whether any |r| exceeds r_min, in one compiled pass."""
+    big = False
+    for k in range(12):
+        rk = Mq[k] + hj[k] - Jf[k] - tau[k]
+        r[k] = rk
+        a = abs(rk)
+        m = a * (1.0 if free[k] else 0.0)
+        cur = max_abs[k]
+        if cur == cur and (m != m or m > cur):
+            max_abs[k] = m
+        if a > r_min:
+            big = True
+    return big

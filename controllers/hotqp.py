@@ -8,11 +8,59 @@ change, warm start from the previous tick, and still report failure as a status 
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from controllers.exceptions import ConfigError
+
+
+@njit(cache=True, nogil=True)
+def crossed(lo, up):
+    """Some lower bound lies above its upper bound (`(lo > up).any()`, compiled)."""
+    for i in range(lo.shape[0]):
+        if lo[i] > up[i]:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def daqp_bounds(b, lo, up, bu, bl):
+    """DAQP's stacked bounds: b on both sides of the equality rows, then lo / up clipped to
+    ±1e30 (its infinity), in place."""
+    ne = b.shape[0]
+    for i in range(ne):
+        bu[i] = b[i]
+        bl[i] = b[i]
+    for i in range(lo.shape[0]):
+        bu[ne + i] = min(up[i], 1e30)
+        bl[ne + i] = max(lo[i], -1e30)
+
+
+@njit(cache=True, nogil=True)
+def violation(A, b, C, lo, up, x):
+    """Largest violation of A x = b and lo ≤ C x ≤ u, and max |b| (for the relative test),
+    in one compiled pass (~12 numpy calls before); NaN when x is not finite."""
+    for c in range(x.shape[0]):
+        if not math.isfinite(x[c]):
+            return math.nan, 0.0
+    worst = 0.0
+    bmax = 0.0
+    n = x.shape[0]
+    for r in range(A.shape[0]):
+        s = 0.0
+        for c in range(n):
+            s += A[r, c] * x[c]
+        worst = max(worst, abs(s - b[r]))
+        bmax = max(bmax, abs(b[r]))
+    for r in range(C.shape[0]):
+        s = 0.0
+        for c in range(n):
+            s += C[r, c] * x[c]
+        worst = max(worst, s - up[r], lo[r] - s)
+    return worst, bmax
 
 
 class HotQP:
@@ -29,22 +77,16 @@ class HotQP:
 
     def solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
         """Solve; the status is checked against the data, not taken on trust."""
-        if (lo > up).any():
+        if crossed(lo, up):
             self.reset()
             return np.full(self.n, np.nan), "infeasible"
         x, status = self._solve(H, g, A, b, C, lo, up)
         if status == "solved":
-            if not np.isfinite(x).all():
+            viol, b_max = violation(A, b, C, lo, up, x)
+            if viol != viol:
                 status = "nan"
-            else:
-                Cx = C @ x
-                viol = max(
-                    np.abs(A @ x - b).max(initial=0.0),
-                    (Cx - up).max(initial=0.0),
-                    (lo - Cx).max(initial=0.0),
-                )
-                if viol > self.tol * (1.0 + np.abs(b).max(initial=0.0)):
-                    status = "infeasible"
+            elif viol > self.tol * (1.0 + b_max):
+                status = "infeasible"
         if status != "solved":
             self.reset()
         return x, status
@@ -123,14 +165,17 @@ class DaqpHot(HotQP):
         self._bl = np.zeros(n_eq + n_in)
         self._sense = np.concatenate([np.full(n_eq, 5), np.zeros(n_in)]).astype(np.int32)
 
+    def stacked(self) -> tuple[np.ndarray, np.ndarray]:
+        """Views (A, C) of the solver's own stacked constraint matrix: a caller that fills
+        these spares the copy of both into it on every solve."""
+        return self._A[: self.n_eq], self._A[self.n_eq :]
+
     def _solve(self, H, g, A, b, C, lo, up) -> tuple[np.ndarray, str]:
         ne = self.n_eq
-        self._A[:ne] = A
-        self._A[ne:] = C
-        self._bu[:ne] = b
-        self._bl[:ne] = b
-        np.minimum(up, 1e30, out=self._bu[ne:])
-        np.maximum(lo, -1e30, out=self._bl[ne:])
+        if A.base is not self._A or C.base is not self._A:
+            self._A[:ne] = A
+            self._A[ne:] = C
+        daqp_bounds(b, lo, up, self._bu, self._bl)
         try:
             x, _, exitflag, info = self._daqp.solve(H, g, self._A, self._bu, self._bl, self._sense)
             self.iterations = int(info.get("iterations", 0)) if isinstance(info, dict) else 0

@@ -32,7 +32,7 @@ from controllers.gait import Gait, make_gait
 from controllers.mpc import ConvexMPC, MPCConfig, MPCSolution
 from controllers.reference import BodyReference, BodyTarget, ReferenceConfig
 from controllers.swing import SwingConfig, swing_apex, swing_reference
-from controllers.three_leg import ThreeLegConfig, ThreeLegStance
+from controllers.three_leg import HeightMap, ThreeLegConfig, ThreeLegStance, flattest_spot
 from controllers.three_leg_gait import ThreeLegGait, TripodGaitConfig
 from controllers.wbc import WBCConfig, WBCReference, WholeBodyController
 from sim.robot import PinRobot, body_inertia, hip_positions_body
@@ -113,6 +113,9 @@ class LocomotionStack:
         self.tau_max = robot.torque_limits()
         self._neg_tau_max = -self.tau_max
         self.counters = StackCounters()
+        self.terrain: HeightMap | None = None
+        """The terrain map the planners see (set by the episode): only the capture step of a
+        three-legged recovery reads it."""
         self._tick = 0
         self._liftoff = np.zeros((4, 3))
         self._prev_contact = np.ones(4, dtype=bool)
@@ -369,8 +372,10 @@ class LocomotionStack:
         cy, sy = math.cos(yaw), math.sin(yaw)
         base = state.pos[0:2] + np.array([cy * x - sy * y, sy * x + cy * y])
         xy = base + c.capture_preview * state.vel[0:2]
-        z = float(self._footholds[partner, 2])
-        return np.array([xy[0], xy[1], z])
+        if self.terrain is None:
+            return np.array([xy[0], xy[1], float(self._footholds[partner, 2])])
+        x, y = (float(a) for a in flattest_spot(self.terrain, xy, c.capture_search))
+        return np.array([x, y, float(self.terrain.height(x, y)) + self.foot_radius])
 
     def _step_three_legs(
         self, state: RobotState, footholds: np.ndarray, command: Command

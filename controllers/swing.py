@@ -4,8 +4,8 @@ xy: cubic with zero end velocities (smoothstep in the swing phase). z: two cubic
 through an apex `clearance` above the HIGHER of the lift-off and touchdown heights, with zero
 vertical velocity at lift-off, apex and touchdown. Position, velocity and acceleration.
 
-`swing_reference` runs every control tick on four feet: it does the arithmetic on Python
-floats (a dozen numbers: numpy's per-call overhead made it 15 µs, now 6.5 µs), with the same
+`swing_reference` runs every control tick on four feet: its arithmetic is compiled (numba; a
+dozen numbers: numpy's per-call overhead made it 15 µs, Python floats 6.5 µs), with the same
 operations in the same order as the array formulas in its docstring, so the results are bit
 for bit those of the array version.
 """
@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -52,19 +53,33 @@ def swing_reference(
     Array form (S = s for x, y; 2s or 2s − 1 for z, on the half's end points; rate = (1, 1, 2)/T):
     pos = start + (3 − 2S) S S δ, vel = 6 S (1 − S) δ rate, acc = (6 − 12 S) δ rate².
     """
-    pos: list[float] = []
-    vel: list[float] = []
-    acc: list[float] = []
+    p0 = np.ascontiguousarray(p0, dtype=np.float64)
+    n = p0.shape[0]
+    pos, vel, acc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    _swing(
+        p0,
+        np.ascontiguousarray(pf, dtype=np.float64),
+        np.ascontiguousarray(apex, dtype=np.float64).reshape(n),
+        np.ascontiguousarray(s, dtype=np.float64).reshape(n),
+        float(duration),
+        pos,
+        vel,
+        acc,
+    )
+    return pos, vel, acc
+
+
+@njit(cache=True, nogil=True)
+def _swing(p0, pf, apex, s, duration, pos, vel, acc):  # pragma: no cover - compiled
+    """`swing_reference`'s arithmetic, compiled: scalar operations in the order of its array
+    form (no fused multiply-add), so the results are bit for bit the array version's."""
     r = 1.0 / duration
     rz = 2.0 / duration
-    for (ax, ay, az), (bx, by, bz), top, si in zip(
-        np.asarray(p0).tolist(),
-        np.asarray(pf).tolist(),
-        np.asarray(apex).tolist(),
-        np.asarray(s).tolist(),
-        strict=True,
-    ):
-        S = min(1.0, max(0.0, si))
+    for i in range(p0.shape[0]):
+        ax, ay, az = p0[i, 0], p0[i, 1], p0[i, 2]
+        bx, by, bz = pf[i, 0], pf[i, 1], pf[i, 2]
+        top = apex[i]
+        S = min(1.0, max(0.0, s[i]))
         if S < 0.5:
             Sz, z0, dz = 2.0 * S - 0.0, az, top - az
         else:
@@ -74,8 +89,12 @@ def swing_reference(
         w = 6.0 * S * (1.0 - S)
         c = 6.0 - 12.0 * S
         drx, dry, drz = dx * r, dy * r, dz * rz
-        pos += (ax + b * dx, ay + b * dy, z0 + (3.0 - 2.0 * Sz) * Sz * Sz * dz)
-        vel += (w * drx, w * dry, (6.0 * Sz * (1.0 - Sz)) * drz)
-        acc += (c * drx * r, c * dry * r, (6.0 - 12.0 * Sz) * drz * rz)
-    shape = (len(pos) // 3, 3)
-    return np.array(pos).reshape(shape), np.array(vel).reshape(shape), np.array(acc).reshape(shape)
+        pos[i, 0] = ax + b * dx
+        pos[i, 1] = ay + b * dy
+        pos[i, 2] = z0 + (3.0 - 2.0 * Sz) * Sz * Sz * dz
+        vel[i, 0] = w * drx
+        vel[i, 1] = w * dry
+        vel[i, 2] = (6.0 * Sz * (1.0 - Sz)) * drz
+        acc[i, 0] = c * drx * r
+        acc[i, 1] = c * dry * r
+        acc[i, 2] = (6.0 - 12.0 * Sz) * drz * rz

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -33,6 +34,39 @@ from controllers.swing import swing_reference
 from controllers.wbc import LegPosture
 
 PHASES = ("lift", "plant", "brace", "capture", "stand")
+
+FOOT_SPAN = 0.03
+"""Half-width of the ground a foot needs, for the capture step's flatness check [m]."""
+SEARCH_STEP = 0.02
+"""Spacing of the capture step's candidate spots [m]."""
+
+
+class HeightMap(Protocol):
+    """The terrain map's height query (planners.base.TerrainQuery's)."""
+
+    def height(self, x, y): ...
+
+
+def flattest_spot(terrain: HeightMap, xy: np.ndarray, radius: float) -> np.ndarray:
+    """The spot within `radius` of `xy` whose ground under a foot (the centre and four points
+    FOOT_SPAN away) varies least in height; ties go to the nearest (radius 0: `xy`)."""
+    xy = np.asarray(xy, dtype=float)
+    if radius <= 0.0:
+        return xy
+    n = int(radius / SEARCH_STEP)
+    g = SEARCH_STEP * np.arange(-n, n + 1)
+    cx, cy = np.meshgrid(g, g)
+    keep = cx**2 + cy**2 <= radius**2 + 1e-12
+    cand = xy + np.stack([cx[keep], cy[keep]], axis=1)
+    offs = FOOT_SPAN * np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]], dtype=float)
+    pts = cand[:, None, :] + offs[None, :, :]
+    h = np.asarray(terrain.height(pts[..., 0], pts[..., 1]))
+    spread = h.max(axis=1) - h.min(axis=1)
+    dist = np.hypot(cand[:, 0] - xy[0], cand[:, 1] - xy[1])
+    best = np.lexsort((dist, np.round(spread, 4)))[0]
+    return cand[best]
+
+
 """Phases of the recovery (see ThreeLegStance): lift, plant, brace, stand for the peg
 strategy; capture, stand for the capture step."""
 STRATEGIES = ("peg", "capture")
@@ -56,6 +90,11 @@ class ThreeLegConfig:
     rough ground while walking (4/10 of a hard rough 0.5 set survived; 0.35: 6/10) [-]."""
     capture_preview: float = 0.15
     """The capture foothold leads by the COM velocity times this [s]."""
+    capture_search: float = 0.0
+    """With the terrain map (the one the planners see): the capture foothold moves to the
+    flattest spot within this radius of its nominal place, at the map's height there
+    (0: the map's height at the nominal place). Without a map its height is that of the
+    partner's planned foothold [m]."""
     lift_time: float = 0.12
     """Time the failed leg's thigh swings back and up after the detection [s]."""
     lift_q: tuple[float, float, float] = (0.15, 1.6, -1.6)

@@ -22,8 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from controllers.hotqp import HOT_BACKENDS, make_hot
+from controllers.hotqp import HOT_BACKENDS, DaqpHot, make_hot
 from controllers.qp import QPProblem, make_backend
+from controllers.wbc_kernel import J0, NV, assemble, task_gradient
 from sim.robot import PinRobot
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -160,6 +161,10 @@ class WholeBodyController:
         self._l = np.full(32, -1e20)
         self._u = np.zeros(32)
         self._A = np.zeros((6 + 12, self.n))
+        if isinstance(self._hot, DaqpHot):  # fill the solver's own stacked matrix
+            self._A, C_rows = self._hot.stacked()
+            C_rows[:] = self._C
+            self._C = C_rows
         self._b = np.zeros(18)
         # Tasks on q̈ (rows: COM 3, base orientation 3, feet 12); the force and posture tasks
         # have constant (identity) Jacobians, so their Hessian part is precomputed.
@@ -193,6 +198,23 @@ class WholeBodyController:
         self._mass = float(sum(inertia.mass for inertia in self.model.inertias))
         self._tau_max_nominal = self._tau_max.copy()
         self._override: LegPosture | None = None
+        # Packed inputs of the compiled assembly (controllers.wbc_kernel.assemble).
+        self._rows = np.ones(12)
+        self._hj = np.zeros(12)
+        self._damping12 = np.full(12, float(self._damping))
+        self._gains = np.array(
+            [
+                cfg.kp_com,
+                cfg.kd_com,
+                cfg.kp_ori,
+                cfg.kd_ori,
+                (cfg.kp_swing, cfg.kd_swing, cfg.w_force),
+                (cfg.w_posture, cfg.kp_posture, cfg.kd_posture),
+            ],
+            dtype=float,
+        )
+        if nv != NV or self._jv != slice(J0, J0 + 12) or self._jq != slice(7, 19):
+            raise ValueError(f"WBC kernel expects nv={NV} with joints at {J0}:{J0 + 12}")
 
     # -- fault mode (never called in a fault-free trial) -------------------------------------
     def set_capacity(self, capacity: np.ndarray, limp_band: float = 0.05) -> None:
@@ -246,76 +268,39 @@ class WholeBodyController:
 
         foot_pos: (4, 3) measured foot positions, world [m]; R: base rotation (body -> world).
         """
-        cfg, m, d, nv = self.cfg, self.model, self.data, self.nv
+        m, d, nv = self.model, self.data, self.nv
         pin.computeAllTerms(m, d, q, v)
         pin.centerOfMass(m, d, q, v, self._a0)
-        M, h = d.M, d.nle
-        jv = self._jv
-        Jc, dJv, Jc3, dJv3 = self._Jc, self._dJv, self._Jc3, self._dJv3
+        Jc3, dJv3 = self._Jc3, self._dJv3
         for i, fid in self._feet:
             Jc3[i] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
             dJv3[i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
         key = ref.stance.tobytes()
         rows, swing_eye, fz_bounds, w_sw = self._stance_pattern(ref.stance)
-        new_pattern = key != self._pattern_key
-        self._pattern_key = key
-        vj = v[jv]
-        hj = h[jv] + self._damping * vj
-        # Equalities: floating-base dynamics, stance feet fixed, swing forces zero.
-        A, b = self._A, self._b
-        A[0:6, 0:nv] = M[0:6]
-        np.negative(Jc[:, 0:6].T, out=A[0:6, nv:])
-        np.negative(h[0:6], out=b[0:6])
-        np.multiply(Jc, rows, out=A[6:, 0:nv])
-        np.multiply(dJv, rows[:, 0], out=b[6:])
-        np.negative(b[6:], out=b[6:])
-        # Inequalities: torque limits, then friction pyramid + normal force bounds.
-        C, lo, up = self._C, self._l, self._u
-        Mj = M[jv]
-        JjT = Jc[:, jv].T
-        C[0:12, 0:nv] = Mj
-        np.negative(JjT, out=C[0:12, nv:])
-        np.subtract(self._neg_tau_max, hj, out=lo[0:12])
-        np.subtract(self._tau_max, hj, out=up[0:12])
-        # Tasks (rows of Jt x ≈ rt, weighted by wt); rows 6:18 of Jt are Jc already.
-        Jt, rt, wt = self._Jt, self._rt, self._wt
-        if new_pattern:
+        A, b, C, lo, up = self._A, self._b, self._C, self._l, self._u
+        Jt, wt, H, g = self._Jt, self._wt, self._H, self._g
+        if key != self._pattern_key:
+            self._pattern_key = key
             A[6:, nv:] = swing_eye
             lo[12:32] = fz_bounds[0:20]
             up[12:32] = fz_bounds[20:40]
             wt[6:18] = w_sw
+            self._rows = rows[:, 0].copy()
         ov = self._override
         if ov is not None:
             wt[6 + 3 * ov.leg : 9 + 3 * ov.leg] = 0.0
-        rt[0:3] = (
-            ref.com_acc
-            + self._kp_com * (ref.com_pos - d.com[0])
-            + self._kd_com * (ref.com_vel - d.vcom[0])
-            - d.acom[0]
-        )
         Jt[0:3] = d.Jcom
-        omega = R @ v[3:6]
-        E = (ref.R @ R.T).tolist()
-        e_rot = 0.5 * np.array([E[2][1] - E[1][2], E[0][2] - E[2][0], E[1][0] - E[0][1]])
-        rt[3:6] = ref.ang_acc + self._kp_ori * e_rot + self._kd_ori * (ref.omega - omega)
         Jt[3:6, 3:6] = R
-        foot_vel = Jc @ v
-        rt[6:18] = (
-            ref.foot_acc.reshape(12)
-            + cfg.kp_swing * (ref.foot_pos - foot_pos).reshape(12)
-            + cfg.kd_swing * (ref.foot_vel.reshape(12) - foot_vel)
-            - dJv
-        )
-        Jw = np.multiply(Jt, wt[:, None], out=self._Jw)
-        H = self._H
-        np.add(self._Hc_qq, np.matmul(Jt.T, Jw, out=self._JtJw), out=H[0:nv, 0:nv])
-        g = self._g
-        np.matmul(Jw.T, rt, out=g[0:nv])
-        np.negative(g[0:nv], out=g[0:nv])
-        g[jv] -= cfg.w_posture * (
-            cfg.kp_posture * (self._q_nom - q[self._jq]) - cfg.kd_posture * vj
-        )
-        np.multiply(ref.forces.reshape(12), -cfg.w_force, out=g[nv:])
+        M, hj, rt, Jw = d.M, self._hj, self._rt, self._Jw
+        assemble(
+            M, d.nle, Jt, self._dJv, self._rows, self._damping12, v, self._tau_max, wt,
+            self._gains, ref.R.dot(R.T), R.dot(v[3:6]), self._Jc.dot(v),
+            ref.com_acc, ref.com_pos, ref.com_vel, d.com[0], d.vcom[0], d.acom[0], ref.ang_acc,
+            ref.omega, ref.foot_acc, ref.foot_pos, foot_pos, ref.foot_vel, ref.forces,
+            A, b, C, lo, up, hj, rt, Jw, g,
+        )  # fmt: skip
+        np.add(self._Hc_qq, np.dot(Jt.T, Jw, out=self._JtJw), out=H[0:nv, 0:nv])
+        task_gradient(g, Jw.T.dot(rt), v, q[self._jq], self._q_nom, self._gains)
         if ov is not None:
             self._add_leg_posture(ov, q, v, H, g)
         problem = None
@@ -332,7 +317,7 @@ class WholeBodyController:
             problem = problem or self._problem(H, g)
         qdd, f = x[0:nv], x[nv:]
         if status == "solved":
-            tau = Mj @ qdd + hj - JjT @ f
+            tau = M[self._jv] @ qdd + hj - Jt[6:18, self._jv].T @ f
         else:
             tau = np.full(12, np.nan)
         return WBCOutput(

@@ -142,6 +142,7 @@ class Episode:
         self.faults.start(self.world)
         self.stack_cfg = stack_cfg or StackConfig()
         self.stack = LocomotionStack(self.world.robot, self.world.dt, self.stack_cfg)
+        self.stack.terrain = terrain
         command = command or Command(0.0, 0.0, 0.0)
         self.planner = planner
         planner.reset(seed)

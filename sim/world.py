@@ -162,12 +162,13 @@ class World:
         self._cfrc_ext = d.cfrc_ext
         self._warn_number = d.warning.number
         self._geom_leg_list = self._geom_leg.tolist()
+        self._dt = float(self.model.opt.timestep)
         self._geom_trunk_list = self._geom_trunk.tolist()
 
     @property
     def dt(self) -> float:
-        """Simulation step [s]."""
-        return float(self.model.opt.timestep)
+        """Simulation step [s] (the model's, read once: nothing changes it after the build)."""
+        return self._dt
 
     def _classify_geoms(self) -> None:
         m = self.model
@@ -316,7 +317,7 @@ class World:
         # sim.state.mj_to_pin, with the index maps folded into one gather each
         q_pin = qpos[self._pin_from_qpos]
         v_pin = qvel[self._pin_from_qvel]
-        v_pin[0:3] = R.T @ qvel[0:3]
+        v_pin[0:3] = R.T.dot(qvel[0:3])
         return RobotState(
             t=float(d.time),
             pos=qpos[0:3].copy(),
@@ -324,7 +325,7 @@ class World:
             R=R,
             rpy=rot_to_rpy(R),
             vel=qvel[0:3].copy(),
-            omega=R @ qvel[3:6],
+            omega=R.dot(qvel[3:6]),
             q=qpos[self._jq].copy(),
             dq=qvel[self._jv].copy(),
             q_pin=q_pin,

@@ -112,3 +112,53 @@ def test_capture_step_goes_to_the_midline_and_ends_in_stand():
     landed[1] = capture
     assert s.update(1.0 + s.cfg.capture_time, np.zeros(3), down, landed) == "stand"
     assert support_margin(np.zeros(2), s.support) > 0.05  # the tricycle holds the COM
+
+
+def _step_field(step_x: float = 0.0, rise: float = 0.1):
+    """A field 2 m x 2 m (1 cm vertices) that rises by `rise` at x = step_x."""
+    from sim.terrain import Heightfield
+
+    xs = -1.0 + 0.01 * np.arange(201)
+    heights = np.where(xs[None, :] >= step_x, rise, 0.0) * np.ones((201, 1))
+    return Heightfield(heights=heights, resolution=0.01, origin=(-1.0, -1.0))
+
+
+def test_flattest_spot_steps_off_an_edge_to_the_nearest_flat_ground():
+    from controllers.three_leg import FOOT_SPAN, flattest_spot
+
+    field = _step_field()
+    at_edge = np.array([0.005, 0.3])
+    assert np.array_equal(flattest_spot(field, at_edge, 0.0), at_edge)  # no search: as is
+    spot = flattest_spot(field, at_edge, 0.06)
+    # the nearest candidate whose foot span lies on one side of the step: 4 cm up the step
+    # (x = 0.045; the -x side needs 0.035 + the 1 cm ramp of the triangles)
+    assert abs(spot[0] - at_edge[0]) >= FOOT_SPAN and np.hypot(*(spot - at_edge)) <= 0.06
+    assert spot[1] == at_edge[1]
+    h = field.height(spot[0] + FOOT_SPAN * np.array([0, 1, -1, 0, 0]), spot[1] + np.zeros(5))
+    assert np.ptp(h) == 0.0
+    flat = np.array([0.5, 0.3])
+    assert np.array_equal(flattest_spot(field, flat, 0.06), flat)  # already flat: stays
+
+
+def test_the_capture_foothold_stands_on_the_map_at_its_own_place():
+    """The partner's capture step takes the map's height where it lands (+ the foot radius),
+    not that of the partner's planned foothold elsewhere; without a map, the latter."""
+    from controllers.stack import LocomotionStack
+    from sim.state import Command
+    from sim.world import World
+
+    field = _step_field(step_x=0.22, rise=0.06)  # the feet stand below it, FR's capture above
+    world = World(field)
+    state = world.reset(world.stand_configuration((0.0, 0.0), 0.0))
+    stack = LocomotionStack(world.robot, world.dt)
+    stack.step(state, state.foot_pos.copy(), Command(0.3, 0.0, 0.0))
+    stack._footholds = state.foot_pos.copy()  # planned footholds on the low ground
+    blind = stack._capture_foothold(state, 0)  # FL lost: FR captures
+    assert blind[2] == stack._footholds[1, 2]
+    stack.terrain = field
+    seen = stack._capture_foothold(state, 0)
+    assert np.allclose(seen[0:2], blind[0:2])  # capture_search 0: the same place
+    assert seen[0] > 0.23  # beyond FR's hip (0.19 m ahead of the base) by capture_lead
+    assert seen[2] == field.height(seen[0], seen[1]) + stack.foot_radius
+    assert abs(seen[2] - (0.06 + stack.foot_radius)) < 1e-9
+    assert blind[2] < 0.03  # what the stack aimed at before: the low ground
