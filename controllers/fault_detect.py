@@ -145,14 +145,12 @@ class ActuatorFaultDetector:
         commanded torques (12,) [N m]; `feet_only`: only feet touch the ground at tick t; q: the
         joint angles (12,) [rad] (joints near a limit are skipped)."""
         self._feet_only = feet_only
-        if q is not None:
-            np.logical_and(q > self._q_lo, q < self._q_hi, out=self._free)
         self._t = t
-        self._v[:] = v
-        self._Mj[:] = M_joint_rows
-        self._hj[:] = h_joint
-        self._JjT[:] = Jc[:, 6:18].T
-        self._tau[:] = tau
+        _record(
+            v, M_joint_rows, h_joint, Jc, tau, self._q_lo if q is None else q, self._q_lo,
+            self._q_hi, q is not None, self._v, self._Mj, self._hj, self._JjT, self._tau,
+            self._free,
+        )  # fmt: skip
         self._have = True
 
     def observe(
@@ -229,3 +227,23 @@ def _residual(Mq, hj, Jf, tau, free, r_min, r, max_abs):  # pragma: no cover - c
         if a > r_min:
             big = True
     return big
+
+
+@njit(cache=True, nogil=True)
+def _record(
+    v, M_rows, h_joint, Jc, tau, q, q_lo, q_hi, judge_limits, v_, Mj, hj, JjT, tau_, free
+):  # pragma: no cover - compiled
+    """`ActuatorFaultDetector.record`'s copies in one compiled pass: v, M's joint rows, the
+    joint bias, the feet's joint-column Jacobian transposed, τ; with `judge_limits`, which
+    joints are away from their limits (lo < q < hi)."""
+    for c in range(v.shape[0]):
+        v_[c] = v[c]
+    for r in range(12):
+        for c in range(M_rows.shape[1]):
+            Mj[r, c] = M_rows[r, c]
+        hj[r] = h_joint[r]
+        tau_[r] = tau[r]
+        for c in range(12):
+            JjT[r, c] = Jc[c, 6 + r]
+        if judge_limits:
+            free[r] = q[r] > q_lo[r] and q[r] < q_hi[r]

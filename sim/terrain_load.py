@@ -9,16 +9,15 @@ constraint solve (`mj_forward`, or `mj_step2` before the next `mj_step1`). After
 the contact list is the new state's and `efc_force` is whatever the arena held there (that
 is what `World.step` avoids by reading it between the two).
 
-Contact by contact with `mj_contactForce` (any cone, any condim): ~9 µs for the 8 contacts of
-a trotting Go2, a third of what a vectorised numpy decode of the same rows costs here.
+Contact by contact, with `mj_contactForce`'s decode of the constraint forces (any cone, any
+condim) compiled (numba): ~15 µs for the 8 contacts of a trotting Go2 through
+`mj_contactForce` from Python, a few µs compiled, the same numbers bit for bit.
 """
 
 from __future__ import annotations
 
 import mujoco
-import numpy as np
-
-_F6 = np.zeros(6)  # mj_contactForce's output buffer (one process, one thread of control)
+from numba import njit
 
 
 def terrain_load(
@@ -29,24 +28,55 @@ def terrain_load(
     if n == 0:
         return 0.0, 0.0, 0.0, 0.0
     con = data.contact
-    geom, frame, pos = con.geom.tolist(), con.frame.tolist(), con.pos.tolist()
-    tg, f6 = terrain_geom, _F6
+    return _load(
+        con.geom,
+        con.frame,
+        con.pos,
+        con.efc_address,
+        con.dim,
+        con.friction,
+        data.efc_force,
+        terrain_geom,
+        model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL,
+    )
+
+
+@njit(cache=True, nogil=True)
+def _load(geom, frame, pos, efc_address, dim, friction, efc_force, tg, pyramidal):
+    """The sums of `terrain_load`, contact by contact, with mj_contactForce's decode of the
+    contact-frame force (mju_decodePyramid: the normal force the sum of the pyramid's edge
+    forces in order, a tangential one (edge⁺ − edge⁻) μ; an elliptic cone's rows as they
+    are), in the operations and order of the Python loop it replaces (bit for bit: a test
+    holds it to mj_contactForce)."""
     fz = sx = sy = sz = 0.0
-    for i in range(n):
-        g0, g1 = geom[i]
+    for i in range(geom.shape[0]):
+        g0, g1 = geom[i, 0], geom[i, 1]
         if (g0 == tg) == (g1 == tg):
             continue
-        mujoco.mj_contactForce(model, data, i, f6)  # contact frame; the force on geom2
-        a, b, c = f6[0:3].tolist()
+        adr = efc_address[i]
+        a = b = c = 0.0
+        if adr >= 0:
+            k = dim[i]
+            if not pyramidal:
+                a = efc_force[adr]
+                if k > 1:
+                    b = efc_force[adr + 1]
+                    c = efc_force[adr + 2]
+            elif k == 1:
+                a = efc_force[adr]
+            else:
+                for e in range(2 * (k - 1)):
+                    a += efc_force[adr + e]
+                b = (efc_force[adr] - efc_force[adr + 1]) * friction[i, 0]
+                c = (efc_force[adr + 2] - efc_force[adr + 3]) * friction[i, 1]
         fr = frame[i]  # rows: normal, tangent 1, tangent 2 (world)
         z = fr[2] * a + fr[5] * b + fr[8] * c
         if g0 != tg:  # the robot is geom1: the force on it is minus that
             z = -z
         if z <= 0.0:
             continue
-        p = pos[i]
         fz += z
-        sx += z * p[0]
-        sy += z * p[1]
-        sz += z * p[2]
+        sx += z * pos[i, 0]
+        sy += z * pos[i, 1]
+        sz += z * pos[i, 2]
     return fz, sx, sy, sz

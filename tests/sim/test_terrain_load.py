@@ -83,3 +83,45 @@ def test_the_impulse_is_what_moves_the_momentum_through_a_landing():
     before = world.terrain_impulse
     world.step(_stand_torque(world, state))
     assert world.terrain_impulse == before
+
+
+def _python_loop(world: World) -> tuple[float, float, float, float]:
+    """The Python loop the compiled sums replaced: mj_contactForce per contact, the same
+    operations in the same order (so equal bit for bit, not just close)."""
+    m, d, tg = world.model, world.data, world.terrain_geom
+    f6 = np.zeros(6)
+    fz = sx = sy = sz = 0.0
+    for i in range(d.ncon):
+        g0, g1 = d.contact.geom[i].tolist()
+        if (g0 == tg) == (g1 == tg):
+            continue
+        mujoco.mj_contactForce(m, d, i, f6)
+        a, b, c = f6[0:3].tolist()
+        fr = d.contact.frame[i].tolist()
+        z = fr[2] * a + fr[5] * b + fr[8] * c
+        z = -z if g0 != tg else z
+        if z <= 0.0:
+            continue
+        p = d.contact.pos[i].tolist()
+        fz, sx, sy, sz = fz + z, sx + z * p[0], sy + z * p[1], sz + z * p[2]
+    return fz, sx, sy, sz
+
+
+@pytest.mark.parametrize("cone", ["pyramidal", "elliptic"])
+def test_compiled_sums_equal_mj_contact_force_bit_for_bit(cone):
+    world = World(make_terrain("rough", 0.6, 5))
+    if cone == "elliptic":
+        world.model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    state = world.reset()
+    loaded = 0
+    for k in range(300):
+        # a push now and then, so that the feet slide and the tangential forces matter
+        world.apply_base_force(np.array([40.0, -30.0, 0.0]) if k % 60 < 5 else np.zeros(3))
+        world.step(_stand_torque(world, state))
+        state = world.state()
+        if k % 10 == 9:
+            mujoco.mj_forward(world.model, world.data)
+            got = terrain_load(world.model, world.data, world.terrain_geom)
+            assert got == _python_loop(world)
+            loaded += got[0] > 0.0
+    assert loaded >= 25
