@@ -1,0 +1,233 @@
+"""Why the student does not imitate its teacher: labelled states and the tests of issue 17.
+
+    python -m policies.diagnose --family stones --steps 3000 [--checkpoint residual_v4]
+
+Runs the teacher (policies.teacher, Quad-SDK's spiral search around the Raibert footholds)
+through the training environment on one terrain family, at training-range terrain seeds,
+and keeps every policy step as a labelled state: the policy's observation, the teacher's
+label (12,), the label mask, and a finer heightmap patch around each leg's Raibert foothold
+than the policy sees. The states of even terrain seeds train, those of odd seeds are held
+out. On the held-out states it measures, per leg entry whose teacher moves the foot
+(|label| > `LARGE`):
+
+- `student`: the shipped checkpoint's squared error (its actor mean, deterministic);
+- `knn_obs`: k-nearest-neighbour regression on what the policy sees of that leg (its 9×9
+  patch, phase and the common entries): an estimate of how far the label is a function of
+  the observation at all (capacity-free);
+- `knn_fine`: the same on the finer patch (2 cm, ±0.24 m): whether a sharper view would make
+  the label computable;
+- `mlp_obs` / `mlp_fine`: a per-leg MLP (shared across legs, 2 × 256) fitted on the
+  training states: capacity and the loss, separate from PPO;
+- `zero`: predicting 0 (the label's own size).
+
+Failure is data: a family with no large label reports n = 0. One JSON object on stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from policies.env import ResidualFootstepEnv
+from policies.env_config import Curriculum, EnvConfig, Stage
+from sim.exceptions import ConfigError
+from sim.terrain_families import TERRAINS
+
+LARGE = 0.2
+"""A label entry above this in magnitude (action units: 5 cm of the 25 cm box) moves a foot."""
+FINE_N, FINE_HALF = 25, 0.24
+"""The finer patch: samples per side and half-width [m] (2 cm spacing)."""
+
+
+def collect(
+    family: str, steps: int, difficulty: tuple[float, float], seed: int
+) -> dict[str, np.ndarray]:
+    """Teacher-driven labelled states on `family` (terrain seeds from the training range)."""
+    cur = Curriculum(stages=(Stage(1.0, (family,), (1.0,), difficulty),))
+    cfg = replace(EnvConfig(), curriculum=cur)
+    env = ResidualFootstepEnv(cfg)
+    rng = np.random.default_rng(seed)
+    obs_l, lab_l, mask_l, fine_l, tseed_l = [], [], [], [], []
+    obs, info = env.reset(seed=int(rng.integers(2**31 - 1)))
+    for _ in range(steps):
+        ctx, nominal = env._context_nominal()
+        label = env.teacher_action()
+        ground = ctx.state.foot_pos[:, 2] - ctx.foot_radius
+        yaw = float(ctx.state.rpy[2])
+        fine = np.stack(
+            [
+                np.clip(
+                    np.asarray(
+                        ctx.terrain.patch(
+                            float(nominal[k, 0]), float(nominal[k, 1]), FINE_HALF, FINE_N, yaw
+                        )
+                    )
+                    - ground[k],
+                    -cfg.obs.patch_clip,
+                    cfg.obs.patch_clip,
+                ).ravel()
+                for k in range(4)
+            ]
+        )
+        obs_l.append(obs)
+        lab_l.append(label)
+        mask_l.append(env.label_mask())
+        fine_l.append(fine.astype(np.float32))
+        tseed_l.append(info["terrain_seed"])
+        obs, _, term, trunc, _ = env.step(label)
+        if term or trunc:
+            obs, info = env.reset(seed=int(rng.integers(2**31 - 1)))
+    return {
+        "obs": np.asarray(obs_l, dtype=np.float32),
+        "label": np.asarray(lab_l, dtype=np.float32),
+        "mask": np.asarray(mask_l, dtype=np.float32),
+        "fine": np.asarray(fine_l, dtype=np.float32),
+        "tseed": np.asarray(tseed_l),
+    }
+
+
+def leg_views(data: dict[str, np.ndarray], cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Per-leg inputs (N, 4, ·): the common entries + that leg's coarse patch, and the
+    common entries + its fine patch."""
+    lay = cfg.obs.layout
+    obs = data["obs"]
+    common = np.concatenate([obs[:, lay[k]] for k in lay if k != "patches"], axis=1)
+    n = cfg.obs.patch_n**2
+    coarse = obs[:, lay["patches"]].reshape(-1, 4, n)
+    leg_id = np.broadcast_to(np.eye(4, dtype=np.float32), (obs.shape[0], 4, 4))
+    c = np.broadcast_to(common[:, None, :], (obs.shape[0], 4, common.shape[1]))
+    return (
+        np.concatenate([c, leg_id, coarse], axis=2),
+        np.concatenate([c, leg_id, data["fine"]], axis=2),
+    )
+
+
+def knn_predict(x_tr: np.ndarray, y_tr: np.ndarray, x_te: np.ndarray, k: int = 5) -> np.ndarray:
+    """Mean label of the k nearest training inputs (Euclidean, standardised inputs)."""
+    mu, sd = x_tr.mean(0), x_tr.std(0) + 1e-6
+    a, b = (x_tr - mu) / sd, (x_te - mu) / sd
+    out = np.empty((len(b), y_tr.shape[1]), dtype=np.float32)
+    for s in range(0, len(b), 256):
+        d = (b[s : s + 256, None, :] - a[None, :, :]) ** 2
+        idx = np.argpartition(d.sum(-1), k, axis=1)[:, :k]
+        out[s : s + 256] = y_tr[idx].mean(1)
+    return out
+
+
+def mlp_predict(
+    x_tr: np.ndarray, y_tr: np.ndarray, w_tr: np.ndarray, x_te: np.ndarray, seed: int
+) -> np.ndarray:
+    """A 2 × 256 tanh MLP fitted by the DAgger loss (weights 1 + 4|label|, masked)."""
+    import torch
+
+    torch.manual_seed(seed)
+    mu, sd = x_tr.mean(0), x_tr.std(0) + 1e-6
+    xt = torch.as_tensor((x_tr - mu) / sd)
+    yt, wt = torch.as_tensor(y_tr), torch.as_tensor(w_tr * (1.0 + 4.0 * np.abs(y_tr)))
+    net = torch.nn.Sequential(
+        torch.nn.Linear(xt.shape[1], 256),
+        torch.nn.Tanh(),
+        torch.nn.Linear(256, 256),
+        torch.nn.Tanh(),
+        torch.nn.Linear(256, 3),
+    )
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    gen = np.random.default_rng(seed)
+    for _ in range(60):
+        order = gen.permutation(len(xt))
+        for s in range(0, len(xt), 256):
+            i = torch.as_tensor(order[s : s + 256])
+            loss = (wt[i] * (net(xt[i]) - yt[i]) ** 2).sum() / wt[i].sum().clamp(min=1e-6)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        return net(torch.as_tensor((x_te - mu) / sd)).numpy()
+
+
+def student_predict(checkpoint: str | None, obs: np.ndarray) -> np.ndarray:
+    """The checkpoint's deterministic action (its normalisation applied)."""
+    from policies.residual import load_policy
+
+    pol = load_policy(checkpoint)
+    return np.stack([pol.act(o) for o in obs]).astype(np.float32)
+
+
+def diagnose(
+    data: dict[str, np.ndarray], checkpoint: str | None, seed: int, score_student: bool = True
+) -> dict[str, Any]:
+    """The held-out errors of every predictor on the large label entries (checkpoint None:
+    the committed student)."""
+    cfg = EnvConfig()
+    coarse, fine = leg_views(data, cfg)
+    test = (data["tseed"] % 2) == 1
+    train = ~test
+    lab = data["label"].reshape(-1, 4, 3)
+    mask = data["mask"].reshape(-1, 4, 3)
+
+    def per_leg(a: np.ndarray, sel: np.ndarray) -> np.ndarray:
+        return a[sel].reshape(-1, a.shape[-1])
+
+    y_tr, y_te = per_leg(lab, train), per_leg(lab, test)
+    w_tr, m_te = per_leg(mask, train), per_leg(mask, test)
+    large = (np.abs(y_te) > LARGE) & (m_te > 0)
+    preds: dict[str, np.ndarray] = {"zero": np.zeros_like(y_te)}
+    if large.any() and train.any():
+        for name, view in (("obs", coarse), ("fine", fine)):
+            x_tr, x_te = per_leg(view, train), per_leg(view, test)
+            preds[f"knn_{name}"] = knn_predict(x_tr, y_tr, x_te)
+            preds[f"mlp_{name}"] = mlp_predict(x_tr, y_tr, w_tr, x_te, seed)
+        if score_student:
+            preds["student"] = student_predict(checkpoint, data["obs"][test]).reshape(-1, 3)
+    out: dict[str, Any] = {
+        "states": int(len(data["obs"])),
+        "terrain_seeds": int(len(np.unique(data["tseed"]))),
+        "train_states": int(train.sum()),
+        "test_states": int(test.sum()),
+        "large_entries_test": int(large.sum()),
+        "large_fraction_test": float(large.mean()),
+        "mse_large": {},
+        "sign_agreement_large": {},
+    }
+    for name, p in preds.items():
+        if large.any():
+            err = (p - y_te)[large]
+            out["mse_large"][name] = round(float(np.mean(err**2)), 4)
+            agree = np.sign(p[large]) == np.sign(y_te[large])
+            out["sign_agreement_large"][name] = round(float(np.mean(agree)), 3)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m policies.diagnose", description=__doc__)
+    p.add_argument("--family", default="stones", help=f"one of: {', '.join(TERRAINS)}")
+    p.add_argument("--steps", type=int, default=3000, help="labelled policy steps")
+    p.add_argument("--difficulty", default="0.4,0.8", help="lo,hi")
+    p.add_argument(
+        "--checkpoint", default=None, help="student to score (default: the committed one; none)"
+    )
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args(argv)
+    try:
+        if a.family not in TERRAINS:
+            raise ConfigError(f"unknown family {a.family!r}; valid: {', '.join(TERRAINS)}")
+        if a.steps < 1:
+            raise ConfigError(f"--steps must be >= 1, got {a.steps}")
+        lo, hi = (float(v) for v in a.difficulty.split(","))
+        data = collect(a.family, a.steps, (lo, hi), a.seed)
+        res = diagnose(data, a.checkpoint, a.seed, a.checkpoint != "none")
+    except (ConfigError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    res.update(family=a.family, difficulty=[lo, hi], steps=a.steps, seed=a.seed)
+    print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,44 @@
+"""The imitation diagnosis's predictors on constructed data, and its bad input."""
+
+import numpy as np
+
+from policies import diagnose
+from policies.env_config import EnvConfig
+
+
+def test_knn_recovers_a_label_that_is_a_function_of_the_input_and_not_one_that_is_not():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-1, 1, size=(400, 3)).astype(np.float32)
+    y = np.stack([np.sign(x[:, 0]), x[:, 1] ** 2, np.zeros(400)], axis=1).astype(np.float32)
+    pred = diagnose.knn_predict(x[:300], y[:300], x[300:], k=1)
+    err = np.mean((pred - y[300:]) ** 2, axis=0)
+    var = np.var(y[300:], axis=0)
+    assert err[0] < 0.15 * var[0] and err[1] < 0.3 * var[1] and err[2] == 0.0
+    noise = rng.standard_normal((400, 1)).astype(np.float32)  # a label the input cannot give
+    pred = diagnose.knn_predict(x[:300], noise[:300], x[300:], k=5)
+    assert np.mean((pred - noise[300:]) ** 2) > 0.8 * np.var(noise[300:])
+
+
+def test_leg_views_give_each_leg_its_own_patch():
+    cfg = EnvConfig()
+    n = 5
+    obs = np.zeros((n, cfg.obs.size), dtype=np.float32)
+    lay = cfg.obs.layout
+    patches = np.arange(4 * cfg.obs.patch_n**2, dtype=np.float32)
+    obs[:, lay["patches"]] = patches
+    fine = np.full((n, 4, diagnose.FINE_N**2), 7.0, dtype=np.float32)
+    coarse, fine_view = diagnose.leg_views({"obs": obs, "fine": fine}, cfg)
+    n_common = cfg.obs.size - 4 * cfg.obs.patch_n**2
+    k = cfg.obs.patch_n**2
+    assert coarse.shape == (n, 4, n_common + 4 + k)
+    assert fine_view.shape == (n, 4, n_common + 4 + diagnose.FINE_N**2)
+    for leg in range(4):
+        assert np.array_equal(coarse[0, leg, n_common + 4 :], patches[leg * k : (leg + 1) * k])
+        assert coarse[0, leg, n_common + leg] == 1.0  # the leg's one-hot
+    assert (fine_view[:, :, n_common + 4 :] == 7.0).all()
+
+
+def test_unknown_family_is_one_line_exit_2(capsys):
+    assert diagnose.main(["--family", "moon", "--steps", "5"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "stones" in err and "moon" in err
