@@ -18,7 +18,10 @@ out. On the held-out states it measures, per leg entry whose teacher moves the f
   the label computable;
 - `mlp_obs` / `mlp_fine`: a per-leg MLP (shared across legs, 2 × 256) fitted on the
   training states: capacity and the loss, separate from PPO;
-- `zero`: predicting 0 (the label's own size).
+- `zero`: predicting 0 (the label's own size);
+- `memoryless_teacher`: the same search run afresh on each state, without the teacher's
+  memory of its previous footholds (how much of the label is that hidden state); and, under
+  `memoryless_labels_large`, the k-NN on the policy's view fitted to those labels.
 
 Failure is data: a family with no large label reports n = 0. One JSON object on stdout.
 """
@@ -35,6 +38,7 @@ import numpy as np
 
 from policies.env import ResidualFootstepEnv
 from policies.env_config import Curriculum, EnvConfig, Stage
+from policies.teacher import TeacherPlanner, teacher_action
 from sim.exceptions import ConfigError
 from sim.terrain_families import TERRAINS
 
@@ -52,11 +56,15 @@ def collect(
     cfg = replace(EnvConfig(), curriculum=cur)
     env = ResidualFootstepEnv(cfg)
     rng = np.random.default_rng(seed)
-    obs_l, lab_l, mask_l, fine_l, tseed_l = [], [], [], [], []
+    obs_l, lab_l, mask_l, fine_l, tseed_l, fresh_l = [], [], [], [], [], []
     obs, info = env.reset(seed=int(rng.integers(2**31 - 1)))
     for _ in range(steps):
         ctx, nominal = env._context_nominal()
         label = env.teacher_action()
+        # the same search without the teacher's memory of its previous footholds
+        fresh = TeacherPlanner(prior=cfg.prior).plan(ctx).footholds
+        yaw0 = float(ctx.state.rpy[2])
+        fresh_l.append(teacher_action(fresh, nominal, yaw0, cfg.action).astype(np.float32))
         ground = ctx.state.foot_pos[:, 2] - ctx.foot_radius
         yaw = float(ctx.state.rpy[2])
         fine = np.stack(
@@ -88,6 +96,7 @@ def collect(
         "mask": np.asarray(mask_l, dtype=np.float32),
         "fine": np.asarray(fine_l, dtype=np.float32),
         "tseed": np.asarray(tseed_l),
+        "fresh": np.asarray(fresh_l, dtype=np.float32),
     }
 
 
@@ -194,12 +203,33 @@ def diagnose(
         "mse_large": {},
         "sign_agreement_large": {},
     }
+    memoryless: dict[str, Any] | None = None
+    if "fresh" in data and large.any():
+        # how much of the label is the teacher's memory: its label against the memoryless
+        # search's on the same states, and the k-NN on the policy's view fitted to the latter
+        f_tr, f_te = (
+            per_leg(data["fresh"].reshape(-1, 4, 3), train),
+            per_leg(data["fresh"].reshape(-1, 4, 3), test),
+        )
+        preds["memoryless_teacher"] = f_te
+        if train.any():
+            x_tr, x_te = per_leg(coarse, train), per_leg(coarse, test)
+            knn_f = knn_predict(x_tr, f_tr, x_te)
+            big_f = (np.abs(f_te) > LARGE) & (m_te > 0)
+            if big_f.any():
+                memoryless = {
+                    "entries": int(big_f.sum()),
+                    "zero": round(float(np.mean(f_te[big_f] ** 2)), 4),
+                    "knn_obs": round(float(np.mean((knn_f - f_te)[big_f] ** 2)), 4),
+                }
     for name, p in preds.items():
         if large.any():
             err = (p - y_te)[large]
             out["mse_large"][name] = round(float(np.mean(err**2)), 4)
             agree = np.sign(p[large]) == np.sign(y_te[large])
             out["sign_agreement_large"][name] = round(float(np.mean(agree)), 3)
+    if memoryless is not None:
+        out["memoryless_labels_large"] = memoryless
     return out
 
 
