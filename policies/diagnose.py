@@ -14,8 +14,8 @@ out. On the held-out states it measures, per leg entry whose teacher moves the f
 - `knn_obs`: k-nearest-neighbour regression on what the policy sees of that leg (its 9×9
   patch, phase and the common entries): an estimate of how far the label is a function of
   the observation at all (capacity-free);
-- `knn_fine`: the same on the finer patch (2 cm, ±0.24 m): whether a sharper view would make
-  the label computable;
+- `knn_fine`: the same on the finer patch (2 cm, ±0.24 m by default; `--fine-n`,
+  `--fine-half`): whether a sharper or wider view would make the label computable;
 - `mlp_obs` / `mlp_fine`: a per-leg MLP (shared across legs, 2 × 256) fitted on the
   training states: capacity and the loss, separate from PPO;
 - `zero`: predicting 0 (the label's own size);
@@ -49,7 +49,12 @@ FINE_N, FINE_HALF = 25, 0.24
 
 
 def collect(
-    family: str, steps: int, difficulty: tuple[float, float], seed: int
+    family: str,
+    steps: int,
+    difficulty: tuple[float, float],
+    seed: int,
+    fine_n: int = FINE_N,
+    fine_half: float = FINE_HALF,
 ) -> dict[str, np.ndarray]:
     """Teacher-driven labelled states on `family` (terrain seeds from the training range)."""
     cur = Curriculum(stages=(Stage(1.0, (family,), (1.0,), difficulty),))
@@ -72,7 +77,7 @@ def collect(
                 np.clip(
                     np.asarray(
                         ctx.terrain.patch(
-                            float(nominal[k, 0]), float(nominal[k, 1]), FINE_HALF, FINE_N, yaw
+                            float(nominal[k, 0]), float(nominal[k, 1]), fine_half, fine_n, yaw
                         )
                     )
                     - ground[k],
@@ -242,19 +247,29 @@ def main(argv: list[str] | None = None) -> int:
         "--checkpoint", default=None, help="student to score (default: the committed one; none)"
     )
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fine-n", type=int, default=FINE_N, help="finer patch: samples per side")
+    p.add_argument("--fine-half", type=float, default=FINE_HALF, help="its half-width [m]")
     a = p.parse_args(argv)
     try:
         if a.family not in TERRAINS:
             raise ConfigError(f"unknown family {a.family!r}; valid: {', '.join(TERRAINS)}")
         if a.steps < 1:
             raise ConfigError(f"--steps must be >= 1, got {a.steps}")
+        if a.fine_n < 1 or a.fine_n % 2 == 0 or not a.fine_half > 0:
+            raise ConfigError("--fine-n must be odd and >= 1, --fine-half > 0")
         lo, hi = (float(v) for v in a.difficulty.split(","))
-        data = collect(a.family, a.steps, (lo, hi), a.seed)
+        data = collect(a.family, a.steps, (lo, hi), a.seed, a.fine_n, a.fine_half)
         res = diagnose(data, a.checkpoint, a.seed, a.checkpoint != "none")
     except (ConfigError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    res.update(family=a.family, difficulty=[lo, hi], steps=a.steps, seed=a.seed)
+    res.update(
+        family=a.family,
+        difficulty=[lo, hi],
+        steps=a.steps,
+        seed=a.seed,
+        fine_patch=[a.fine_n, a.fine_half],
+    )
     print(json.dumps(res))
     return 0
 
