@@ -155,16 +155,14 @@ class WholeBodyController:
         fr = np.array(
             [[1, 0, -mu], [-1, 0, -mu], [0, 1, -mu], [0, -1, -mu], [0, 0, 1]], dtype=float
         )
-        self._C = np.zeros((12 + 20, self.n))
+        if isinstance(self._hot, DaqpHot):  # rows written straight into the solver's matrix
+            self._A, self._C = self._hot.stacked()
+        else:
+            self._A, self._C = np.zeros((6 + 12, self.n)), np.zeros((12 + 20, self.n))
         for i in range(4):
             self._C[12 + 5 * i : 17 + 5 * i, nv + 3 * i : nv + 3 * i + 3] = fr
         self._l = np.full(32, -1e20)
         self._u = np.zeros(32)
-        self._A = np.zeros((6 + 12, self.n))
-        if isinstance(self._hot, DaqpHot):  # fill the solver's own stacked matrix
-            self._A, C_rows = self._hot.stacked()
-            C_rows[:] = self._C
-            self._C = C_rows
         self._b = np.zeros(18)
         # Tasks on q̈ (rows: COM 3, base orientation 3, feet 12); the force and posture tasks
         # have constant (identity) Jacobians, so their Hessian part is precomputed.
@@ -231,7 +229,7 @@ class WholeBodyController:
         self._pattern_key = None  # the task weights are rewritten on the next compute
 
     def _stance_pattern(self, stance: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Cached per stance mask: row mask (12, 1), swing force-identity block, lower / upper
+        """Cached per stance mask: row mask (12,), swing force-identity block, lower / upper
         bounds of the 20 friction rows, swing task weights.
 
         A swing foot's force is fixed to 0 by its equality rows; its friction-pyramid and
@@ -252,7 +250,7 @@ class WholeBodyController:
                 else:
                     hi[5 * i : 5 * i + 5] = 1e20
             w_sw = np.where(rows > 0, 0.0, self.cfg.w_swing)
-            pat = (rows[:, None].copy(), swing_eye, np.concatenate([lo, hi]), w_sw)
+            pat = (rows, swing_eye, np.concatenate([lo, hi]), w_sw)
             self._patterns[key] = pat
         return pat
 
@@ -276,16 +274,15 @@ class WholeBodyController:
             Jc3[i] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
             dJv3[i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
         key = ref.stance.tobytes()
-        rows, swing_eye, fz_bounds, w_sw = self._stance_pattern(ref.stance)
         A, b, C, lo, up = self._A, self._b, self._C, self._l, self._u
         Jt, wt, H, g = self._Jt, self._wt, self._H, self._g
         if key != self._pattern_key:
             self._pattern_key = key
+            self._rows, swing_eye, fz_bounds, w_sw = self._stance_pattern(ref.stance)
             A[6:, nv:] = swing_eye
             lo[12:32] = fz_bounds[0:20]
             up[12:32] = fz_bounds[20:40]
             wt[6:18] = w_sw
-            self._rows = rows[:, 0].copy()
         ov = self._override
         if ov is not None:
             wt[6 + 3 * ov.leg : 9 + 3 * ov.leg] = 0.0
