@@ -228,12 +228,22 @@ class ResidualFootstepEnv(gym.Env):
         step, before ``step`` (the teacher keeps its previous footholds as hysteresis)."""
         if self._world is None:
             raise ConfigError("ResidualFootstepEnv.teacher_action called before reset")
-        if self._teacher is None:
-            self._teacher = TeacherPlanner(prior=self.cfg.prior)
         ctx, nominal = self._context_nominal()
-        footholds = self._teacher.plan(ctx).footholds
+        footholds = self.teacher.plan(ctx).footholds
         yaw = float(self.state.rpy[2])
         return teacher_action(footholds, nominal, yaw, self.cfg.action).astype(np.float32)
+
+    @property
+    def teacher(self) -> TeacherPlanner:
+        """The episode's teacher (built on first use): its candidate grid is the observation's
+        (``ObsConfig.cell_grid``) when the policy sees the cells."""
+        if self._teacher is None:
+            obs = self.cfg.obs
+            if obs.cells:
+                self._teacher = TeacherPlanner(prior=self.cfg.prior, grid=obs.cell_grid())
+            else:
+                self._teacher = TeacherPlanner(prior=self.cfg.prior)
+        return self._teacher
 
     def label_mask(self) -> np.ndarray:
         """(12,) 1 for the action entries that can still move a foothold, 0 for the legs whose
@@ -270,7 +280,7 @@ class ResidualFootstepEnv(gym.Env):
 
     def _observe(self) -> np.ndarray:
         ctx, nominal = self._context_nominal()
-        return observe(ctx, nominal, self.cfg.obs)
+        return observe(ctx, nominal, self.cfg.obs, self.teacher if self.cfg.obs.cells else None)
 
     def _support_checks(self, st: RobotState) -> tuple[str, float | None, float]:
         """(termination reason or "", margin or None (< 2 feet in contact), e_min)."""

@@ -180,7 +180,9 @@ gaps episode carry no foothold signal (measured: 2 of 120 steps put a Raibert fo
 class EnvConfig:
     """Everything that defines the environment (stored in the checkpoint manifest)."""
 
-    obs: ObsConfig = field(default_factory=ObsConfig)
+    obs: ObsConfig = field(
+        default_factory=lambda: ObsConfig(cells=True, patch_n=13, patch_res=0.04)
+    )
     action: ActionConfig = field(default_factory=lambda: ActionConfig(deadband=0.08))
     """The action box and its dead zone (0.08: 2 cm at the 0.25 m box)."""
     reward: RewardConfig = field(default_factory=RewardConfig)

@@ -17,7 +17,10 @@ phase      8     (``phase`` variant, the default) per leg the scheduled contact 
 patches    4 n²  (terrain variant only) n x n heightmap per leg, ``patch_res`` apart,
                  centred on the leg's nominal (Raibert) foothold and aligned with the
                  heading, minus the height of the ground under that foot now [m],
-                 clipped to ±``patch_clip``; rows along heading y, columns along heading x
+                 clipped to ±``patch_clip``; rows along heading y, columns along heading x.
+                 With ``cells``, 4 x 3 n²: per leg its heights, then the ``safe`` and
+                 ``feasible`` masks (0 / 1) of the same n x n points, the candidate cells
+                 of policies.cells that the teacher searches
 =========  ====  ==========================================================================
 
 The blind variant (``ObsConfig(terrain=False)``) drops the patches. The gait phase is not in
@@ -27,14 +30,20 @@ the seed's list; it is on by default because where a foothold can still move dep
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from planners.base import PlanContext
+from policies.cells import CellConfig, CellGrid, cell_view
 from sim.exceptions import ConfigError
 from sim.state import Command, RobotState
+
+if TYPE_CHECKING:
+    from policies.teacher import TeacherPlanner
 
 OBS_BOUND = 10.0
 """Every observation entry is clipped to ±OBS_BOUND (the observation space's box)."""
@@ -57,12 +66,27 @@ class ObsConfig:
     """Relative heights are clipped to ±patch_clip [m] (gaps are 0.3 m deep)."""
     min_goal_speed: float = 1e-3
     """Below this commanded planar speed [m/s] the goal is the course direction (world +x)."""
+    cells: bool = False
+    """Add the candidate cells' safe and feasible masks to each leg's patch (the patch grid
+    is then the teacher's candidate grid, policies.cells: the teacher's label is a function
+    of what the policy sees). False for the checkpoints trained before them."""
 
     def __post_init__(self) -> None:
         if self.patch_n < 1 or self.patch_n % 2 == 0:
             raise ConfigError(f"ObsConfig.patch_n must be odd and >= 1, got {self.patch_n}")
         if not (self.patch_res > 0.0 and self.patch_clip > 0.0):
             raise ConfigError("ObsConfig.patch_res and patch_clip must be > 0")
+        if self.cells and not self.terrain:
+            raise ConfigError("ObsConfig.cells needs terrain=True")
+
+    @property
+    def channels(self) -> int:
+        """Maps per leg in the patches block (heights; with ``cells`` also safe, feasible)."""
+        return 3 if self.cells else 1
+
+    def cell_grid(self) -> CellGrid:
+        """The candidate grid of the patches (policies.cells)."""
+        return _grid(CellConfig(n=self.patch_n, res=self.patch_res))
 
     @property
     def layout(self) -> dict[str, slice]:
@@ -71,7 +95,7 @@ class ObsConfig:
         if self.phase:
             sizes["phase"] = 8
         if self.terrain:
-            sizes["patches"] = 4 * self.patch_n**2
+            sizes["patches"] = 4 * self.channels * self.patch_n**2
         out: dict[str, slice] = {}
         k = 0
         for name, n in sizes.items():
@@ -82,7 +106,12 @@ class ObsConfig:
     @property
     def size(self) -> int:
         """Length of the observation vector."""
-        return 14 + 8 * self.phase + (4 * self.patch_n**2 if self.terrain else 0)
+        return 14 + 8 * self.phase + (4 * self.channels * self.patch_n**2 if self.terrain else 0)
+
+
+@functools.lru_cache(maxsize=8)
+def _grid(cfg: CellConfig) -> CellGrid:
+    return CellGrid(cfg)
 
 
 def to_heading(xy: np.ndarray, yaw: float) -> np.ndarray:
@@ -101,8 +130,14 @@ def goal_direction(state: RobotState, command: Command, min_speed: float = 1e-3)
     return v / n
 
 
-def observe(ctx: PlanContext, nominal: np.ndarray, cfg: ObsConfig = ObsConfig()) -> np.ndarray:
-    """Observation (cfg.size,) float32 at ``ctx`` with nominal footholds ``nominal`` (4, 3)."""
+def observe(
+    ctx: PlanContext,
+    nominal: np.ndarray,
+    cfg: ObsConfig = ObsConfig(),
+    cells: TeacherPlanner | None = None,
+) -> np.ndarray:
+    """Observation (cfg.size,) float32 at ``ctx`` with nominal footholds ``nominal`` (4, 3);
+    with ``cfg.cells``, ``cells`` is the teacher whose map and guards give the masks."""
     st = ctx.state
     yaw = float(st.rpy[2])
     parts = [
@@ -118,11 +153,19 @@ def observe(ctx: PlanContext, nominal: np.ndarray, cfg: ObsConfig = ObsConfig())
     if cfg.terrain:
         half = 0.5 * (cfg.patch_n - 1) * cfg.patch_res
         ground = st.foot_pos[:, 2] - ctx.foot_radius
+        view = None
+        if cfg.cells:
+            if cells is None:
+                raise ConfigError("observe: ObsConfig.cells needs the teacher (cells=...)")
+            view = cell_view(cells, ctx, np.asarray(nominal)[:, 0:2], cfg.cell_grid())
         for leg in range(4):
             x, y = float(nominal[leg, 0]), float(nominal[leg, 1])
             patch = np.asarray(ctx.terrain.patch(x, y, half, cfg.patch_n, yaw), dtype=float)
             rel = np.clip(patch - ground[leg], -cfg.patch_clip, cfg.patch_clip)
             parts.append(rel.ravel())
+            if view is not None:
+                parts.append(view.safe[leg].astype(float))
+                parts.append(view.feasible[leg].astype(float))
     obs = np.concatenate(parts)
     obs = np.nan_to_num(obs, nan=0.0, posinf=OBS_BOUND, neginf=-OBS_BOUND)
     return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)

@@ -196,7 +196,7 @@ def pretrain(
             None if r == 0 else student,
             rng,
             cfg.explore_std,
-            on_obs=vecnorm.obs_rms.update if r == 0 else None,
+            on_obs=vecnorm.obs_rms.update if r == 0 and vecnorm.norm_obs else None,
         )
         if r > 0:  # how far the student's own actions were from the teacher's labels
             err = mask * (np.clip(student(obs), -1, 1) - labels) ** 2

@@ -37,6 +37,7 @@ from planners.raibert import RaibertPlanner
 from planners.residual import ResidualPlanner
 from policies.env import ACTION_SPACE, EnvConfig, observation_space
 from policies.features import observe
+from policies.teacher import TeacherPlanner
 from sim.exceptions import ConfigError
 from sim.provenance import file_sha256
 
@@ -174,6 +175,11 @@ class ResidualPolicy:
         self.env_cfg: EnvConfig = config_from_dict(EnvConfig, manifest["env_config"])
         self.model = model
         self.vecnorm = vecnorm
+        obs = self.env_cfg.obs
+        self.cells = (
+            TeacherPlanner(prior=self.env_cfg.prior, grid=obs.cell_grid()) if obs.cells else None
+        )
+        """The map and guards behind the observation's cell masks (ObsConfig.cells)."""
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic action (12,) for one observation."""
@@ -183,7 +189,7 @@ class ResidualPolicy:
 
     def __call__(self, ctx: PlanContext, nominal: np.ndarray) -> np.ndarray:
         """The action (12,) for the planner's view: PlanContext and prior footholds (4, 3)."""
-        return self.act(observe(ctx, nominal, self.env_cfg.obs))
+        return self.act(observe(ctx, nominal, self.env_cfg.obs, self.cells))
 
 
 _LOADED: dict[tuple[str, str], ResidualPolicy] = {}

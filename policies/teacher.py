@@ -26,9 +26,13 @@ import numpy as np
 from scipy import ndimage
 
 from planners.base import PlanContext
+from planners.guards import guards_for
 from planners.quadsdk import QuadSDKConfig, QuadSDKPlanner
 from planners.raibert import RaibertConfig, RaibertPlanner
 from planners.traversability import TraversabilityMap
+from policies.cells import CellGrid
+
+_DEFAULT_GRID = CellGrid()
 
 if TYPE_CHECKING:
     from planners.residual import ActionConfig
@@ -43,9 +47,15 @@ class TeacherPlanner(QuadSDKPlanner):
     the grid 0.04 m)."""
 
     def __init__(
-        self, cfg: QuadSDKConfig | None = None, prior: RaibertConfig | None = None
+        self,
+        cfg: QuadSDKConfig | None = None,
+        prior: RaibertConfig | None = None,
+        grid: CellGrid | None = _DEFAULT_GRID,
     ) -> None:
         self.prior = RaibertPlanner(prior or RaibertConfig())
+        self.grid = grid
+        """The heading-aligned candidate cells searched (policies.cells); None: Quad-SDK's
+        world-aligned disk and its world-angle tie-break (the teacher of residual_v4)."""
         super().__init__(cfg or QuadSDKConfig(prev_weight=0.0))
 
     step_edges: bool = True
@@ -76,13 +86,38 @@ class TeacherPlanner(QuadSDKPlanner):
     def _nominal_xy(self, ctx: PlanContext, tmap: TraversabilityMap) -> np.ndarray:
         return self.prior.nominal(ctx)[:, 0:2]
 
+    def prepare(self, ctx: PlanContext) -> None:
+        """Build the map of ``ctx.terrain`` and the guards of ``ctx.robot`` if not yet done."""
+        if self.cfg.guards:
+            self.guards = guards_for(self.guards, ctx.robot, self.cfg.guard)
+        self.traversability(ctx.terrain)
+
+    def lookup(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Whether each point of ``xy`` (..., 2) is a safe cell (nearest map vertex), and the
+        map's height there [m]. Needs :meth:`traversability` to have been called."""
+        tmap = self._map
+        assert tmap is not None
+        res, (ox, oy) = tmap.resolution, tmap.origin
+        ny, nx = self._trav_pad.shape
+        i = np.clip(np.rint((xy[..., 0] - ox) / res).astype(np.intp) + self._pad, 0, nx - 1)
+        j = np.clip(np.rint((xy[..., 1] - oy) / res).astype(np.intp) + self._pad, 0, ny - 1)
+        return self._trav_pad[j, i] > 0.5, self._z_pad[j, i]
+
+    def toe(self, ctx: PlanContext) -> float:
+        """The foot sphere's radius the footholds' heights add [m]."""
+        return self._toe(ctx)
+
     def search(
         self, p_nom: np.ndarray, p_prev: np.ndarray, ctx: PlanContext | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Quad-SDK's search for the legs whose Raibert foothold is on an invalid cell (in or
+        """On the heading grid (``grid``, the default): the cheapest safe cell of
+        policies.cells, feasible for the guards where one is; without it Quad-SDK's search.
+        Only for the legs whose Raibert foothold is on an invalid cell (in or
         on the rim of a hole, on a step edge); the others keep it (the guard-aware search
         would otherwise move footholds the workspace guard clamps, e.g. on 13 cm stairs,
         where that made the teacher fall 2/2 while Raibert through the same guards walks)."""
+        if self.grid is not None:
+            return self._grid_search(p_nom, ctx)
         best, found, masked = super().search(p_nom, p_prev, ctx)
         tmap = self._map
         assert tmap is not None
@@ -94,6 +129,24 @@ class TeacherPlanner(QuadSDKPlanner):
         best[safe] = p_nom[safe]
         found[safe] = True
         masked[safe] = False
+        return best, found, masked
+
+    def _grid_search(
+        self, p_nom: np.ndarray, ctx: PlanContext | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        grid = self.grid
+        assert grid is not None
+        yaw = float(ctx.state.rpy[2]) if ctx is not None else 0.0
+        xy = grid.world(p_nom, yaw)
+        safe, z = self.lookup(xy)
+        if ctx is not None and self.guards is not None and self.cfg.guard_search:
+            cand = np.concatenate([xy, (z + self._toe(ctx))[..., None]], axis=-1)
+            feasible = self.guards.feasible(ctx, cand)
+        else:
+            feasible = np.ones(safe.shape, dtype=bool)
+        k, found, masked = grid.choose(safe, feasible)
+        best = xy[np.arange(len(k)), k]
+        best[~found] = p_nom[~found]
         return best, found, masked
 
 

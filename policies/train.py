@@ -74,7 +74,7 @@ from sim import seeds
 from sim.exceptions import ConfigError, StepbenchError
 from sim.provenance import REPO, git_info
 
-POLICIES = ("per_leg", "mlp")
+POLICIES = ("cells", "per_leg", "mlp")
 """Actor architectures (TrainConfig.policy)."""
 
 
@@ -86,9 +86,26 @@ def policy_spec(cfg: TrainConfig, env_cfg: EnvConfig) -> tuple[Any, dict[str, An
     }
     if cfg.policy == "mlp":
         return "MlpPolicy", kwargs
+    obs = env_cfg.obs
+    if cfg.policy == "cells":
+        from policies.cellnet import CellPolicy
+
+        if not obs.cells:
+            raise ConfigError("policy 'cells' needs the cell observation (ObsConfig.cells)")
+        grid = obs.cell_grid().cfg
+        kwargs["net_arch"] = {"vf": list(cfg.vf_arch)}
+        kwargs.update(
+            n_common=obs.size - 4 * obs.channels * obs.patch_n**2,
+            n_channels=obs.channels,
+            cell_n=grid.n,
+            cell_res=grid.res,
+            radius=grid.radius,
+            scale_xy=env_cfg.action.scale_xy,
+            deadband=env_cfg.action.deadband,
+        )
+        return CellPolicy, kwargs
     from policies.legnet import PerLegPolicy
 
-    obs = env_cfg.obs
     patch = obs.patch_n**2 if obs.terrain else 0
     kwargs.update(n_common=obs.size - 4 * patch, patch_size=patch)
     return PerLegPolicy, kwargs
@@ -125,8 +142,9 @@ class TrainConfig:
     """Hidden layers of the policy MLP (the input has 346 entries)."""
     vf_arch: tuple[int, ...] = (128, 128)
     """Hidden layers of the value MLP (smaller: the checkpoint stays under 3 MB)."""
-    policy: str = "per_leg"
-    """Actor: "per_leg" (policies.legnet, one MLP shared by the legs) or "mlp" (SB3's)."""
+    policy: str = "cells"
+    """Actor: "cells" (policies.cellnet, a soft-argmax over each leg's candidate cells; needs
+    ObsConfig.cells), "per_leg" (policies.legnet, one MLP shared by the legs) or "mlp"."""
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
     """DAgger warm start on the teacher before PPO (policies.imitation; steps 0: none)."""
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
@@ -254,7 +272,11 @@ def train(
             vecnorm = VecNormalize.load(str(warm_start / VECNORM_FILE), venv)
             vecnorm.training, vecnorm.norm_reward = True, True
         else:
-            vecnorm = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg.gamma)
+            # the cell actor reads the masks and heights as they are (a per-entry scaling
+            # would differ from cell to cell under its convolution); its common entries are
+            # O(1) already
+            norm_obs = cfg.policy != "cells"
+            vecnorm = VecNormalize(venv, norm_obs=norm_obs, norm_reward=True, gamma=cfg.gamma)
         policy_cls, policy_kwargs = policy_spec(cfg, env_cfg)
         model = PPO(
             policy_cls,
@@ -405,7 +427,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m policies.train", description=__doc__.split("\n")[0])
     p.add_argument("--total-steps", type=int, default=d.total_steps)
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v4"))
+    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v5"))
     p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<out name>")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
     p.add_argument("--overwrite", action="store_true", help="restart from scratch")
@@ -421,6 +443,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="DAgger env steps before PPO (0: none)",
     )
     p.add_argument("--imitation-rounds", type=int, default=d.imitation.rounds)
+    p.add_argument(
+        "--imitation-epochs", type=int, default=d.imitation.epochs, help="passes per DAgger fit"
+    )
     p.add_argument(
         "--warm-start",
         type=Path,
@@ -458,11 +483,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             batch_size=a.batch_size,
             n_epochs=a.epochs,
             checkpoint_every=a.checkpoint_every,
-            imitation=ImitationConfig(steps=a.imitation_steps, rounds=a.imitation_rounds),
+            imitation=ImitationConfig(
+                steps=a.imitation_steps, rounds=a.imitation_rounds, epochs=a.imitation_epochs
+            ),
             guidance=GuidanceConfig(epochs=a.guidance_epochs, critic_warmup=a.critic_warmup),
             policy=a.policy,
         )
-        env_cfg = EnvConfig(obs=ObsConfig(terrain=not a.blind), episode_time=a.episode_time)
+        obs = ObsConfig(terrain=False) if a.blind else EnvConfig().obs
+        env_cfg = EnvConfig(obs=obs, episode_time=a.episode_time)
         command = shlex.join(["python", "-m", "policies.train", *argv])
         out = train(
             cfg,

@@ -1,0 +1,190 @@
+"""A cell-choosing actor for the residual policy: a convolution over each leg's candidate cells
+and a soft-argmax over them.
+
+The teacher (policies.teacher) moves a foot to a cell of its candidate grid (policies.cells),
+the nearest one that is safe and feasible. A regressor from a flattened patch to a shift
+must learn a step function of the whole patch (which cell wins flips with one cell's
+state); here "go to that cell" is one output: each leg's maps (height, safe, feasible, as
+channels over the n x n cells) pass through a few 3 x 3 convolutions to one score per cell,
+plus a learned cost of the cell's distance from the nominal foothold and a learned
+preference for forward and outward cells; the leg's x-y action is the softmax-weighted mean
+of the cells' own actions (the action that moves the foot onto that cell, through the action
+box and its dead zone). When the scores single out one cell the action is that cell's
+exactly, the centre cell's being 0. The z action is a linear function of the leg's common
+inputs (0 at the start). One network serves the four legs (a one-hot of the leg among its
+inputs); the critic is an MLP on the whole observation.
+
+``CellPolicy`` is an SB3 ``ActorCriticPolicy`` (PPO saves and loads it by import path with its
+``policy_kwargs``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+
+N_LEGS = 4
+DIST_INIT = 5.0
+_OUTWARD = (1.0, -1.0, 1.0, -1.0)
+"""+1 where heading +y points away from the body (FL, RL)."""
+
+
+def cell_actions(n: int, res: float, scale_xy: float, deadband: float) -> np.ndarray:
+    """(n*n, 2) the action (heading x, y) that moves a foot onto each cell, row-major."""
+    s = (np.arange(n) - n // 2) * res
+    lx, ly = np.meshgrid(s, s)
+    u = np.clip(np.column_stack([lx.ravel(), ly.ravel()]) / scale_xy, -1.0, 1.0)
+    if deadband > 0.0:
+        big = np.abs(u) >= deadband
+        u = np.where(big, np.sign(u) * (deadband + (1.0 - deadband) * np.abs(u)), 0.0)
+    return u
+
+
+class CellExtractor(nn.Module):
+    """Actor latent (B, 12): per leg the soft-argmax over its cells; critic latent: an MLP."""
+
+    def __init__(
+        self,
+        feature_dim: int,
+        n_common: int,
+        n_channels: int,
+        cell_n: int,
+        cell_res: float,
+        radius: float,
+        scale_xy: float,
+        deadband: float,
+        width: int,
+        vf_arch: list[int],
+        activation_fn: type[nn.Module],
+    ) -> None:
+        super().__init__()
+        k = cell_n * cell_n
+        if n_common + N_LEGS * n_channels * k != feature_dim:
+            raise ValueError(
+                f"CellExtractor: {n_common} + 4 x {n_channels} x {k} != observation {feature_dim}"
+            )
+        self.n_common, self.n_channels, self.cell_n = n_common, n_channels, cell_n
+        leg_in = n_common + N_LEGS
+        self.film = nn.Linear(leg_in, 4)
+        """Four channels of the leg's common inputs, broadcast over its cells."""
+        self.conv = nn.Sequential(
+            nn.Conv2d(n_channels + 4, width, 3, padding=1),
+            nn.ReLU(),
+            nn.Conv2d(width, width, 1),
+            nn.ReLU(),
+            nn.Conv2d(width, 1, 1),
+        )
+        """One 3 x 3 layer (a cell and its neighbours), then a per-cell MLP."""
+        self.z_head = nn.Linear(leg_in, 1)
+        nn.init.zeros_(self.z_head.weight)
+        nn.init.zeros_(self.z_head.bias)
+        self.dist_cost = nn.Parameter(torch.tensor(DIST_INIT))
+        """Score lost per cell of distance from the nominal foothold."""
+        self.prefer = nn.Parameter(torch.zeros(2))
+        """Score gained per cell forward and per cell outward."""
+        s = (np.arange(cell_n) - cell_n // 2).astype(np.float32)
+        lx, ly = np.meshgrid(s, s)
+        self.register_buffer("cx", torch.as_tensor(lx.ravel()))
+        self.register_buffer("cy", torch.as_tensor(ly.ravel()))
+        self.register_buffer("dist", torch.as_tensor(np.hypot(lx, ly).ravel()))
+        self.register_buffer(
+            "outside", torch.as_tensor(np.hypot(lx, ly).ravel() * cell_res > radius + 1e-9)
+        )
+        act = cell_actions(cell_n, cell_res, scale_xy, deadband).astype(np.float32)
+        self.register_buffer("cell_act", torch.as_tensor(act))
+        self.register_buffer("leg_id", torch.eye(N_LEGS))
+        self.register_buffer("outward", torch.tensor(_OUTWARD))
+        self.value_net = nn.Sequential(*_mlp([feature_dim, *vf_arch], activation_fn))
+        self.latent_dim_pi = 3 * N_LEGS
+        self.latent_dim_vf = vf_arch[-1] if vf_arch else feature_dim
+
+    def scores(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Cell scores (B, 4, K) of observations (B, obs), and the per-leg inputs (B, 4, ·)."""
+        b, n = x.shape[0], self.cell_n
+        common = x[:, : self.n_common].unsqueeze(1).expand(b, N_LEGS, self.n_common)
+        leg = torch.cat([common, self.leg_id.unsqueeze(0).expand(b, N_LEGS, N_LEGS)], dim=-1)
+        maps = x[:, self.n_common :].reshape(b * N_LEGS, self.n_channels, n, n)
+        film = self.film(leg).reshape(b * N_LEGS, 4, 1, 1).expand(-1, -1, n, n)
+        s = self.conv(torch.cat([maps, film], dim=1)).reshape(b, N_LEGS, n * n)
+        pref = self.prefer[0] * self.cx + self.prefer[1] * self.outward[:, None] * self.cy
+        s = s - self.dist_cost * self.dist + pref.unsqueeze(0)
+        return s.masked_fill(self.outside, -1e4), leg
+
+    def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
+        s, leg = self.scores(x)
+        xy = torch.softmax(s, dim=-1) @ self.cell_act  # (B, 4, 2)
+        z = self.z_head(leg)
+        return torch.cat([xy, z], dim=-1).reshape(x.shape[0], 3 * N_LEGS)
+
+    def forward_critic(self, x: torch.Tensor) -> torch.Tensor:
+        return self.value_net(x)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.forward_actor(x), self.forward_critic(x)
+
+
+def _mlp(sizes: list[int], activation: type[nn.Module]) -> list[nn.Module]:
+    layers: list[nn.Module] = []
+    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+        layers += [nn.Linear(a, b), activation()]
+    return layers
+
+
+class CellPolicy(ActorCriticPolicy):
+    """ActorCriticPolicy whose Gaussian mean is the cell extractor's output (a fixed identity
+    action net)."""
+
+    _KEYS = ("n_common", "n_channels", "cell_n", "cell_res", "radius", "scale_xy", "deadband")
+
+    def __init__(
+        self,
+        *args: Any,
+        n_common: int = 22,
+        n_channels: int = 3,
+        cell_n: int = 13,
+        cell_res: float = 0.04,
+        radius: float = 0.25,
+        scale_xy: float = 0.25,
+        deadband: float = 0.08,
+        width: int = 16,
+        **kwargs: Any,
+    ):
+        self.cell_kwargs = dict(
+            n_common=n_common,
+            n_channels=n_channels,
+            cell_n=cell_n,
+            cell_res=cell_res,
+            radius=radius,
+            scale_xy=scale_xy,
+            deadband=deadband,
+            width=width,
+        )
+        super().__init__(*args, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        arch = self.net_arch if isinstance(self.net_arch, dict) else {"vf": self.net_arch}
+        self.mlp_extractor = CellExtractor(
+            self.features_dim,
+            vf_arch=list(arch.get("vf", [])),
+            activation_fn=self.activation_fn,
+            **self.cell_kwargs,  # type: ignore[arg-type]
+        )
+
+    def _build(self, lr_schedule: Any) -> None:
+        super()._build(lr_schedule)
+        with torch.no_grad():
+            self.action_net.weight.copy_(torch.eye(3 * N_LEGS))
+            self.action_net.bias.zero_()
+        self.action_net.requires_grad_(False)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(self.cell_kwargs)
+        return data
+
+
+__all__ = ["CellExtractor", "CellPolicy", "cell_actions"]
