@@ -179,6 +179,9 @@ class CellPolicy(ActorCriticPolicy):
         with torch.no_grad():
             self.action_net.weight.copy_(torch.eye(3 * N_LEGS))
             self.action_net.bias.zero_()
+            z_head = self.mlp_extractor.z_head  # SB3's orthogonal init overwrote it
+            z_head.weight.zero_()
+            z_head.bias.zero_()
         self.action_net.requires_grad_(False)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:

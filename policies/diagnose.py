@@ -1,6 +1,7 @@
 """Why the student does not imitate its teacher: labelled states and the tests of issue 17.
 
-    python -m policies.diagnose --family stones --steps 3000 [--checkpoint residual_v4]
+    python -m policies.diagnose --family stones --steps 3000 [--obs cells|patch]
+        [--checkpoint DIR|none]
 
 Runs the teacher (policies.teacher, Quad-SDK's spiral search around the Raibert footholds)
 through the training environment on one terrain family, at training-range terrain seeds,
@@ -19,9 +20,18 @@ out. On the held-out states it measures, per leg entry whose teacher moves the f
 - `mlp_obs` / `mlp_fine`: a per-leg MLP (shared across legs, 2 × 256) fitted on the
   training states: capacity and the loss, separate from PPO;
 - `zero`: predicting 0 (the label's own size);
+- with the cell observation (`--obs cells`, the default: policies.cells, the teacher
+  searching the grid the policy sees): `analytic`, the teacher's own rule
+  (policies.cells.CellGrid.choose) applied to the observed masks (0 where the label is a
+  function of the observation), and `cellnet`, the cell actor (policies.cellnet) fitted by
+  the DAgger loss on the training states;
 - `memoryless_teacher`: the same search run afresh on each state, without the teacher's
   memory of its previous footholds (how much of the label is that hidden state); and, under
   `memoryless_labels_large`, the k-NN on the policy's view fitted to those labels.
+
+`--obs patch` collects with residual_v4's observation (9 x 9 heightmap patches at 5 cm)
+and its teacher (Quad-SDK's world-aligned search): the "before" of issue 17. The student is
+scored only where it was trained on the observation collected.
 
 Failure is data: a family with no large label reports n = 0. One JSON object on stdout.
 """
@@ -38,6 +48,7 @@ import numpy as np
 
 from policies.env import ResidualFootstepEnv
 from policies.env_config import Curriculum, EnvConfig, Stage
+from policies.features import ObsConfig
 from policies.teacher import TeacherPlanner, teacher_action
 from sim.exceptions import ConfigError
 from sim.terrain_families import TERRAINS
@@ -46,6 +57,8 @@ LARGE = 0.2
 """A label entry above this in magnitude (action units: 5 cm of the 25 cm box) moves a foot."""
 FINE_N, FINE_HALF = 25, 0.24
 """The finer patch: samples per side and half-width [m] (2 cm spacing)."""
+OBS = {"cells": EnvConfig().obs, "patch": ObsConfig()}
+"""The observations collected: the cell observation of new trainings, residual_v4's."""
 
 
 def collect(
@@ -55,10 +68,11 @@ def collect(
     seed: int,
     fine_n: int = FINE_N,
     fine_half: float = FINE_HALF,
+    obs_cfg: ObsConfig = OBS["cells"],
 ) -> dict[str, np.ndarray]:
     """Teacher-driven labelled states on `family` (terrain seeds from the training range)."""
     cur = Curriculum(stages=(Stage(1.0, (family,), (1.0,), difficulty),))
-    cfg = replace(EnvConfig(), curriculum=cur)
+    cfg = replace(EnvConfig(), curriculum=cur, obs=obs_cfg)
     env = ResidualFootstepEnv(cfg)
     rng = np.random.default_rng(seed)
     obs_l, lab_l, mask_l, fine_l, tseed_l, fresh_l = [], [], [], [], [], []
@@ -67,7 +81,7 @@ def collect(
         ctx, nominal = env._context_nominal()
         label = env.teacher_action()
         # the same search without the teacher's memory of its previous footholds
-        fresh = TeacherPlanner(prior=cfg.prior).plan(ctx).footholds
+        fresh = TeacherPlanner(prior=cfg.prior, grid=env.teacher.grid).plan(ctx).footholds
         yaw0 = float(ctx.state.rpy[2])
         fresh_l.append(teacher_action(fresh, nominal, yaw0, cfg.action).astype(np.float32))
         ground = ctx.state.foot_pos[:, 2] - ctx.foot_radius
@@ -106,12 +120,12 @@ def collect(
 
 
 def leg_views(data: dict[str, np.ndarray], cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Per-leg inputs (N, 4, ·): the common entries + that leg's coarse patch, and the
-    common entries + its fine patch."""
+    """Per-leg inputs (N, 4, ·): the common entries + that leg's maps of the observation,
+    and the common entries + its fine patch."""
     lay = cfg.obs.layout
     obs = data["obs"]
     common = np.concatenate([obs[:, lay[k]] for k in lay if k != "patches"], axis=1)
-    n = cfg.obs.patch_n**2
+    n = cfg.obs.channels * cfg.obs.patch_n**2
     coarse = obs[:, lay["patches"]].reshape(-1, 4, n)
     leg_id = np.broadcast_to(np.eye(4, dtype=np.float32), (obs.shape[0], 4, 4))
     c = np.broadcast_to(common[:, None, :], (obs.shape[0], 4, common.shape[1]))
@@ -164,6 +178,66 @@ def mlp_predict(
         return net(torch.as_tensor((x_te - mu) / sd)).numpy()
 
 
+def cellnet_predict(
+    x_tr: np.ndarray,
+    y_tr: np.ndarray,
+    w_tr: np.ndarray,
+    x_te: np.ndarray,
+    cfg: EnvConfig,
+    seed: int,
+    epochs: int = 40,
+) -> np.ndarray:
+    """The cell actor (policies.cellnet, as policies.train builds it) fitted on whole
+    observations (N, obs) by the DAgger loss (weights 1 + 4|label|, masked); (M, 12)."""
+    import torch
+
+    from policies.cellnet import CellExtractor
+    from policies.train import TrainConfig, policy_spec
+
+    torch.manual_seed(seed)
+    _, kw = policy_spec(TrainConfig(), cfg)
+    keys = ("n_common", "n_channels", "cell_n", "cell_res", "radius", "scale_xy", "deadband")
+    net = CellExtractor(
+        x_tr.shape[1],
+        **{k: kw[k] for k in keys},
+        width=16,
+        vf_arch=[8],
+        activation_fn=torch.nn.Tanh,
+    )
+    xt, yt = torch.as_tensor(x_tr), torch.as_tensor(y_tr)
+    wt = torch.as_tensor(w_tr * (1.0 + 4.0 * np.abs(y_tr)))
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    gen = np.random.default_rng(seed)
+    for _ in range(epochs):
+        order = gen.permutation(len(xt))
+        for s in range(0, len(xt), 64):
+            i = torch.as_tensor(order[s : s + 64])
+            out = net.forward_actor(xt[i])
+            loss = (wt[i] * (out - yt[i]) ** 2).sum() / wt[i].sum().clamp(min=1e-6)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        return net.forward_actor(torch.as_tensor(x_te)).numpy()
+
+
+def analytic_predict(obs: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """The teacher's rule on the observed masks (N, 12): per leg the action onto the cell
+    policies.cells.CellGrid.choose picks, 0 where no safe cell is seen."""
+    from policies.cellnet import cell_actions
+
+    o = cfg.obs
+    grid = o.cell_grid()
+    k = grid.size
+    maps = obs[:, o.layout["patches"]].reshape(len(obs), 4, o.channels, k)
+    acts = cell_actions(grid.cfg.n, grid.cfg.res, cfg.action.scale_xy, cfg.action.deadband)
+    out = np.zeros((len(obs), 4, 3), dtype=np.float32)
+    for t in range(len(obs)):
+        cell, found, _ = grid.choose(maps[t, :, 1] > 0.5, maps[t, :, 2] > 0.5)
+        out[t, :, 0:2] = np.where(found[:, None], acts[cell], 0.0)
+    return out.reshape(len(obs), 12)
+
+
 def student_predict(checkpoint: str | None, obs: np.ndarray) -> np.ndarray:
     """The checkpoint's deterministic action (its normalisation applied)."""
     from policies.residual import load_policy
@@ -173,11 +247,15 @@ def student_predict(checkpoint: str | None, obs: np.ndarray) -> np.ndarray:
 
 
 def diagnose(
-    data: dict[str, np.ndarray], checkpoint: str | None, seed: int, score_student: bool = True
+    data: dict[str, np.ndarray],
+    checkpoint: str | None,
+    seed: int,
+    score_student: bool = True,
+    obs_cfg: ObsConfig = OBS["cells"],
 ) -> dict[str, Any]:
     """The held-out errors of every predictor on the large label entries (checkpoint None:
-    the committed student)."""
-    cfg = EnvConfig()
+    the committed student; scored only if it observes ``obs_cfg``)."""
+    cfg = replace(EnvConfig(), obs=obs_cfg)
     coarse, fine = leg_views(data, cfg)
     test = (data["tseed"] % 2) == 1
     train = ~test
@@ -196,8 +274,17 @@ def diagnose(
             x_tr, x_te = per_leg(view, train), per_leg(view, test)
             preds[f"knn_{name}"] = knn_predict(x_tr, y_tr, x_te)
             preds[f"mlp_{name}"] = mlp_predict(x_tr, y_tr, w_tr, x_te, seed)
+        if obs_cfg.cells:
+            preds["analytic"] = analytic_predict(data["obs"][test], cfg).reshape(-1, 3)
+            w_obs = data["mask"][train] * 1.0
+            preds["cellnet"] = cellnet_predict(
+                data["obs"][train], data["label"][train], w_obs, data["obs"][test], cfg, seed
+            ).reshape(-1, 3)
         if score_student:
-            preds["student"] = student_predict(checkpoint, data["obs"][test]).reshape(-1, 3)
+            from policies.residual import load_policy
+
+            if load_policy(checkpoint).env_cfg.obs == obs_cfg:
+                preds["student"] = student_predict(checkpoint, data["obs"][test]).reshape(-1, 3)
     out: dict[str, Any] = {
         "states": int(len(data["obs"])),
         "terrain_seeds": int(len(np.unique(data["tseed"]))),
@@ -247,19 +334,22 @@ def main(argv: list[str] | None = None) -> int:
         "--checkpoint", default=None, help="student to score (default: the committed one; none)"
     )
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--obs", default="cells", help=f"observation and teacher: {', '.join(OBS)}")
     p.add_argument("--fine-n", type=int, default=FINE_N, help="finer patch: samples per side")
     p.add_argument("--fine-half", type=float, default=FINE_HALF, help="its half-width [m]")
     a = p.parse_args(argv)
     try:
         if a.family not in TERRAINS:
             raise ConfigError(f"unknown family {a.family!r}; valid: {', '.join(TERRAINS)}")
+        if a.obs not in OBS:
+            raise ConfigError(f"unknown --obs {a.obs!r}; valid: {', '.join(OBS)}")
         if a.steps < 1:
             raise ConfigError(f"--steps must be >= 1, got {a.steps}")
         if a.fine_n < 1 or a.fine_n % 2 == 0 or not a.fine_half > 0:
             raise ConfigError("--fine-n must be odd and >= 1, --fine-half > 0")
         lo, hi = (float(v) for v in a.difficulty.split(","))
-        data = collect(a.family, a.steps, (lo, hi), a.seed, a.fine_n, a.fine_half)
-        res = diagnose(data, a.checkpoint, a.seed, a.checkpoint != "none")
+        data = collect(a.family, a.steps, (lo, hi), a.seed, a.fine_n, a.fine_half, OBS[a.obs])
+        res = diagnose(data, a.checkpoint, a.seed, a.checkpoint != "none", OBS[a.obs])
     except (ConfigError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -268,6 +358,7 @@ def main(argv: list[str] | None = None) -> int:
         difficulty=[lo, hi],
         steps=a.steps,
         seed=a.seed,
+        obs=a.obs,
         fine_patch=[a.fine_n, a.fine_half],
     )
     print(json.dumps(res))

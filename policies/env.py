@@ -236,13 +236,12 @@ class ResidualFootstepEnv(gym.Env):
     @property
     def teacher(self) -> TeacherPlanner:
         """The episode's teacher (built on first use): its candidate grid is the observation's
-        (``ObsConfig.cell_grid``) when the policy sees the cells."""
+        (``ObsConfig.cell_grid``) when the policy sees the cells; without them, Quad-SDK's
+        world-aligned search (the teacher residual_v4 was trained with)."""
         if self._teacher is None:
             obs = self.cfg.obs
-            if obs.cells:
-                self._teacher = TeacherPlanner(prior=self.cfg.prior, grid=obs.cell_grid())
-            else:
-                self._teacher = TeacherPlanner(prior=self.cfg.prior)
+            grid = obs.cell_grid() if obs.cells else None  # None: residual_v4's teacher
+            self._teacher = TeacherPlanner(prior=self.cfg.prior, grid=grid)
         return self._teacher
 
     def label_mask(self) -> np.ndarray:

@@ -106,7 +106,7 @@ def policy_spec(cfg: TrainConfig, env_cfg: EnvConfig) -> tuple[Any, dict[str, An
         return CellPolicy, kwargs
     from policies.legnet import PerLegPolicy
 
-    patch = obs.patch_n**2 if obs.terrain else 0
+    patch = obs.channels * obs.patch_n**2 if obs.terrain else 0
     kwargs.update(n_common=obs.size - 4 * patch, patch_size=patch)
     return PerLegPolicy, kwargs
 
@@ -447,6 +447,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--imitation-epochs", type=int, default=d.imitation.epochs, help="passes per DAgger fit"
     )
     p.add_argument(
+        "--imitation-lr", type=float, default=d.imitation.learning_rate, help="DAgger's Adam step"
+    )
+    p.add_argument(
         "--warm-start",
         type=Path,
         default=None,
@@ -484,7 +487,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             n_epochs=a.epochs,
             checkpoint_every=a.checkpoint_every,
             imitation=ImitationConfig(
-                steps=a.imitation_steps, rounds=a.imitation_rounds, epochs=a.imitation_epochs
+                steps=a.imitation_steps,
+                rounds=a.imitation_rounds,
+                epochs=a.imitation_epochs,
+                learning_rate=a.imitation_lr,
             ),
             guidance=GuidanceConfig(epochs=a.guidance_epochs, critic_warmup=a.critic_warmup),
             policy=a.policy,

@@ -24,12 +24,12 @@ def test_leg_views_give_each_leg_its_own_patch():
     n = 5
     obs = np.zeros((n, cfg.obs.size), dtype=np.float32)
     lay = cfg.obs.layout
-    patches = np.arange(4 * cfg.obs.patch_n**2, dtype=np.float32)
+    k = cfg.obs.channels * cfg.obs.patch_n**2  # the leg's maps: heights, safe, feasible
+    patches = np.arange(4 * k, dtype=np.float32)
     obs[:, lay["patches"]] = patches
     fine = np.full((n, 4, diagnose.FINE_N**2), 7.0, dtype=np.float32)
     coarse, fine_view = diagnose.leg_views({"obs": obs, "fine": fine}, cfg)
-    n_common = cfg.obs.size - 4 * cfg.obs.patch_n**2
-    k = cfg.obs.patch_n**2
+    n_common = cfg.obs.size - 4 * k
     assert coarse.shape == (n, 4, n_common + 4 + k)
     assert fine_view.shape == (n, 4, n_common + 4 + diagnose.FINE_N**2)
     for leg in range(4):

@@ -14,7 +14,8 @@ from sim.exceptions import ConfigError
 
 def _model(obs_cfg: ObsConfig | None = None) -> PPO:
     env_cfg = EnvConfig(obs=obs_cfg or ObsConfig(), episode_time=0.3)
-    cls, kwargs = policy_spec(TrainConfig(net_arch=(32, 32), vf_arch=(16,)), env_cfg)
+    train_cfg = TrainConfig(policy="per_leg", net_arch=(32, 32), vf_arch=(16,))
+    cls, kwargs = policy_spec(train_cfg, env_cfg)
     venv = DummyVecEnv([lambda: ResidualFootstepEnv(env_cfg)])
     return PPO(cls, venv, n_steps=16, batch_size=16, seed=0, device="cpu", policy_kwargs=kwargs)
 
@@ -46,7 +47,7 @@ def test_blind_variant_and_bad_policy_name():
     model = _model(ObsConfig(terrain=False))
     obs = torch.zeros(1, 22)
     assert model.policy.get_distribution(obs).distribution.mean.shape == (1, 12)
-    with pytest.raises(ConfigError, match="valid policies: per_leg, mlp"):
+    with pytest.raises(ConfigError, match="valid policies: cells, per_leg, mlp"):
         TrainConfig(policy="cnn")
 
 

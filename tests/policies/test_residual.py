@@ -15,6 +15,7 @@ from bench.trial import run_trial
 from planners import make_planner
 from planners.residual import ResidualPlanner
 from policies.env import EnvConfig, ResidualFootstepEnv
+from policies.export import export
 from policies.features import ObsConfig
 from policies.imitation import ImitationConfig
 from policies.residual import (
@@ -60,7 +61,8 @@ def test_ppo_smoke_training_writes_a_complete_checkpoint(trained):
     m = json.loads((out / "manifest.json").read_text())
     assert m["steps"] == 256 and m["command"] == "pytest" and m["seed"] == 0
     assert set(m["files"]) == {"model.zip", "vecnormalize.pkl", "learning_curve.csv"}
-    assert m["observation"]["size"] == 346 and m["action"]["bounds_m"] == [0.25, 0.25, 0.02]
+    assert m["observation"]["size"] == EnvConfig().obs.size
+    assert m["action"]["bounds_m"] == [0.25, 0.25, 0.02]
     rounds = m["imitation"]["rounds"]
     assert [r["runs"] for r in rounds] == ["teacher", "student"] and m["imitation"]["steps"] == 32
     assert all(np.isfinite(r["fit_mse"]) for r in rounds)
@@ -74,7 +76,8 @@ def test_ppo_smoke_training_writes_a_complete_checkpoint(trained):
     assert [int(r["timesteps"]) for r in rows] == [128, 256]
     assert all(np.isfinite(float(r["rew_prog"])) for r in rows)
     assert (run / "tb").is_dir() and any((run / "checkpoints").glob("step_*"))
-    assert sum(f.stat().st_size for f in out.iterdir()) < 3e6
+    # a few MB: the critic's first layer reads the 2,050 entries of the cell observation
+    assert sum(f.stat().st_size for f in out.iterdir()) < 4e6
 
 
 def test_resume_continues_from_the_last_checkpoint(trained, tmp_path):
@@ -88,6 +91,22 @@ def test_resume_continues_from_the_last_checkpoint(trained, tmp_path):
     m = json.loads((out2 / "manifest.json").read_text())
     assert m["steps"] == 384 and m["command"] == "pytest" and m["resumed_with"] == ["again"]
     assert m["env_config"]["episode_time"] == 1.0  # the resumed run keeps its env config
+
+
+def test_a_periodic_checkpoint_exports_to_a_loadable_policy(trained, tmp_path):
+    _, run = trained
+    source = sorted((run / "checkpoints").glob("step_*"))[-1]
+    out = export(source, tmp_path / "exported")
+    policy = load_policy(out)
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["steps"] == int(source.name.split("_")[1]) and m["command"] == "pytest"
+    x = np.random.default_rng(0).random((1, EnvConfig().obs.size)).astype(np.float32)
+    direct = PPO.load(source / "model.zip", device="cpu").predict(x, deterministic=True)[0]
+    np.testing.assert_array_equal(policy.act(x[0]), np.clip(direct[0], -1, 1))
+    with pytest.raises(ConfigError, match="exists"):
+        export(source, out)
+    with pytest.raises(ConfigError, match="not a training checkpoint"):
+        export(tmp_path, tmp_path / "other")
 
 
 def test_save_then_load_gives_identical_deterministic_actions(tmp_path):

@@ -93,7 +93,7 @@ def test_teacher_action_needs_a_reset():
 def test_collect_labels_every_state_with_the_teacher():
     venv = DummyVecEnv([lambda: ResidualFootstepEnv(EnvConfig(episode_time=0.3))])
     obs, labels, mask, stats = collect(venv, 10, None, np.random.default_rng(0), explore_std=0.1)
-    assert obs.shape == (10, 346) and labels.shape == mask.shape == (10, 12)
+    assert obs.shape == (10, EnvConfig().obs.size) and labels.shape == mask.shape == (10, 12)
     assert set(np.unique(mask)) <= {0.0, 1.0} and mask.reshape(10, 4, 3).std(axis=2).max() == 0
     assert np.all(np.isfinite(obs)) and np.all(np.abs(labels) <= 1.0)
     assert stats["episodes"] >= 1  # 0.3 s episodes: 6 steps each
@@ -103,7 +103,7 @@ def test_fit_drives_the_policy_mean_to_the_labels():
     venv = DummyVecEnv([lambda: ResidualFootstepEnv(EnvConfig(episode_time=0.3))])
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu")
     rng = np.random.default_rng(1)
-    x = rng.standard_normal((256, 346)).astype(np.float32)
+    x = rng.standard_normal((256, EnvConfig().obs.size)).astype(np.float32)
     y = np.tanh(x[:, :12]).astype(np.float32)
     before = model.policy.value_net.weight.detach().clone()
     cfg = ImitationConfig(epochs=1, batch_size=64, learning_rate=1e-3)

@@ -1,0 +1,193 @@
+"""Validation-seed success per terrain family against training steps (issue 17's figure).
+
+    python -m bench.learning_curve --run runs/residual_v5:seed0 --run runs/residual_v5_s1:seed1 \
+        --out results/learning_curve [--difficulties 0.4,0.6] [--seeds 5] [--first-seed 500]
+
+For each training run directory (policies.train's ``--run-dir``; ``:label`` names its line)
+the points are the DAgger warm start (``imitation/``, at its environment steps) and every
+periodic PPO checkpoint (``checkpoints/step_<n>``, exported by policies.export, at the warm
+start's steps plus n). Each point runs the residual planner with that checkpoint on every
+family at the given difficulties and VALIDATION seeds (sim.seeds: the range for choosing
+checkpoints; reference and held-out seeds are refused), through the same trials as
+bench.compare. Writes OUT/<label>/<steps>/trials.csv per point (resumable), OUT/curve.csv
+(one row per run, point and family) and OUT/learning_curve.png.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import pandas as pd
+
+from bench.compare import OneLineParser, comma_list, default_workers
+from bench.grid import GridConfig
+from bench.runner import RunConfig, run_grid
+from sim import seeds
+from sim.exceptions import ConfigError, StepbenchError
+from sim.terrain_families import TERRAINS
+
+CURVE_FILE = "curve.csv"
+FIGURE_FILE = "learning_curve.png"
+
+
+@dataclass(frozen=True)
+class Point:
+    """One checkpoint of a run: its label, environment steps and directory."""
+
+    label: str
+    steps: int
+    checkpoint: Path
+
+
+def run_points(run_dir: Path, label: str, export_dir: Path) -> list[Point]:
+    """The warm start and every periodic checkpoint of ``run_dir`` (exported under
+    ``export_dir`` on first use), in step order."""
+    from policies.export import export
+    from policies.residual import read_manifest
+
+    warm = run_dir / "imitation"
+    if not (warm / "manifest.json").is_file():
+        raise ConfigError(f"{run_dir}: no imitation/ checkpoint (not a policies.train run dir)")
+    m = read_manifest(warm)
+    base = int((m.get("imitation") or {}).get("steps", 0))
+    points = [Point(label, base, warm)]
+    for src in sorted((run_dir / "checkpoints").glob("step_*")):
+        n = int(src.name.split("_")[1])
+        dst = export_dir / f"{label}_{n:010d}"
+        if not (dst / "manifest.json").is_file():
+            export(src, dst)
+        points.append(Point(label, base + n, dst))
+    return points
+
+
+def evaluate(point: Point, grid: GridConfig, out: Path, workers: int) -> pd.DataFrame:
+    """The point's validation trials (run or resumed into ``out``)."""
+    g = replace(grid, checkpoint=str(point.checkpoint.resolve()))
+    run = RunConfig(out=out, workers=workers, resume=True, progress=False)
+    run_grid(g, run)
+    return pd.read_csv(out / "trials.csv")
+
+
+def curve_rows(point: Point, df: pd.DataFrame) -> list[dict[str, object]]:
+    """Per family: trials, successes and the success rate of one point's trials."""
+    rows = []
+    for family, g in df.groupby("terrain", sort=True):
+        ok = g["success"].astype(str).str.lower().eq("true")
+        rows.append(
+            {
+                "run": point.label,
+                "env_steps": point.steps,
+                "terrain": family,
+                "trials": int(len(g)),
+                "successes": int(ok.sum()),
+                "success_rate": round(float(ok.mean()), 4),
+                "residual_norm_mean": round(float(g["residual_norm_mean"].mean()), 5),
+            }
+        )
+    return rows
+
+
+def plot(curve: pd.DataFrame, path: Path) -> Path:
+    """One panel per family: success rate against environment steps, a line per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    families = sorted(curve["terrain"].unique())
+    cols = min(4, len(families))
+    rows = -(-len(families) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    for ax, fam in zip(axes.ravel(), families, strict=False):
+        for run, g in curve[curve["terrain"] == fam].groupby("run", sort=True):
+            g = g.sort_values("env_steps")
+            ax.plot(g["env_steps"] / 1000, g["success_rate"], marker="o", label=run)
+        ax.set_title(fam)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_xlabel("environment steps [k]")
+        ax.set_ylabel("validation success")
+    for ax in axes.ravel()[len(families) :]:
+        ax.axis("off")
+    axes.ravel()[0].legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = OneLineParser(prog="python -m bench.learning_curve", description=__doc__)
+    p.add_argument("--run", action="append", required=True, help="RUN_DIR[:label]")
+    p.add_argument("--out", type=Path, default=Path("results/learning_curve"))
+    p.add_argument(
+        "--terrain",
+        default="all",
+        help=f"families, comma-separated, or all ({', '.join(TERRAINS)})",
+    )
+    p.add_argument("--difficulties", type=comma_list(float, "difficulties"), default=(0.4, 0.6))
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--first-seed", type=int, default=seeds.VALIDATION.start)
+    p.add_argument("--duration", type=float, default=15.0)
+    p.add_argument("--workers", type=int, default=default_workers())
+    a = p.parse_args(argv)
+    try:
+        if (
+            not seeds.VALIDATION.start
+            <= a.first_seed
+            <= a.first_seed + a.seeds - 1
+            < seeds.VALIDATION.stop
+        ):
+            raise ConfigError(
+                f"seeds {a.first_seed}-{a.first_seed + a.seeds - 1} must lie in the validation "
+                f"range {seeds.VALIDATION.start}-{seeds.VALIDATION.stop - 1}"
+            )
+        families = TERRAINS if a.terrain == "all" else tuple(a.terrain.split(","))
+        bad = [f for f in families if f not in TERRAINS]
+        if bad:
+            raise ConfigError(f"unknown family {bad[0]!r}; valid: {', '.join(TERRAINS)}, all")
+        grid = GridConfig(
+            planners=("residual",),
+            terrains=tuple(families),
+            difficulties=tuple(a.difficulties),
+            seeds=a.seeds,
+            first_seed=a.first_seed,
+            duration=a.duration,
+        )
+        runs = []
+        for spec in a.run:
+            path, _, label = spec.partition(":")
+            runs.append((Path(path), label or Path(path).name))
+        points = [pt for d, lab in runs for pt in run_points(d, lab, a.out / "checkpoints")]
+        rows: list[dict[str, object]] = []
+        for pt in points:
+            df = evaluate(pt, grid, a.out / pt.label / f"{pt.steps:07d}", a.workers)
+            rows += curve_rows(pt, df)
+            print(
+                json.dumps(
+                    {
+                        "run": pt.label,
+                        "env_steps": pt.steps,
+                        "successes": int(sum(r["successes"] for r in rows[-len(families) :])),
+                    }
+                )
+            )
+    except StepbenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    a.out.mkdir(parents=True, exist_ok=True)
+    with (a.out / CURVE_FILE).open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    plot(pd.DataFrame(rows), a.out / FIGURE_FILE)
+    print(f"{len(points)} points; {a.out / CURVE_FILE}, {a.out / FIGURE_FILE}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

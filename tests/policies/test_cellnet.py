@@ -1,0 +1,102 @@
+"""The cell actor: per-leg soft-argmax over the candidate cells."""
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from policies.cellnet import CellExtractor, cell_actions
+from policies.cells import CellGrid
+from policies.env import EnvConfig, ResidualFootstepEnv
+from policies.train import TrainConfig, policy_spec
+
+ENV = EnvConfig(episode_time=0.3)
+OBS = ENV.obs
+GRID = CellGrid()
+N_COMMON = OBS.size - 4 * OBS.channels * GRID.size
+
+
+def _model() -> PPO:
+    cls, kwargs = policy_spec(TrainConfig(vf_arch=(16,)), ENV)
+    venv = DummyVecEnv([lambda: ResidualFootstepEnv(ENV)])
+    return PPO(cls, venv, n_steps=16, batch_size=16, seed=0, device="cpu", policy_kwargs=kwargs)
+
+
+def _extractor() -> CellExtractor:
+    _, kw = policy_spec(TrainConfig(), ENV)
+    keys = ("n_common", "n_channels", "cell_n", "cell_res", "radius", "scale_xy", "deadband")
+    return CellExtractor(
+        OBS.size, **{k: kw[k] for k in keys}, width=16, vf_arch=[8], activation_fn=torch.nn.Tanh
+    )
+
+
+def _stones(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Observations whose safe cells are 2-4 random discs ("stones") per leg, everything
+    feasible, and the teacher's rule's labels (n, 12)."""
+    acts = cell_actions(GRID.cfg.n, GRID.cfg.res, ENV.action.scale_xy, ENV.action.deadband)
+    x = np.zeros((n, OBS.size), dtype=np.float32)
+    y = np.zeros((n, 4, 3), dtype=np.float32)
+    cx, cy = GRID.offsets[:, 0], GRID.offsets[:, 1]
+    for t in range(n):
+        safe = np.zeros((4, GRID.size), dtype=bool)
+        for leg in range(4):
+            for _ in range(rng.integers(2, 5)):
+                c = rng.uniform(-0.22, 0.22, 2)
+                safe[leg] |= np.hypot(cx - c[0], cy - c[1]) < rng.uniform(0.04, 0.09)
+        maps = np.stack([np.where(safe, 0.0, -0.3), safe, np.ones_like(safe)], axis=1)
+        x[t, N_COMMON:] = maps.astype(np.float32).ravel()
+        k, found, _ = GRID.choose(safe, np.ones_like(safe))
+        y[t, :, 0:2] = np.where(found[:, None], acts[k], 0.0)
+    return x, y.reshape(n, 12)
+
+
+def test_each_leg_reads_only_its_own_cells_and_the_actor_is_the_mean():
+    model = _model()
+    x = torch.rand(3, OBS.size)
+    with torch.no_grad():
+        base = model.policy.get_distribution(x).distribution.mean
+        y = x.clone()
+        k = OBS.channels * GRID.size
+        y[:, N_COMMON + 2 * k : N_COMMON + 3 * k] = torch.rand(3, k)  # leg 2 (RL)
+        moved = model.policy.get_distribution(y).distribution.mean
+    diff = (moved - base).abs().reshape(3, 4, 3).amax(dim=(0, 2))
+    assert diff[2] > 0 and torch.all(diff[[0, 1, 3]] == 0)
+    assert not model.policy.action_net.weight.requires_grad
+    assert torch.all(base.reshape(3, 4, 3)[..., 2] == 0)  # z starts at 0
+    assert base.abs().max() <= 1.0  # a mean of cell actions stays in the box
+
+
+def test_it_learns_the_nearest_safe_cell_from_few_examples():
+    """Fitted on 400 constructed stone fields, the actor finds the teacher's cell on new
+    ones: held-out squared error on the large labels far below their size."""
+    rng = np.random.default_rng(0)
+    x_tr, y_tr = _stones(rng, 400)
+    x_te, y_te = _stones(rng, 100)
+    torch.manual_seed(0)
+    net = _extractor()
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    xt, yt = torch.as_tensor(x_tr), torch.as_tensor(y_tr)
+    w = 1.0 + 4.0 * yt.abs()
+    for _ in range(25):
+        order = torch.as_tensor(rng.permutation(len(xt)))
+        for s in range(0, len(xt), 32):
+            i = order[s : s + 32]
+            loss = (w[i] * (net.forward_actor(xt[i]) - yt[i]) ** 2).sum() / w[i].sum()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        p = net.forward_actor(torch.as_tensor(x_te)).numpy()
+    large = np.abs(y_te) > 0.2
+    assert large.sum() > 50
+    err, size = np.mean((p - y_te)[large] ** 2), np.mean(y_te[large] ** 2)
+    assert err < 0.15 * size, (err, size)
+
+
+def test_save_load_round_trip_keeps_the_actor(tmp_path):
+    model = _model()
+    x = np.random.default_rng(0).random((2, OBS.size)).astype(np.float32)
+    a = model.predict(x, deterministic=True)[0]
+    model.save(tmp_path / "m.zip")
+    b = PPO.load(tmp_path / "m.zip", device="cpu").predict(x, deterministic=True)[0]
+    np.testing.assert_array_equal(a, b)
