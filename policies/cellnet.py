@@ -28,7 +28,12 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
 N_LEGS = 4
-DIST_INIT = 5.0
+PRIOR = {"safe": 300.0, "feasible": 150.0, "dist": 50.0, "forward": 0.5, "outward": 0.15}
+"""Initial scores: with the convolution's output 0 (its last layer starts at zero), the
+softmax is the teacher's rule softened (policies.cells): a safe cell outscores an unsafe one
+by 30 and a safe and feasible one by 45, 5 per cell of distance, ties broken toward forward
+then outward cells. Imitation then starts from the rule and learns what the rule's view
+misses (the guards' clamps, the swing hold); PPO from there."""
 _OUTWARD = (1.0, -1.0, 1.0, -1.0)
 """+1 where heading +y points away from the body (FL, RL)."""
 
@@ -80,12 +85,17 @@ class CellExtractor(nn.Module):
         )
         """One 3 x 3 layer (a cell and its neighbours), then a per-cell MLP."""
         self.z_head = nn.Linear(leg_in, 1)
-        nn.init.zeros_(self.z_head.weight)
-        nn.init.zeros_(self.z_head.bias)
-        self.dist_cost = nn.Parameter(torch.tensor(DIST_INIT))
+        for layer in (self.z_head, self.conv[-1]):
+            nn.init.zeros_(layer.weight)
+            nn.init.zeros_(layer.bias)
+        self.dist_cost = nn.Parameter(torch.tensor(PRIOR["dist"]))
         """Score lost per cell of distance from the nominal foothold."""
-        self.prefer = nn.Parameter(torch.zeros(2))
+        self.prefer = nn.Parameter(torch.tensor([PRIOR["forward"], PRIOR["outward"]]))
         """Score gained per cell forward and per cell outward."""
+        self.safe_gain = nn.Parameter(torch.tensor(PRIOR["safe"]))
+        self.feasible_gain = nn.Parameter(torch.tensor(PRIOR["feasible"]))
+        """Score of a safe cell, and added where it is also feasible (channels 1 and 2)."""
+        self.has_masks = n_channels >= 3
         s = (np.arange(cell_n) - cell_n // 2).astype(np.float32)
         lx, ly = np.meshgrid(s, s)
         self.register_buffer("cx", torch.as_tensor(lx.ravel()))
@@ -110,6 +120,10 @@ class CellExtractor(nn.Module):
         maps = x[:, self.n_common :].reshape(b * N_LEGS, self.n_channels, n, n)
         film = self.film(leg).reshape(b * N_LEGS, 4, 1, 1).expand(-1, -1, n, n)
         s = self.conv(torch.cat([maps, film], dim=1)).reshape(b, N_LEGS, n * n)
+        if self.has_masks:
+            safe = maps[:, 1].reshape(b, N_LEGS, n * n)
+            both = safe * maps[:, 2].reshape(b, N_LEGS, n * n)
+            s = s + self.safe_gain * safe + self.feasible_gain * both
         pref = self.prefer[0] * self.cx + self.prefer[1] * self.outward[:, None] * self.cy
         s = s - self.dist_cost * self.dist + pref.unsqueeze(0)
         return s.masked_fill(self.outside, -1e4), leg
@@ -179,9 +193,10 @@ class CellPolicy(ActorCriticPolicy):
         with torch.no_grad():
             self.action_net.weight.copy_(torch.eye(3 * N_LEGS))
             self.action_net.bias.zero_()
-            z_head = self.mlp_extractor.z_head  # SB3's orthogonal init overwrote it
-            z_head.weight.zero_()
-            z_head.bias.zero_()
+            ex = self.mlp_extractor  # SB3's orthogonal init overwrote these
+            for layer in (ex.z_head, ex.conv[-1]):
+                layer.weight.zero_()
+                layer.bias.zero_()
         self.action_net.requires_grad_(False)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:

@@ -66,14 +66,31 @@ def test_each_leg_reads_only_its_own_cells_and_the_actor_is_the_mean():
     assert base.abs().max() <= 1.0  # a mean of cell actions stays in the box
 
 
-def test_it_learns_the_nearest_safe_cell_from_few_examples():
-    """Fitted on 400 constructed stone fields, the actor finds the teacher's cell on new
-    ones: held-out squared error on the large labels far below their size."""
+def test_it_starts_as_the_teachers_rule():
+    """Untrained, the actor's action on constructed stone fields is the rule's (the
+    softmax of its initial scores singles out the rule's cell)."""
+    x, y = _stones(np.random.default_rng(1), 100)
+    with torch.no_grad():
+        p = _extractor().forward_actor(torch.as_tensor(x)).numpy()
+    large = np.abs(y) > 0.2
+    assert large.sum() > 50
+    assert np.mean((p - y)[large] ** 2) < 0.03 * np.mean(y[large] ** 2)
+
+
+def test_without_the_mask_prior_it_learns_the_nearest_safe_cell_from_few_examples():
+    """The convolution alone (the masks' score gains set to 0), fitted on 400 constructed
+    stone fields, finds the rule's cell on new ones: held-out squared error on the large
+    labels far below their size."""
     rng = np.random.default_rng(0)
     x_tr, y_tr = _stones(rng, 400)
     x_te, y_te = _stones(rng, 100)
     torch.manual_seed(0)
     net = _extractor()
+    with torch.no_grad():
+        net.safe_gain.zero_()
+        net.feasible_gain.zero_()
+        net.dist_cost.fill_(5.0)
+        torch.nn.init.normal_(net.conv[-1].weight, std=0.1)
     opt = torch.optim.Adam(net.parameters(), lr=3e-3)
     xt, yt = torch.as_tensor(x_tr), torch.as_tensor(y_tr)
     w = 1.0 + 4.0 * yt.abs()

@@ -42,3 +42,22 @@ def test_unknown_family_is_one_line_exit_2(capsys):
     assert diagnose.main(["--family", "moon", "--steps", "5"]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "stones" in err and "moon" in err
+
+
+def test_analytic_rule_reads_the_masks_of_the_observation():
+    """One safe cell two cells forward of leg 1's nominal foothold, leg 0's centre safe:
+    the rule's action moves leg 1 by 8 cm forward and leaves the others."""
+    cfg = EnvConfig()
+    o = cfg.obs
+    grid = o.cell_grid()
+    n = grid.cfg.n
+    maps = np.zeros((4, o.channels, grid.size), dtype=np.float32)
+    maps[:, 2] = 1.0  # feasible everywhere
+    maps[0, 1, grid.centre] = 1.0
+    maps[1, 1, grid.centre + 2] = 1.0  # row-major: +2 columns is 2 cells along heading x
+    obs = np.zeros((1, o.size), dtype=np.float32)
+    obs[0, o.layout["patches"]] = maps.ravel()
+    a = diagnose.analytic_predict(obs, cfg).reshape(4, 3)
+    res = cfg.action.residual(a.ravel(), 0.0)
+    np.testing.assert_allclose(res[:, 0:2], [[0, 0], [2 * grid.cfg.res, 0], [0, 0], [0, 0]])
+    assert n == 13
