@@ -113,22 +113,35 @@ def compose(
 
 class SwingHold:
     """Holds each swinging leg's foothold from swing progress ``freeze_after`` on until its
-    touchdown (a new touchdown target, more than ``tol`` [s] from the last one, releases it)."""
+    touchdown (a new touchdown target, more than ``tol`` [s] from the last one, releases it).
+    With ``moved_only``, only the legs whose foothold the residual has moved during this
+    swing: the others follow the prior to touchdown, as Raibert alone does (held everywhere,
+    the footholds stop answering pushes: residual_v4 walked 6 of 20 flat trials with pushes
+    at difficulty 0.5-0.75, validation seeds 500-509, and 11 of 20 with the hold for moved
+    legs only)."""
 
-    def __init__(self, freeze_after: float, tol: float = 0.02) -> None:
+    def __init__(self, freeze_after: float, tol: float = 0.02, moved_only: bool = False) -> None:
         self.freeze_after = freeze_after
         self.tol = tol
+        self.moved_only = moved_only
         self.reset()
 
     def reset(self) -> None:
         self._td = np.full(4, -np.inf)
         self._out = np.zeros((4, 3))
+        self._moved = np.zeros(4, dtype=bool)
 
     def late(self, ctx: PlanContext) -> np.ndarray:
         """(4,) legs past ``freeze_after`` of their swing (none when freeze_after is 1)."""
         if self.freeze_after >= 1.0:
             return np.zeros(4, dtype=bool)
         return late_swing(ctx, self.freeze_after)
+
+    def holding(self, ctx: PlanContext) -> np.ndarray:
+        """(4,) legs whose foothold the hold keeps from now to touchdown (late in the swing
+        and, with ``moved_only``, moved by the residual in it)."""
+        late = self.late(ctx)
+        return late & self._moved if self.moved_only else late
 
     def apply(
         self, ctx: PlanContext, footholds: np.ndarray, nominal: np.ndarray, applied: np.ndarray
@@ -137,7 +150,12 @@ class SwingHold:
         their residual by the held foothold's planar offset from ``nominal``."""
         td = float(ctx.state.t) + np.asarray(ctx.time_to_touchdown, dtype=float)
         out, res = footholds, applied
-        hold = (np.abs(td - self._td) < self.tol) & self.late(ctx)
+        same = np.abs(td - self._td) < self.tol
+        hold = same & self.late(ctx)
+        if self.moved_only:
+            moved = np.any(np.asarray(applied)[:, 0:2] != 0.0, axis=1)
+            self._moved = (same & self._moved) | moved
+            hold &= self._moved
         if hold.any():
             out = footholds.copy()
             out[hold] = self._out[hold]
@@ -157,6 +175,8 @@ class ResidualConfig:
     """Guards on the composed footholds (see policies.env.EnvConfig.guards)."""
     freeze_after: float = 0.5
     """Swing progress after which a swinging leg's foothold is held until touchdown."""
+    hold_moved_only: bool = False
+    """Hold only the legs the residual moved during the swing (SwingHold.moved_only)."""
     policy_dt: float = 0.05
     """Policy period [s]: the residual is held this long."""
 
@@ -191,7 +211,7 @@ class ResidualPlanner(FootstepPlanner):
         self.cfg = cfg
         self.guards = SafetyGuards(cfg=cfg.guards)
         """The guards of the robot of the last plan (rebuilt from PlanContext.robot)."""
-        self.hold = SwingHold(cfg.freeze_after)
+        self.hold = SwingHold(cfg.freeze_after, moved_only=cfg.hold_moved_only)
         self.reset()
 
     def reset(self, seed: int = 0) -> None:

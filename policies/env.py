@@ -248,7 +248,7 @@ class ResidualFootstepEnv(gym.Env):
         """(12,) 1 for the action entries that can still move a foothold, 0 for the legs whose
         foothold the swing hold keeps from now until touchdown (their action is ignored)."""
         ctx, _ = self._context_nominal()
-        return np.repeat((~self.hold.late(ctx)).astype(np.float32), 3)
+        return np.repeat((~self.hold.holding(ctx)).astype(np.float32), 3)
 
     # -- internals ----------------------------------------------------------------------------
     def _on_plan(self, ctx: PlanContext, plan: FootholdPlan) -> str:

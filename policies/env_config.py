@@ -200,6 +200,10 @@ class EnvConfig:
     touchdown (as planners.quadsdk): the Raibert foothold keeps moving with the velocity,
     and a late move drags the swing foot across a rim. 1.0: never held. The teacher through
     the guards with and without it: stones 0.6-0.8 2/4 and 1/4, gaps 0.6-0.8 4/4 and 3/4."""
+    hold_moved_only: bool = True
+    """The swing hold keeps only the footholds the residual moved (planners.residual
+    SwingHold.moved_only); checkpoints whose manifest lacks the field held every late-swing
+    foothold (policies.residual reads them so)."""
     terrain: TerrainConfig = TRAIN_TERRAIN
     gait: str = "trot"
     policy_dt: float = 0.05
@@ -219,6 +223,7 @@ class EnvConfig:
             action=self.action,
             guards=self.guards,
             freeze_after=self.freeze_after,
+            hold_moved_only=self.hold_moved_only,
             policy_dt=self.policy_dt,
         )
 

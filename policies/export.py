@@ -18,8 +18,8 @@ import sys
 from pathlib import Path
 
 from policies.env import observation_space
-from policies.residual import MODEL_FILE, VECNORM_FILE, _SpacesOnly, config_from_dict
-from policies.train import EnvConfig, save_policy
+from policies.residual import MODEL_FILE, VECNORM_FILE, _SpacesOnly, env_config_of
+from policies.train import save_policy
 from policies.train_callbacks import STATE_FILE
 from sim.exceptions import ConfigError, StepbenchError
 
@@ -35,7 +35,7 @@ def export(source: Path, out: Path) -> Path:
     if out.exists():
         raise ConfigError(f"{out} exists: choose a new directory")
     state = json.loads((source / STATE_FILE).read_text())
-    env_cfg = config_from_dict(EnvConfig, state["env_config"])
+    env_cfg = env_config_of(state)
     venv = DummyVecEnv([lambda: _SpacesOnly(observation_space(env_cfg.obs))])
     vecnorm = VecNormalize.load(str(source / VECNORM_FILE), venv)
     model = PPO.load(source / MODEL_FILE, device="cpu")

@@ -136,6 +136,16 @@ def write_manifest(directory: Path, manifest: dict[str, Any], files: list[str]) 
     return path
 
 
+LEGACY_ENV_FIELDS = {"hold_moved_only": False}
+"""EnvConfig fields added after checkpoints were made, with the value those checkpoints ran
+with (a missing field would otherwise take today's default)."""
+
+
+def env_config_of(manifest: dict[str, Any]) -> EnvConfig:
+    """The EnvConfig a checkpoint (or training state) was made with."""
+    return config_from_dict(EnvConfig, {**LEGACY_ENV_FIELDS, **manifest["env_config"]})
+
+
 class _SpacesOnly(gym.Env):
     """A stand-in env carrying only the spaces, for VecNormalize.load at inference."""
 
@@ -172,7 +182,7 @@ class ResidualPolicy:
     def __init__(self, directory: Path, manifest: dict[str, Any], model: Any, vecnorm: Any):
         self.directory = directory
         self.manifest = manifest
-        self.env_cfg: EnvConfig = config_from_dict(EnvConfig, manifest["env_config"])
+        self.env_cfg: EnvConfig = env_config_of(manifest)
         self.model = model
         self.vecnorm = vecnorm
         obs = self.env_cfg.obs
@@ -212,7 +222,7 @@ def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     try:
-        env_cfg = config_from_dict(EnvConfig, manifest["env_config"])
+        env_cfg = env_config_of(manifest)
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"residual checkpoint {directory}: bad env_config ({exc})") from None
     obs_space = observation_space(env_cfg.obs)

@@ -60,6 +60,7 @@ from policies.residual import (
     VECNORM_FILE,
     config_from_dict,
     config_to_dict,
+    env_config_of,
     read_manifest,
     write_manifest,
 )
@@ -250,7 +251,7 @@ def train(
         cfg = dataclasses.replace(
             config_from_dict(TrainConfig, state["train_config"]), total_steps=cfg.total_steps
         )
-        env_cfg = config_from_dict(EnvConfig, state["env_config"])
+        env_cfg = env_config_of(state)
         venv = make_vec_env(env_cfg, cfg.n_envs)
         vecnorm = VecNormalize.load(str(ckpt / VECNORM_FILE), venv)
         model = PPO.load(ckpt / MODEL_FILE, env=vecnorm, device="cpu")
