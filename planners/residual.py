@@ -152,10 +152,10 @@ class SwingHold:
         out, res = footholds, applied
         same = np.abs(td - self._td) < self.tol
         hold = same & self.late(ctx)
-        if self.moved_only:
+        if self.moved_only:  # moved on an earlier tick of this swing (a late move is kept)
+            hold &= same & self._moved
             moved = np.any(np.asarray(applied)[:, 0:2] != 0.0, axis=1)
             self._moved = (same & self._moved) | moved
-            hold &= self._moved
         if hold.any():
             out = footholds.copy()
             out[hold] = self._out[hold]
