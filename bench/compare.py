@@ -135,6 +135,12 @@ def parser() -> OneLineParser:
     p.add_argument("--robot", default="go2", help=f"one of {', '.join(ROBOTS)} (default go2)")
     p.add_argument("--out", default=None, help="results directory (default results/<terrain>)")
     p.add_argument("--resume", action="store_true", help="run only the trials OUT lacks")
+    p.add_argument(
+        "--rerun-planner",
+        action="append",
+        default=[],
+        help="with --resume: run this planner's rows again (e.g. after its checkpoint changed)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace the results in OUT")
     p.add_argument("--no-report", action="store_true", help="skip report.md and plots")
     add_run_arguments(p)
@@ -206,6 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         address=a.address,
         resume=a.resume,
         overwrite=a.overwrite,
+        rerun_planners=tuple(a.rerun_planner),
         trial_timeout=a.trial_timeout,
         metrics=MetricsConfig(trace_dir=traces),
         progress=not a.no_progress,

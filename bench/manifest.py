@@ -185,24 +185,29 @@ def warn_version_mismatches(directory: Path) -> list[str]:
 
 
 def check_same_config(
-    directory: Path, manifest: dict[str, Any], metrics_defaults: dict[str, Any] | None = None
+    directory: Path,
+    manifest: dict[str, Any],
+    metrics_defaults: dict[str, Any] | None = None,
+    ignore_hashes: bool = False,
 ) -> None:
     """Raise ConfigError (naming what differs) unless `directory` holds the same config.
 
     metrics_defaults: today's MetricsConfig as a dict; a metrics setting added after the
     directory was made counts as its default there (it did not exist, so the old run did
-    what the default does)."""
+    what the default does). ignore_hashes: the input files' hashes (the checkpoint's) may
+    differ (the rows that depend on them are run again)."""
     old = read_manifest(directory)
     if old is None:
         return
     if old.get("config_key") == manifest["config_key"]:
         return
-    if metrics_defaults is not None:
+    if metrics_defaults is not None or ignore_hashes:
         cfg = old.get("config", {})
+        hashes = manifest.get("hashes", {}) if ignore_hashes else old.get("hashes", {})
         filled = {
             "grid": cfg.get("grid", {}),
-            "metrics": {**metrics_defaults, **cfg.get("metrics", {})},
-            "hashes": {k: v["sha256"] for k, v in sorted(old.get("hashes", {}).items())},
+            "metrics": {**(metrics_defaults or {}), **cfg.get("metrics", {})},
+            "hashes": {k: v["sha256"] for k, v in sorted(hashes.items())},
         }
         if config_key(filled) == manifest["config_key"]:
             return

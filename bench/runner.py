@@ -55,6 +55,10 @@ class RunConfig:
     """Keep the rows already in `out` and run only the missing trials."""
     overwrite: bool = False
     """Replace the results already in `out`."""
+    rerun_planners: tuple[str, ...] = ()
+    """With `resume`: planners whose rows in `out` are dropped and run again (after their
+    checkpoint changed: the checkpoint's hash may then differ from the manifest's, nothing
+    else may)."""
     trial_timeout: float | None = None
     """Wall-clock limit per trial [s]; None = 60 + 10 × duration."""
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
@@ -159,10 +163,22 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
     manifest = build_manifest(
         grid.to_dict(), asdict(run.metrics), run_info, list(grid.seed_values), len(specs)
     )
+    if run.rerun_planners:
+        if not run.resume:
+            raise ConfigError(
+                "--rerun-planner needs --resume (it re-runs rows of a results folder)"
+            )
+        bad = [p for p in run.rerun_planners if p not in grid.planners]
+        if bad:
+            raise ConfigError(
+                f"--rerun-planner {bad[0]!r} is not in this grid; valid: {', '.join(grid.planners)}"
+            )
     has_results = any((out / name).exists() for name in OUTPUTS)
     done: dict[str, str] = {}
     if has_results and run.resume:
-        check_same_config(out, manifest, asdict(MetricsConfig()))
+        check_same_config(
+            out, manifest, asdict(MetricsConfig()), ignore_hashes=bool(run.rerun_planners)
+        )
         if csv_path.exists():
             try:
                 done = read_lines(csv_path)
@@ -173,6 +189,12 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
         unknown = set(done) - {s.trial_id for s in specs}
         if unknown:
             raise ConfigError(f"--resume: {csv_path} holds trials not in this grid")
+        if run.rerun_planners:
+            planner_of = {s.trial_id: s.planner for s in specs}
+            kept = {k: v for k, v in done.items() if planner_of[k] not in run.rerun_planners}
+            if len(kept) != len(done):
+                write_lines(csv_path, list(kept.values()))
+            done = kept
     elif has_results and not run.overwrite:
         raise ConfigError(
             f"--out {out} already holds results; pass --resume to continue them "
@@ -191,7 +213,10 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
         old = read_manifest(out) if run.resume else None
         runs = (old or {}).get("runs", [])
         started = datetime.now(UTC).isoformat(timespec="seconds")
-        manifest["runs"] = [*runs, {"started": started, "trials": len(tasks), **run_info}]
+        entry = {"started": started, "trials": len(tasks), **run_info}
+        if run.rerun_planners:
+            entry["rerun_planners"] = list(run.rerun_planners)
+        manifest["runs"] = [*runs, entry]
         if old is not None:
             manifest["created"] = old.get("created", manifest["created"])
         write_manifest(out, manifest)

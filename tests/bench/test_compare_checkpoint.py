@@ -122,3 +122,27 @@ def test_a_grid_without_a_learned_planner_does_not_load_the_checkpoint(tmp_path)
     ck = garbage_files(tmp_path)
     grid = GridConfig(planners=("raibert",), terrains=("flat",), checkpoint=str(ck)).resolved()
     check_learned_planners(grid)  # the checkpoint is unused: nothing to refuse
+
+
+def test_rerun_planner_runs_only_that_planners_rows_after_its_checkpoint_changed(tmp_path, capsys):
+    ck = _copy(tmp_path, "ck")
+    out = tmp_path / "grid"
+    args = [*ARGS, "--seeds", "2", "--checkpoint", str(ck), "--out", str(out)]
+    assert compare.main(args) == 0
+    before = {r.split(",", 1)[0]: r for r in (out / "trials.csv").read_text().splitlines()[1:]}
+    m = json.loads((ck / "manifest.json").read_text())
+    m["note"] = "another checkpoint at the same path"
+    (ck / "manifest.json").write_text(json.dumps(m))
+    capsys.readouterr()
+    assert compare.main([*args, "--resume"]) == 2
+    assert "checkpoint sha256" in capsys.readouterr().err
+    assert compare.main([*args, "--rerun-planner", "residual"]) == 2  # needs --resume
+    assert compare.main([*args, "--resume", "--rerun-planner", "residual"]) == 0
+    assert "2 of 4 trials run" in capsys.readouterr().out
+    after = {r.split(",", 1)[0]: r for r in (out / "trials.csv").read_text().splitlines()[1:]}
+    assert set(after) == set(before)
+    assert all(after[k] == before[k] for k in after if k.startswith("raibert-"))
+    runs = json.loads((out / "manifest.json").read_text())["runs"]
+    assert runs[-1]["rerun_planners"] == ["residual"] and runs[-1]["trials"] == 2
+    assert compare.main([*args, "--resume", "--rerun-planner", "quadsdk"]) == 2
+    assert "valid: raibert, residual" in capsys.readouterr().err
