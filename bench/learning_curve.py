@@ -1,16 +1,18 @@
 """Validation-seed success per terrain family against training steps (issue 17's figure).
 
-    python -m bench.learning_curve --run runs/residual_v5:seed0 --run runs/residual_v5_s1:seed1 \
-        --out results/learning_curve [--difficulties 0.4,0.6] [--seeds 5] [--first-seed 500]
+    python -m bench.learning_curve --run runs/residual_v5:seed0 --run runs/residual_v5_seed1:seed1 \
+        --out results/learning_curve [--difficulties 0.4,0.6] [--seeds 5] [--first-seed 500] \
+        [--last-only]
 
 For each training run directory (policies.train's ``--run-dir``; ``:label`` names its line)
 the points are the DAgger warm start (``imitation/``, at its environment steps) and every
-periodic PPO checkpoint (``checkpoints/step_<n>``, exported by policies.export, at the warm
-start's steps plus n). Each point runs the residual planner with that checkpoint on every
-family at the given difficulties and VALIDATION seeds (sim.seeds: the range for choosing
-checkpoints; reference and held-out seeds are refused), through the same trials as
-bench.compare. Writes OUT/<label>/<steps>/trials.csv per point (resumable), OUT/curve.csv
-(one row per run, point and family) and OUT/learning_curve.png.
+periodic PPO checkpoint (``checkpoints/step_<n>``, exported by policies.export into
+``<run-dir>/exported/``, at the warm start's steps plus n; ``--last-only``: the last one).
+Each point runs the residual planner with that checkpoint on every family at the given
+difficulties and VALIDATION seeds (sim.seeds: the range for choosing checkpoints; reference
+and held-out seeds are refused), through the same trials as bench.compare. Writes
+OUT/<label>/<steps>/trials.csv per point (resumable), OUT/curve.csv (one row per run, point
+and family) and OUT/learning_curve.png.
 """
 
 from __future__ import annotations
@@ -43,9 +45,9 @@ class Point:
     checkpoint: Path
 
 
-def run_points(run_dir: Path, label: str, export_dir: Path) -> list[Point]:
-    """The warm start and every periodic checkpoint of ``run_dir`` (exported under
-    ``export_dir`` on first use), in step order."""
+def run_points(run_dir: Path, label: str, export_dir: Path, last_only: bool = False) -> list[Point]:
+    """The warm start and every periodic checkpoint of ``run_dir`` (with ``last_only`` the
+    last one only; exported under ``export_dir`` on first use), in step order."""
     from policies.export import export
     from policies.residual import read_manifest
 
@@ -55,7 +57,8 @@ def run_points(run_dir: Path, label: str, export_dir: Path) -> list[Point]:
     m = read_manifest(warm)
     base = int((m.get("imitation") or {}).get("steps", 0))
     points = [Point(label, base, warm)]
-    for src in sorted((run_dir / "checkpoints").glob("step_*")):
+    periodic = sorted((run_dir / "checkpoints").glob("step_*"))
+    for src in periodic[-1:] if last_only else periodic:
         n = int(src.name.split("_")[1])
         dst = export_dir / f"{label}_{n:010d}"
         if not (dst / "manifest.json").is_file():
@@ -134,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--first-seed", type=int, default=seeds.VALIDATION.start)
     p.add_argument("--duration", type=float, default=15.0)
     p.add_argument("--workers", type=int, default=default_workers())
+    p.add_argument(
+        "--last-only", action="store_true", help="the warm start and the last checkpoint only"
+    )
     a = p.parse_args(argv)
     try:
         if (
@@ -162,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
         for spec in a.run:
             path, _, label = spec.partition(":")
             runs.append((Path(path), label or Path(path).name))
-        points = [pt for d, lab in runs for pt in run_points(d, lab, a.out / "checkpoints")]
+        points = [pt for d, lab in runs for pt in run_points(d, lab, d / "exported", a.last_only)]
         rows: list[dict[str, object]] = []
         for pt in points:
             df = evaluate(pt, grid, a.out / pt.label / f"{pt.steps:07d}", a.workers)

@@ -1,0 +1,44 @@
+"""bench.learning_curve: validation seeds only, per-family rows, the figure."""
+
+import pandas as pd
+
+from bench import learning_curve as lc
+
+
+def test_reference_or_held_out_seeds_are_refused(tmp_path, capsys):
+    for first in ("0", "1000", "598"):  # 598 + 5 seeds leaves the validation range
+        rc = lc.main(["--run", str(tmp_path), "--first-seed", first, "--out", str(tmp_path / "o")])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and "validation range 500-599" in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_unknown_family_and_a_folder_that_is_no_run(tmp_path, capsys):
+    assert lc.main(["--run", str(tmp_path), "--terrain", "moon"]) == 2
+    assert "moon" in capsys.readouterr().err
+    assert lc.main(["--run", str(tmp_path), "--terrain", "flat", "--out", str(tmp_path)]) == 2
+    assert "no imitation/ checkpoint" in capsys.readouterr().err
+
+
+def test_rows_per_family_and_the_figure(tmp_path):
+    df = pd.DataFrame(
+        {
+            "terrain": ["gaps", "gaps", "gaps", "stones"],
+            "success": ["true", "false", "true", "false"],
+            "residual_norm_mean": [0.02, 0.04, 0.03, 0.05],
+        }
+    )
+    rows = lc.curve_rows(lc.Point("s0", 40000, tmp_path), df)
+    assert rows[0] == {
+        "run": "s0",
+        "env_steps": 40000,
+        "terrain": "gaps",
+        "trials": 3,
+        "successes": 2,
+        "success_rate": 0.6667,
+        "residual_norm_mean": 0.03,
+    }
+    assert rows[1]["successes"] == 0 and rows[1]["trials"] == 1
+    later = lc.curve_rows(lc.Point("s0", 60000, tmp_path), df.assign(success="true"))
+    path = lc.plot(pd.DataFrame(rows + later), tmp_path / "fig.png")
+    assert path.stat().st_size > 1000
