@@ -47,7 +47,7 @@ MODEL_FILE = "model.zip"
 VECNORM_FILE = "vecnormalize.pkl"
 CURVE_FILE = "learning_curve.csv"
 MANIFEST_FILE = "manifest.json"
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v4"
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v5"
 """The committed policy."""
 
 
