@@ -172,16 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         rows: list[dict[str, object]] = []
         for pt in points:
             df = evaluate(pt, grid, a.out / pt.label / f"{pt.steps:07d}", a.workers)
-            rows += curve_rows(pt, df)
-            print(
-                json.dumps(
-                    {
-                        "run": pt.label,
-                        "env_steps": pt.steps,
-                        "successes": int(sum(r["successes"] for r in rows[-len(families) :])),
-                    }
-                )
-            )
+            new = curve_rows(pt, df)
+            rows += new
+            ok = sum(int(str(r["successes"])) for r in new)
+            print(json.dumps({"run": pt.label, "env_steps": pt.steps, "successes": ok}))
     except StepbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
