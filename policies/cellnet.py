@@ -27,6 +27,8 @@ import torch
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
+from policies.legnet import _mlp
+
 N_LEGS = 4
 PRIOR = {"safe": 300.0, "feasible": 150.0, "dist": 50.0, "forward": 0.5, "outward": 0.15}
 """Initial scores: with the convolution's output 0 (its last layer starts at zero), the
@@ -139,13 +141,6 @@ class CellExtractor(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.forward_actor(x), self.forward_critic(x)
-
-
-def _mlp(sizes: list[int], activation: type[nn.Module]) -> list[nn.Module]:
-    layers: list[nn.Module] = []
-    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
-        layers += [nn.Linear(a, b), activation()]
-    return layers
 
 
 class CellPolicy(ActorCriticPolicy):
