@@ -10,9 +10,13 @@ plus a learned cost of the cell's distance from the nominal foothold and a learn
 preference for forward and outward cells; the leg's x-y action is the softmax-weighted mean
 of the cells' own actions (the action that moves the foot onto that cell, through the action
 box and its dead zone). When the scores single out one cell the action is that cell's
-exactly, the centre cell's being 0. The z action is a linear function of the leg's common
-inputs (0 at the start). One network serves the four legs (a one-hot of the leg among its
-inputs); the critic is an MLP on the whole observation.
+exactly, the centre cell's being 0. Deployed (``hard``, set by policies.residual when it
+loads a checkpoint) the leg takes the best-scored cell itself, the mode of the choice: the
+soft mean of two close cells lands between them, on a stone's rim or in the gap (residual_v5
+on stones 0.25 / 0.5, validation seeds 500-504: 2/5 and 0/5 with the mean, 5/5 and 5/5 with
+the best cell). Training (rollouts and the PPO loss) uses the mean. The z action is a
+linear function of the leg's common inputs (0 at the start). One network serves the four
+legs (a one-hot of the leg among its inputs); the critic is an MLP on the whole observation.
 
 ``CellPolicy`` is an SB3 ``ActorCriticPolicy`` (PPO saves and loads it by import path with its
 ``policy_kwargs``).
@@ -108,6 +112,9 @@ class CellExtractor(nn.Module):
         )
         act = cell_actions(cell_n, cell_res, scale_xy, deadband).astype(np.float32)
         self.register_buffer("cell_act", torch.as_tensor(act))
+        self.hard = False
+        """Take each leg's best-scored cell instead of the softmax mean (deployment only: the
+        PPO loss differentiates the mean)."""
         self.register_buffer("leg_id", torch.eye(N_LEGS))
         self.register_buffer("outward", torch.tensor(_OUTWARD))
         self.value_net = nn.Sequential(*_mlp([feature_dim, *vf_arch], activation_fn))
@@ -132,7 +139,10 @@ class CellExtractor(nn.Module):
 
     def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
         s, leg = self.scores(x)
-        xy = torch.softmax(s, dim=-1) @ self.cell_act  # (B, 4, 2)
+        if self.hard:
+            xy = self.cell_act[s.argmax(dim=-1)]  # (B, 4, 2)
+        else:
+            xy = torch.softmax(s, dim=-1) @ self.cell_act  # (B, 4, 2)
         z = self.z_head(leg)
         return torch.cat([xy, z], dim=-1).reshape(x.shape[0], 3 * N_LEGS)
 

@@ -48,6 +48,10 @@ VECNORM_FILE = "vecnormalize.pkl"
 CURVE_FILE = "learning_curve.csv"
 MANIFEST_FILE = "manifest.json"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v5"
+CELL_CHOICES = ("best", "mean")
+"""How a cell actor (policies.cellnet) acts when deployed, the manifest's ``cell_choice``
+(default "best"): each leg's best-scored cell, or the softmax mean of the cells' actions
+(what PPO trains; the mean of two close cells lands between them)."""
 """The committed policy."""
 
 
@@ -256,6 +260,15 @@ def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
         ) from None
     vecnorm.training = False
     vecnorm.norm_reward = False
+    choice = manifest.get("cell_choice", CELL_CHOICES[0])
+    if choice not in CELL_CHOICES:
+        raise ConfigError(
+            f"residual checkpoint {directory}: cell_choice {choice!r}; valid: "
+            f"{', '.join(CELL_CHOICES)}"
+        )
+    extractor = getattr(model.policy, "mlp_extractor", None)
+    if hasattr(extractor, "hard"):
+        extractor.hard = choice == "best"
     return ResidualPolicy(directory, manifest, model, vecnorm)
 
 
@@ -270,6 +283,7 @@ def planner_from_checkpoint(checkpoint: str | Path | None = None) -> ResidualPla
 
 
 __all__ = [
+    "CELL_CHOICES",
     "DEFAULT_CHECKPOINT",
     "FORMAT",
     "ResidualPolicy",

@@ -1,6 +1,10 @@
 """The cell actor: per-leg soft-argmax over the candidate cells."""
 
+import json
+import shutil
+
 import numpy as np
+import pytest
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -8,7 +12,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from policies.cellnet import CellExtractor, cell_actions
 from policies.cells import CellGrid
 from policies.env import EnvConfig, ResidualFootstepEnv
+from policies.residual import DEFAULT_CHECKPOINT, load_policy
 from policies.train import TrainConfig, policy_spec
+from sim.exceptions import ConfigError
 
 ENV = EnvConfig(episode_time=0.3)
 OBS = ENV.obs
@@ -117,3 +123,44 @@ def test_save_load_round_trip_keeps_the_actor(tmp_path):
     model.save(tmp_path / "m.zip")
     b = PPO.load(tmp_path / "m.zip", device="cpu").predict(x, deterministic=True)[0]
     np.testing.assert_array_equal(a, b)
+
+
+def test_deployed_it_takes_the_best_cell_where_the_mean_lands_between_two():
+    """Two safe cells at the same distance on either side of an unsafe nominal foothold (a
+    gap between two stones), the outward tie-break favouring one by a fraction: the softmax
+    mean lands between them, near the gap; the hard choice is the outward cell's action
+    exactly."""
+    net = _extractor()
+    acts = torch.as_tensor(
+        cell_actions(GRID.cfg.n, GRID.cfg.res, ENV.action.scale_xy, ENV.action.deadband),
+        dtype=torch.float32,
+    )
+    x = np.zeros((1, OBS.size), dtype=np.float32)
+    safe = np.zeros((4, GRID.size), dtype=bool)
+    left = int(np.argmin(np.hypot(GRID.offsets[:, 0], GRID.offsets[:, 1] - 0.12)))
+    right = int(np.argmin(np.hypot(GRID.offsets[:, 0], GRID.offsets[:, 1] + 0.12)))
+    safe[:, [left, right]] = True
+    maps = np.stack([np.zeros_like(safe, dtype=float), safe, np.ones_like(safe)], axis=1)
+    x[0, N_COMMON:] = maps.astype(np.float32).ravel()
+    with torch.no_grad():
+        with_mean = net.forward_actor(torch.as_tensor(x)).reshape(4, 3)
+        net.hard = True
+        best = net.forward_actor(torch.as_tensor(x)).reshape(4, 3)
+    assert float(acts[left, 1]) > 0.4 and float(acts[right, 1]) < -0.4
+    outward = [left, right, left, right]  # FL, FR, RL, RR
+    torch.testing.assert_close(best[:, 0:2], acts[outward])
+    # the mean is a blend of the two, far from either cell
+    gap = (with_mean[:, 1:2] - acts[[left, right], 1][None, :]).abs()
+    assert torch.all(gap > 0.1), gap
+
+
+def test_a_loaded_checkpoint_acts_with_the_best_cell_unless_its_manifest_says_mean(tmp_path):
+    assert load_policy().model.policy.mlp_extractor.hard
+    for choice in ("mean", "argmin"):
+        d = shutil.copytree(DEFAULT_CHECKPOINT, tmp_path / choice)
+        m = json.loads((d / "manifest.json").read_text())
+        m["cell_choice"] = choice
+        (d / "manifest.json").write_text(json.dumps(m))
+    assert not load_policy(tmp_path / "mean").model.policy.mlp_extractor.hard
+    with pytest.raises(ConfigError, match="valid: best, mean"):
+        load_policy(tmp_path / "argmin")
