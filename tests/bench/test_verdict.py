@@ -1,0 +1,51 @@
+"""bench.verdict: the README's tables from a constructed grid whose answer is known."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from bench import verdict
+from bench.stats import PAIR_COLUMNS
+
+
+def _grid() -> pd.DataFrame:
+    """Two families x 12 seeds. stones: residual walks seeds 0-9, quadsdk 0-1, raibert none;
+    flat: all walk every seed but residual fails seeds 0-1."""
+    rows = []
+    for fam in ("flat", "stones"):
+        for seed in range(12):
+            for planner in ("raibert", "quadsdk", "residual"):
+                if fam == "stones":
+                    ok = {"raibert": False, "quadsdk": seed < 2, "residual": seed < 10}[planner]
+                else:
+                    ok = not (planner == "residual" and seed < 2)
+                row = {c: 0.0 for c in PAIR_COLUMNS}
+                row.update(
+                    terrain=fam,
+                    seed=seed,
+                    planner=planner,
+                    success=ok,
+                    residual_norm_mean=0.04 if planner == "residual" else 0.0,
+                )
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def test_counts_and_the_paired_tests_are_the_constructed_ones():
+    df = _grid()
+    assert verdict.discordant(df[df.terrain == "stones"], "residual", "quadsdk")[:2] == (8, 0)
+    a_only, b_only, p = verdict.discordant(df, "residual", "quadsdk")
+    assert (a_only, b_only) == (8, 2)
+    assert 0.05 < p < 0.2  # 8 : 2, two-sided exact: 0.109
+    table = verdict.success_table(df, "residual")
+    assert "| stones (12) | 0 | 2 | 10 | 4.0 cm |" in table
+    assert "| **all 24** | **12** | **14** | **20** | **4.0 cm** |" in table
+    paired = verdict.paired_table(df, "residual")
+    assert "| residual vs raibert | 10 : 2, p = 0.039 |" in paired
+    assert "stones 10 : 0 (p = 0.002)" in paired
+    assert paired.count("| yes |") == 2  # flat 0 : 2 is not significant
+
+
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    assert verdict.main([str(tmp_path)]) == 2
+    assert "no trials.csv" in capsys.readouterr().err
