@@ -150,10 +150,8 @@ def scan(duration: float = 3.0, repeats: int = 3) -> dict[str, Any]:
                     "max_dev_from_daqp": float(np.nanmax(dev)),
                     "failures": int(np.sum(~np.isfinite(dev))),
                 }
-    out = {"problems": len(problems), "daqp_solve_us": best["daqp"], "proxsuite": {}}
-    for v in VARIANTS:
-        out["proxsuite"][v.name] = {"solve_us": best[v.name], **rows[v.name]}
-    return out
+    prox = {v.name: {"solve_us": best[v.name], **rows[v.name]} for v in VARIANTS}
+    return {"problems": len(problems), "daqp_solve_us": best["daqp"], "proxsuite": prox}
 
 
 def main(argv: list[str] | None = None) -> int:

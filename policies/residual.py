@@ -266,8 +266,8 @@ def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
             f"residual checkpoint {directory}: cell_choice {choice!r}; valid: "
             f"{', '.join(CELL_CHOICES)}"
         )
-    extractor = getattr(model.policy, "mlp_extractor", None)
-    if hasattr(extractor, "hard"):
+    extractor: Any = getattr(model.policy, "mlp_extractor", None)
+    if hasattr(extractor, "hard"):  # a cell actor (policies.cellnet)
         extractor.hard = choice == "best"
     return ResidualPolicy(directory, manifest, model, vecnorm)
 
