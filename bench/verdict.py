@@ -1,6 +1,7 @@
 """The benchmark's answer as markdown tables: successes per family, mean ‖a‖, paired tests.
 
     python -m bench.verdict results/reference [--planner residual] [--before OLD_trials.csv]
+    python -m bench.verdict results/heldout_v5 --baselines results/heldout
 
 Reads ``trials.csv`` of a results directory (bench.compare's) and prints, for the README:
 
@@ -11,7 +12,9 @@ Reads ``trials.csv`` of a results directory (bench.compare's) and prints, for th
    seed-paired trials): the whole grid's discordant counts ("only A walked : only B walked")
    and p, the families where p < 0.05, and whether it is significantly worse nowhere.
 
-Everything is computed from the CSV (bench.stats); nothing is typed in by hand.
+``--baselines DIR`` takes the other planners' rows from another results directory (the
+trials the learned planner ran, e.g. its held-out rows beside the baselines' held-out grid).
+Everything is computed from the CSVs (bench.stats); nothing is typed in by hand.
 """
 
 from __future__ import annotations
@@ -106,6 +109,15 @@ def paired_table(df: pd.DataFrame, learned: str) -> str:
     return "\n".join(lines)
 
 
+def with_baselines(df: pd.DataFrame, other: pd.DataFrame, learned: str) -> pd.DataFrame:
+    """``df``'s rows of ``learned`` and ``other``'s rows of every other planner, on the
+    trials ``learned`` ran."""
+    mine = df[df.planner == learned]
+    keys = list(PAIR_COLUMNS)
+    theirs = other[other.planner != learned].merge(mine[keys], on=keys, how="inner")
+    return pd.concat([theirs, mine], ignore_index=True)
+
+
 def _load(path: Path) -> pd.DataFrame:
     csv = path / "trials.csv" if path.is_dir() else path
     if not csv.is_file():
@@ -122,9 +134,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("results", type=Path, help="a results directory (or its trials.csv)")
     p.add_argument("--planner", default="residual", help="the learned planner (default residual)")
     p.add_argument("--before", type=Path, default=None, help="an earlier trials.csv to compare")
+    p.add_argument(
+        "--baselines", type=Path, default=None, help="the other planners' rows from here"
+    )
     a = p.parse_args(argv)
     try:
         df = _load(a.results)
+        if a.baselines is not None:
+            df = with_baselines(df, _load(a.baselines), a.planner)
         if a.planner not in set(df.planner):
             valid = ", ".join(dict.fromkeys(df.planner))
             raise ConfigError(f"planner {a.planner!r} not in {a.results}; valid: {valid}")

@@ -49,3 +49,15 @@ def test_counts_and_the_paired_tests_are_the_constructed_ones():
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert verdict.main([str(tmp_path)]) == 2
     assert "no trials.csv" in capsys.readouterr().err
+
+
+def test_baselines_come_from_another_grid_on_the_learned_planner_s_trials():
+    df = _grid()
+    learned = df[(df.planner == "residual") & (df.seed < 6)]
+    merged = verdict.with_baselines(learned, df, "residual")
+    assert sorted(merged.planner.value_counts().to_dict().items()) == [
+        ("quadsdk", 12),
+        ("raibert", 12),
+        ("residual", 12),
+    ]
+    assert set(merged.seed) == set(range(6))
