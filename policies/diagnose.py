@@ -1,7 +1,7 @@
 """Why the student does not imitate its teacher: labelled states and the tests of issue 17.
 
     python -m policies.diagnose --family stones --steps 3000 [--obs cells|patch]
-        [--checkpoint DIR|none]
+        [--checkpoint DIR|none] [--driver teacher|student]
 
 Runs the teacher (policies.teacher, Quad-SDK's spiral search around the Raibert footholds)
 through the training environment on one terrain family, at training-range terrain seeds,
@@ -29,6 +29,12 @@ out. On the held-out states it measures, per leg entry whose teacher moves the f
   memory of its previous footholds (how much of the label is that hidden state); and, under
   `memoryless_labels_large`, the k-NN on the policy's view fitted to those labels.
 
+`--driver student` collects the states the deployed student visits (its own actions, each
+state still labelled by the teacher): the agreement that decides a trial, where a teacher-
+driven state never shows the student's own mistakes. There `student` is the deployed policy
+(a cell actor's best cell, policies.residual.CELL_CHOICES) and `student_mean` the same
+checkpoint acting with the softmax mean, on the same states.
+
 `--obs patch` collects with residual_v4's observation (9 x 9 heightmap patches at 5 cm)
 and its teacher (Quad-SDK's world-aligned search): the "before" of issue 17. The student is
 scored only where it was trained on the observation collected.
@@ -41,6 +47,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -69,8 +76,10 @@ def collect(
     fine_n: int = FINE_N,
     fine_half: float = FINE_HALF,
     obs_cfg: ObsConfig = OBS["cells"],
+    driver: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Teacher-driven labelled states on `family` (terrain seeds from the training range)."""
+    """Labelled states on `family` (terrain seeds from the training range), driven by the
+    teacher's labels or by ``driver`` (observation -> action)."""
     cur = Curriculum(stages=(Stage(1.0, (family,), (1.0,), difficulty),))
     cfg = replace(EnvConfig(), curriculum=cur, obs=obs_cfg)
     env = ResidualFootstepEnv(cfg)
@@ -106,7 +115,7 @@ def collect(
         mask_l.append(env.label_mask())
         fine_l.append(fine.astype(np.float32))
         tseed_l.append(info["terrain_seed"])
-        obs, _, term, trunc, _ = env.step(label)
+        obs, _, term, trunc, _ = env.step(label if driver is None else driver(obs))
         if term or trunc:
             obs, info = env.reset(seed=int(rng.integers(2**31 - 1)))
     return {
@@ -283,8 +292,17 @@ def diagnose(
         if score_student:
             from policies.residual import load_policy
 
-            if load_policy(checkpoint).env_cfg.obs == obs_cfg:
+            pol = load_policy(checkpoint)
+            if pol.env_cfg.obs == obs_cfg:
                 preds["student"] = student_predict(checkpoint, data["obs"][test]).reshape(-1, 3)
+                ex = pol.model.policy.mlp_extractor
+                if getattr(ex, "hard", False):  # the same actor with its softmax mean
+                    ex.hard = False
+                    try:
+                        mean = student_predict(checkpoint, data["obs"][test])
+                    finally:
+                        ex.hard = True
+                    preds["student_mean"] = mean.reshape(-1, 3)
     out: dict[str, Any] = {
         "states": int(len(data["obs"])),
         "terrain_seeds": int(len(np.unique(data["tseed"]))),
@@ -337,6 +355,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--obs", default="cells", help=f"observation and teacher: {', '.join(OBS)}")
     p.add_argument("--fine-n", type=int, default=FINE_N, help="finer patch: samples per side")
     p.add_argument("--fine-half", type=float, default=FINE_HALF, help="its half-width [m]")
+    p.add_argument("--driver", default="teacher", help="who acts: teacher or student")
     a = p.parse_args(argv)
     try:
         if a.family not in TERRAINS:
@@ -347,8 +366,19 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--steps must be >= 1, got {a.steps}")
         if a.fine_n < 1 or a.fine_n % 2 == 0 or not a.fine_half > 0:
             raise ConfigError("--fine-n must be odd and >= 1, --fine-half > 0")
+        if a.driver not in ("teacher", "student"):
+            raise ConfigError(f"unknown --driver {a.driver!r}; valid: teacher, student")
+        if a.driver == "student" and a.checkpoint == "none":
+            raise ConfigError("--driver student needs a checkpoint (not none)")
         lo, hi = (float(v) for v in a.difficulty.split(","))
-        data = collect(a.family, a.steps, (lo, hi), a.seed, a.fine_n, a.fine_half, OBS[a.obs])
+        driver = None
+        if a.driver == "student":
+            from policies.residual import load_policy
+
+            driver = load_policy(a.checkpoint).act
+        data = collect(
+            a.family, a.steps, (lo, hi), a.seed, a.fine_n, a.fine_half, OBS[a.obs], driver
+        )
         res = diagnose(data, a.checkpoint, a.seed, a.checkpoint != "none", OBS[a.obs])
     except (ConfigError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -359,6 +389,7 @@ def main(argv: list[str] | None = None) -> int:
         steps=a.steps,
         seed=a.seed,
         obs=a.obs,
+        driver=a.driver,
         fine_patch=[a.fine_n, a.fine_half],
     )
     print(json.dumps(res))

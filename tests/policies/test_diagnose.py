@@ -61,3 +61,22 @@ def test_analytic_rule_reads_the_masks_of_the_observation():
     res = cfg.action.residual(a.ravel(), 0.0)
     np.testing.assert_allclose(res[:, 0:2], [[0, 0], [2 * grid.cfg.res, 0], [0, 0], [0, 0]])
     assert n == 13
+
+
+def test_unknown_driver_is_one_line_exit_2(capsys):
+    assert diagnose.main(["--driver", "robot"]) == 2
+    assert "valid: teacher, student" in capsys.readouterr().err
+
+
+def test_a_driver_chooses_the_actions_and_the_teacher_still_labels():
+    """Driven by a zero action (the prior alone), the states differ from the teacher's own
+    trajectory, while every state carries the teacher's label."""
+    seen = []
+
+    def zero(obs):
+        seen.append(obs)
+        return np.zeros(12, dtype=np.float32)
+
+    data = diagnose.collect("gaps", 6, (0.6, 0.6), 0, fine_n=3, fine_half=0.04, driver=zero)
+    assert len(seen) == 6 and data["label"].shape == (6, 12)
+    np.testing.assert_array_equal(np.asarray(seen), data["obs"])
