@@ -39,6 +39,9 @@ checkpoint acting with the softmax mean, on the same states.
 and its teacher (Quad-SDK's world-aligned search): the "before" of issue 17. The student is
 scored only where it was trained on the observation collected.
 
+Per predictor: `mse_large` (squared error on those entries), `far_large` (the fraction it
+misses by more than `FAR`, 3 cm: a foot elsewhere) and `sign_agreement_large`.
+
 Failure is data: a family with no large label reports n = 0. One JSON object on stdout.
 """
 
@@ -62,6 +65,9 @@ from sim.terrain_families import TERRAINS
 
 LARGE = 0.2
 """A label entry above this in magnitude (action units: 5 cm of the 25 cm box) moves a foot."""
+FAR = 0.12
+"""A prediction this far from a large label entry (3 cm) puts the foot elsewhere: a squared
+error averages over the states, a trial ends at the first foot on a stone's rim."""
 FINE_N, FINE_HALF = 25, 0.24
 """The finer patch: samples per side and half-width [m] (2 cm spacing)."""
 OBS = {"cells": EnvConfig().obs, "patch": ObsConfig()}
@@ -311,6 +317,7 @@ def diagnose(
         "large_entries_test": int(large.sum()),
         "large_fraction_test": float(large.mean()),
         "mse_large": {},
+        "far_large": {},
         "sign_agreement_large": {},
     }
     memoryless: dict[str, Any] | None = None
@@ -336,6 +343,7 @@ def diagnose(
         if large.any():
             err = (p - y_te)[large]
             out["mse_large"][name] = round(float(np.mean(err**2)), 4)
+            out["far_large"][name] = round(float(np.mean(np.abs(err) > FAR)), 4)
             agree = np.sign(p[large]) == np.sign(y_te[large])
             out["sign_agreement_large"][name] = round(float(np.mean(agree)), 3)
     if memoryless is not None:
