@@ -23,6 +23,7 @@ from typing import overload
 
 import mujoco
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from sim.exceptions import ConfigError
@@ -142,8 +143,21 @@ class Heightfield:
         Scalars in give a float out; arrays broadcast and give an array. Outside the grid the
         query point is clamped to the nearest edge.
         """
+        if isinstance(x, float) and isinstance(y, float):  # also numpy float64 scalars
+            return self.height_at(x, y)
+        if (
+            type(x) is np.ndarray
+            and type(y) is np.ndarray
+            and x.ndim == 1
+            and x.shape == y.shape
+            and x.dtype == np.float64
+            and y.dtype == np.float64
+        ):  # the planners' few footholds: one compiled call, the same arithmetic
+            return _height_points(
+                self.heights, self.origin[0], self.origin[1], self.resolution, x, y
+            )
         if np.ndim(x) == 0 and np.ndim(y) == 0:
-            return self._height_scalar(float(x), float(y))  # type: ignore[arg-type]
+            return self.height_at(float(x), float(y))  # type: ignore[arg-type]
         ny, nx = self.shape
         res = self.resolution
         uc = np.clip((np.asarray(x, dtype=np.float64) - self.origin[0]) / res, 0.0, nx - 1.0)
@@ -166,8 +180,9 @@ class Heightfield:
             h00 + (h10 - h00) * fv + (h11 - h10) * fu,
         )
 
-    def _height_scalar(self, x: float, y: float) -> float:
-        """Pure-Python :meth:`height` for one point (a few µs instead of tens)."""
+    def height_at(self, x: float, y: float) -> float:
+        """:meth:`height` at one point (x, y floats) [m]: pure Python, a few µs instead of
+        tens, the same arithmetic."""
         ny, nx = self.heights.shape
         u = min(max((x - self.origin[0]) / self.resolution, 0.0), nx - 1.0)
         v = min(max((y - self.origin[1]) / self.resolution, 0.0), ny - 1.0)
@@ -350,3 +365,30 @@ def smoothstep(t: ArrayLike) -> FloatArray:
     """3t^2 - 2t^3 of t clipped to [0, 1]: 0 below 0, 1 above 1, zero slope at both ends."""
     tc = np.clip(np.asarray(t, dtype=np.float64), 0.0, 1.0)
     return tc * tc * (3.0 - 2.0 * tc)
+
+
+@njit(cache=True, nogil=True)
+def _height_points(H, ox, oy, res, x, y):  # pragma: no cover - compiled
+    """:meth:`Heightfield.height` for 1-D float64 x, y: per point the operations of the
+    numpy expression in its order (clip as max then min, truncation toward zero, the
+    triangle's interpolation), so the same numbers bit for bit."""
+    ny, nx = H.shape
+    out = np.empty(x.shape[0])
+    for k in range(x.shape[0]):
+        u = min(max((x[k] - ox) / res, 0.0), nx - 1.0)
+        v = min(max((y[k] - oy) / res, 0.0), ny - 1.0)
+        if not (u == u and v == v):  # numpy's path fails on a NaN too (an index error)
+            raise ValueError("Heightfield.height: a query point is NaN")
+        i = min(int(u), nx - 2)
+        j = min(int(v), ny - 2)
+        fu = u - i
+        fv = v - j
+        h00 = H[j, i]
+        h11 = H[j + 1, i + 1]
+        if fu >= fv:
+            h01 = H[j, i + 1]
+            out[k] = h00 + (h01 - h00) * fu + (h11 - h01) * fv
+        else:
+            h10 = H[j + 1, i]
+            out[k] = h00 + (h10 - h00) * fv + (h11 - h10) * fu
+    return out

@@ -328,3 +328,22 @@ def test_ground_lookup_equals_the_heightfield():
     got = np.array([t.ground_at(x, y) for x, y in zip(xs.tolist(), ys.tolist(), strict=True)])
     assert np.array_equal(got[:, 0:3], t.normal(xs, ys))
     assert np.array_equal(got[:, 3], t.height(xs, ys))
+
+
+@pytest.mark.parametrize("name", ["rough", "stones", "stairs"])
+def test_compiled_points_path_is_the_numpy_one_bit_for_bit(name: str) -> None:
+    """1-D float64 queries (the planners' footholds) take a compiled kernel; 2-D ones and
+    Python floats the numpy and pure-Python paths: the same numbers exactly, outside the
+    grid (clamped) too."""
+    t = make_terrain(name, 0.6, 3)
+    x0, x1, y0, y1 = t.extent
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(x0 - 0.5, x1 + 0.5, 5000), rng.uniform(y0 - 0.5, y1 + 0.5, 5000)
+    fast = t.height(x, y)
+    numpy_path = t.height(x[:, None], y[:, None])[:, 0]
+    assert np.array_equal(fast, numpy_path)
+    assert [t.height(float(a), float(b)) for a, b in zip(x[:200], y[:200], strict=True)] == list(
+        numpy_path[:200]
+    )
+    with pytest.raises(ValueError, match="NaN"):
+        t.height(np.array([np.nan]), np.array([0.0]))
