@@ -2,12 +2,14 @@
 
     python -m bench.learning_curve --run runs/residual_v5:seed0 --run runs/residual_v5_seed1:seed1 \
         --out results/learning_curve [--difficulties 0.4,0.6] [--seeds 5] [--first-seed 500] \
-        [--last-only]
+        [--last-only] [--checkpoint policies/checkpoints/residual_v5:seed0]
 
 For each training run directory (policies.train's ``--run-dir``; ``:label`` names its line)
 the points are the DAgger warm start (``imitation/``, at its environment steps) and every
 periodic PPO checkpoint (``checkpoints/step_<n>``, exported by policies.export into
 ``<run-dir>/exported/``, at the warm start's steps plus n; ``--last-only``: the last one).
+``--checkpoint DIR[:label]`` adds an exported checkpoint (a policies.train ``--out``) as one
+more point of its line, at its manifest's DAgger plus PPO steps.
 Each point runs the residual planner with that checkpoint on every family at the given
 difficulties and VALIDATION seeds (sim.seeds: the range for choosing checkpoints; reference
 and held-out seeds are refused), through the same trials as bench.compare. Writes
@@ -67,6 +69,16 @@ def run_points(run_dir: Path, label: str, export_dir: Path, last_only: bool = Fa
     return points
 
 
+def checkpoint_point(directory: Path, label: str) -> Point:
+    """An exported checkpoint as a point: its DAgger steps (its own or its warm start's) plus
+    its PPO steps, read from its manifest."""
+    from policies.residual import read_manifest
+
+    m = read_manifest(directory)
+    im = m.get("imitation") or (m.get("warm_start") or {}).get("imitation") or {}
+    return Point(label, int(im.get("steps", 0)) + int(m.get("steps", 0)), directory)
+
+
 def evaluate(point: Point, grid: GridConfig, out: Path, workers: int) -> pd.DataFrame:
     """The point's validation trials (run or resumed into ``out``)."""
     g = replace(grid, checkpoint=str(point.checkpoint.resolve()))
@@ -123,9 +135,18 @@ def plot(curve: pd.DataFrame, path: Path) -> Path:
     return path
 
 
+def _labelled(spec: str) -> tuple[Path, str]:
+    """``PATH[:label]`` -> (path, label), the label defaulting to the folder's name."""
+    path, _, label = spec.partition(":")
+    return Path(path), label or Path(path).name
+
+
 def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog="python -m bench.learning_curve", description=__doc__)
     p.add_argument("--run", action="append", required=True, help="RUN_DIR[:label]")
+    p.add_argument(
+        "--checkpoint", action="append", default=[], help="CHECKPOINT_DIR[:label], one point"
+    )
     p.add_argument("--out", type=Path, default=Path("results/learning_curve"))
     p.add_argument(
         "--terrain",
@@ -164,11 +185,9 @@ def main(argv: list[str] | None = None) -> int:
             first_seed=a.first_seed,
             duration=a.duration,
         )
-        runs = []
-        for spec in a.run:
-            path, _, label = spec.partition(":")
-            runs.append((Path(path), label or Path(path).name))
+        runs = [_labelled(spec) for spec in a.run]
         points = [pt for d, lab in runs for pt in run_points(d, lab, d / "exported", a.last_only)]
+        points += [checkpoint_point(d, lab) for d, lab in map(_labelled, a.checkpoint)]
         rows: list[dict[str, object]] = []
         for pt in points:
             df = evaluate(pt, grid, a.out / pt.label / f"{pt.steps:07d}", a.workers)

@@ -42,3 +42,13 @@ def test_rows_per_family_and_the_figure(tmp_path):
     later = lc.curve_rows(lc.Point("s0", 60000, tmp_path), df.assign(success="true"))
     path = lc.plot(pd.DataFrame(rows + later), tmp_path / "fig.png")
     assert path.stat().st_size > 1000
+
+
+def test_a_shipped_checkpoint_is_a_point_at_its_dagger_plus_ppo_steps():
+    from pathlib import Path
+
+    # residual_v5 ran DAgger itself (40 000 steps) then 61 440 PPO steps; the second run's
+    # PPO started from a warm start whose DAgger steps its manifest records under warm_start
+    for name in ("residual_v5", "residual_v5_seed1"):
+        pt = lc.checkpoint_point(Path("policies/checkpoints") / name, name)
+        assert (pt.label, pt.steps) == (name, 40_000 + 61_440)
