@@ -36,9 +36,10 @@ from policies.legnet import _mlp
 N_LEGS = 4
 PRIOR = {"safe": 300.0, "feasible": 150.0, "dist": 50.0, "forward": 0.5, "outward": 0.15}
 """Initial scores: with the convolution's output 0 (its last layer starts at zero), the
-softmax is the teacher's rule softened (policies.cells): a safe cell outscores an unsafe one
-by 30 and a safe and feasible one by 45, 5 per cell of distance, ties broken toward forward
-then outward cells. Imitation then starts from the rule and learns what the rule's view
+softmax is the teacher's rule (policies.cells): a safe cell outscores an unsafe one by 300
+and a safe and feasible one by 450, 50 per cell of distance, ties broken toward forward
+then outward cells. So sharp a softmax is the rule itself, and its gradient reaches the
+scores only near ties. Imitation then starts from the rule and learns what the rule's view
 misses (the guards' clamps, the swing hold); PPO from there."""
 _OUTWARD = (1.0, -1.0, 1.0, -1.0)
 """+1 where heading +y points away from the body (FL, RL)."""

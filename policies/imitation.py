@@ -29,13 +29,17 @@ import numpy as np
 
 from sim.exceptions import ConfigError
 
-ACTOR_PREFIXES = ("mlp_extractor.policy_net", "action_net", "features_extractor", "log_std")
-"""Parameter names of the actor in an SB3 ActorCriticPolicy (policies.legnet included)."""
+CRITIC_PREFIXES = ("value_net.", "mlp_extractor.value_net.", "vf_features_extractor.")
+"""Parameter names of the critic in an SB3 ActorCriticPolicy (its own extractor's included).
+Everything else is the actor's: SB3's policy_net, action_net and log_std, and the modules a
+custom extractor adds for the actor (policies.legnet's heads, policies.cellnet's scores and
+z head). A list of the actor's names instead missed the cell actor's: until 2026-12-22
+DAgger and the guidance fitted only log_std on it, which the mean's loss leaves untouched."""
 
 
 def actor_parameters(policy: Any) -> list[Any]:
-    """The actor's parameters of an SB3 ActorCriticPolicy (not the value network's)."""
-    return [p for n, p in policy.named_parameters() if n.startswith(ACTOR_PREFIXES)]
+    """The actor's parameters of an SB3 ActorCriticPolicy (every one but the critic's)."""
+    return [p for n, p in policy.named_parameters() if not n.startswith(CRITIC_PREFIXES)]
 
 
 @dataclass(frozen=True)
@@ -228,7 +232,7 @@ def pretrain(
 
 
 __all__ = [
-    "ACTOR_PREFIXES",
+    "CRITIC_PREFIXES",
     "ImitationConfig",
     "actor_parameters",
     "ImitationLog",

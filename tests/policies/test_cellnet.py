@@ -116,6 +116,27 @@ def test_without_the_mask_prior_it_learns_the_nearest_safe_cell_from_few_example
     assert err < 0.15 * size, (err, size)
 
 
+def test_imitation_fits_the_cell_actor():
+    """policies.imitation.fit moves the cell actor toward its labels: z labels of 0.5 on
+    every leg (the initial z head gives 0) are fitted, the x-y ones stay the rule's."""
+    from policies.imitation import ImitationConfig, fit
+
+    x, y = _stones(np.random.default_rng(2), 64)
+    y = y.reshape(64, 4, 3)
+    y[..., 2] = 0.5
+    y = y.reshape(64, 12)
+    model = _model()
+    cfg = ImitationConfig(epochs=30, batch_size=32, learning_rate=3e-2)
+    fit(model.policy, x, y, cfg, np.random.default_rng(0))
+    with torch.no_grad():
+        mean = model.policy.get_distribution(torch.as_tensor(x)).distribution.mean.numpy()
+    z = mean.reshape(64, 4, 3)[..., 2]
+    assert np.abs(z - 0.5).max() < 0.1, z
+    large = np.abs(y.reshape(64, 4, 3)[..., :2]) > 0.2
+    xy_err = (mean.reshape(64, 4, 3)[..., :2] - y.reshape(64, 4, 3)[..., :2])[large]
+    assert np.mean(xy_err**2) < 0.03
+
+
 def test_save_load_round_trip_keeps_the_actor(tmp_path):
     model = _model()
     x = np.random.default_rng(0).random((2, OBS.size)).astype(np.float32)

@@ -96,6 +96,24 @@ def test_actor_parameters_exclude_the_critic():
     assert critic and not any(id(p) in names for p in critic)
 
 
+def test_the_cell_actors_parameters_are_the_actors():
+    """The cell actor's scores, mask gains and z head are in the actor's parameters (they
+    were missed once, and DAgger then fitted nothing), its critic is not."""
+    from policies.train import TrainConfig, policy_spec
+
+    cfg = EnvConfig(episode_time=0.3)
+    cls, kwargs = policy_spec(TrainConfig(vf_arch=(16,)), cfg)
+    venv = DummyVecEnv([lambda: ResidualFootstepEnv(cfg)])
+    model = PPO(cls, venv, n_steps=16, batch_size=16, seed=0, device="cpu", policy_kwargs=kwargs)
+    actor = {id(p) for p in actor_parameters(model.policy)}
+    named = dict(model.policy.named_parameters())
+    ex = ("dist_cost", "safe_gain", "z_head.weight", "conv.4.weight", "film.weight")
+    for name in [f"mlp_extractor.{n}" for n in ex] + ["log_std"]:
+        assert id(named[name]) in actor, name
+    for name in ("mlp_extractor.value_net.0.weight", "value_net.weight"):
+        assert id(named[name]) not in actor, name
+
+
 def test_missing_warm_start_is_a_clear_error_before_anything_is_written(tmp_path):
     with pytest.raises(ConfigError, match="manifest"):
         train(
