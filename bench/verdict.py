@@ -1,7 +1,7 @@
 """The benchmark's answer as markdown tables: successes per family, mean ‖a‖, paired tests.
 
     python -m bench.verdict results/reference [--planner residual] [--before OLD_trials.csv]
-    python -m bench.verdict results/heldout_v5 --baselines results/heldout
+    python -m bench.verdict NEW_RUN --baselines results/heldout   (a folder of one planner)
 
 Reads ``trials.csv`` of a results directory (bench.compare's) and prints, for the README:
 
