@@ -428,7 +428,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m policies.train", description=__doc__.split("\n")[0])
     p.add_argument("--total-steps", type=int, default=d.total_steps)
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v5"))
+    p.add_argument("--out", type=Path, default=Path("policies/checkpoints/residual_v6"))
     p.add_argument("--run-dir", type=Path, default=None, help="default: runs/<out name>")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint")
     p.add_argument("--overwrite", action="store_true", help="restart from scratch")
