@@ -101,7 +101,9 @@ def test_a_periodic_checkpoint_exports_to_a_loadable_policy(trained, tmp_path):
     m = json.loads((out / "manifest.json").read_text())
     assert m["steps"] == int(source.name.split("_")[1]) and m["command"] == "pytest"
     x = np.random.default_rng(0).random((1, EnvConfig().obs.size)).astype(np.float32)
-    direct = PPO.load(source / "model.zip", device="cpu").predict(x, deterministic=True)[0]
+    model = PPO.load(source / "model.zip", device="cpu")
+    model.policy.mlp_extractor.hard = True  # deployed, a cell actor takes its best cell
+    direct = model.predict(x, deterministic=True)[0]
     np.testing.assert_array_equal(policy.act(x[0]), np.clip(direct[0], -1, 1))
     with pytest.raises(ConfigError, match="exists"):
         export(source, out)
