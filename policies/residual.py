@@ -48,11 +48,11 @@ VECNORM_FILE = "vecnormalize.pkl"
 CURVE_FILE = "learning_curve.csv"
 MANIFEST_FILE = "manifest.json"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v5"
+"""The committed policy."""
 CELL_CHOICES = ("best", "mean")
 """How a cell actor (policies.cellnet) acts when deployed, the manifest's ``cell_choice``
 (default "best"): each leg's best-scored cell, or the softmax mean of the cells' actions
 (what PPO trains; the mean of two close cells lands between them)."""
-"""The committed policy."""
 
 
 # --------------------------------------------------------------------------- config <-> JSON
