@@ -97,6 +97,7 @@ class GuardResult:
 
 
 _LEG_IDX = np.arange(4)
+_ALL_LEGS = np.ones(4, dtype=bool)
 _SIDE_SIGN = np.where(LEFT, 1.0, -1.0)
 
 
@@ -191,12 +192,24 @@ class SafetyGuards:
         return hit
 
     def apply(
-        self, ctx: PlanContext, footholds: np.ndarray, residual: np.ndarray | None = None
+        self,
+        ctx: PlanContext,
+        footholds: np.ndarray,
+        residual: np.ndarray | None = None,
+        legs: np.ndarray | None = None,
     ) -> GuardResult:
-        """Guard ``footholds`` (4, 3), world [m]; scale ``residual`` (any shape) if given."""
+        """Guard ``footholds`` (4, 3), world [m]; scale ``residual`` (any shape) if given.
+        ``legs`` (4,) bool: only these footholds are guarded (None: all); the others stay as
+        given, and a guarded foothold too close to one of them moves the whole distance."""
         cfg = self.cfg
         out = np.array(footholds, dtype=float, copy=True)
         moved = np.zeros(4, dtype=bool)
+        guarded = _ALL_LEGS if legs is None else np.asarray(legs, dtype=bool)
+        if not (guarded.any() or cfg.support):
+            res0 = None if residual is None else np.asarray(residual, dtype=float)
+            return GuardResult(
+                footholds=out, residual_scale=1.0, clamps=0, scalings=0, residual=res0
+            )
         n_side = n_clear = n_ws = 0
         if cfg.side or cfg.workspace:
             base, R = self.touchdown_frames(ctx)
@@ -204,7 +217,7 @@ class SafetyGuards:
             if cfg.side:
                 m = cfg.side_margin
                 y = body[:, 1]
-                bad = np.where(LEFT, y < m, y > -m)
+                bad = np.where(LEFT, y < m, y > -m) & guarded
                 if bad.any():
                     body[bad, 1] = np.where(LEFT[bad], m, -m)
                     n_side = int(bad.sum())
@@ -212,7 +225,7 @@ class SafetyGuards:
             if cfg.workspace:
                 ws = self.workspace
                 rel = body - ws.hip
-                out_of_reach = ~ws.contains(_LEG_IDX, rel, cfg.reach_margin)
+                out_of_reach = ~ws.contains(_LEG_IDX, rel, cfg.reach_margin) & guarded
                 if out_of_reach.any():
                     legs = np.flatnonzero(out_of_reach)
                     clamped, changed = ws.clamp(legs, rel[legs], cfg.reach_margin)
@@ -223,7 +236,7 @@ class SafetyGuards:
                 world = base + (R @ body[:, :, None])[:, :, 0]
                 out[moved, 0:2] = world[moved, 0:2]
         if cfg.clearance:
-            n_clear, pushed = self._clearance(ctx, out)
+            n_clear, pushed = self._clearance(ctx, out, guarded)
             moved |= pushed
         if moved.any():
             h = np.asarray(ctx.terrain.height(out[moved, 0], out[moved, 1]), dtype=float)
@@ -256,14 +269,17 @@ class SafetyGuards:
         lo, hi = self.cfg.support_zero, self.cfg.support_start
         return float(min(1.0, max(0.0, (margin - lo) / (hi - lo))))
 
-    def _clearance(self, ctx: PlanContext, p: np.ndarray) -> tuple[int, np.ndarray]:
-        """Push footholds closer than min_clearance apart, in place; (pushes, moved legs)."""
+    def _clearance(
+        self, ctx: PlanContext, p: np.ndarray, guarded: np.ndarray
+    ) -> tuple[int, np.ndarray]:
+        """Push footholds closer than min_clearance apart, in place (only the ``guarded``
+        legs move: a pair of them symmetrically); (pushes, moved legs)."""
         d_min = self.cfg.min_clearance
         xy = p[:, 0:2]
         diff = xy[:, None, :] - xy[None, :, :]
         dist = np.hypot(diff[..., 0], diff[..., 1])
         moved = np.zeros(4, dtype=bool)
-        close = np.argwhere(np.triu(dist < d_min, 1))
+        close = np.argwhere(np.triu(dist < d_min, 1) & (guarded[:, None] | guarded[None, :]))
         if close.size == 0:
             return 0, moved
         yaw = ctx.state.rpy[2]
@@ -275,10 +291,17 @@ class SafetyGuards:
                 u = lateral if LEFT[i] or not LEFT[j] else -lateral
             else:
                 u = d / n
-            push = 0.5 * (d_min - n)
-            xy[i] += push * u
-            xy[j] -= push * u
-            moved[i] = moved[j] = True
+            if guarded[i] and guarded[j]:
+                push = 0.5 * (d_min - n)
+                xy[i] += push * u
+                xy[j] -= push * u
+                moved[i] = moved[j] = True
+            elif guarded[i]:
+                xy[i] += (d_min - n) * u
+                moved[i] = True
+            else:
+                xy[j] -= (d_min - n) * u
+                moved[j] = True
         p[:, 0:2] = xy
         return int(len(close)), moved
 

@@ -9,6 +9,11 @@ recomposed at every planner call (100 Hz) from the prior's current footholds:
 
     footholds = SwingHold(guards(prior(ctx) + ActionConfig.residual(action, yaw)))
 
+Two optional restrictions (``ResidualConfig``), off by default: ``hazard_only`` ignores a
+leg's action unless a ``hazard`` test (given to the planner) finds the prior's foothold
+unsafe, and ``guard_moved_only`` gives a leg the residual leaves alone the prior's own
+foothold, unguarded. With both, a residual that does nothing IS its prior.
+
 ``policies.residual.load_policy`` returns such a callable for a trained checkpoint (its
 observation features are policies.features), and ``policies.residual.planner_from_checkpoint``
 builds this planner with the checkpoint's configuration. This module knows nothing of
@@ -30,6 +35,8 @@ from sim.exceptions import ConfigError
 
 Policy = Callable[[PlanContext, np.ndarray], np.ndarray]
 """(ctx, prior footholds (4, 3) [m]) -> action (12,) in [-1, 1]."""
+Hazard = Callable[[PlanContext, np.ndarray], np.ndarray]
+"""(ctx, prior footholds (4, 3) [m]) -> (4,) bool: the legs whose prior foothold is unsafe."""
 _TIME_TOL = 1e-6
 
 
@@ -80,11 +87,15 @@ class ActionConfig:
 
 
 def compose(
-    ctx: PlanContext, nominal: np.ndarray, residual: np.ndarray, guards: SafetyGuards
+    ctx: PlanContext,
+    nominal: np.ndarray,
+    residual: np.ndarray,
+    guards: SafetyGuards,
+    legs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, GuardResult]:
     """Footholds (4, 3) = guards(nominal + residual), the residual actually applied (after
     the support guard's scaling) and the guard result. z = terrain under the shifted xy +
-    foot radius + residual z."""
+    foot radius + residual z. ``legs``: the legs guarded (None: all; SafetyGuards.apply)."""
 
     def add(res: np.ndarray) -> np.ndarray:
         p = np.array(nominal, dtype=float, copy=True)
@@ -93,10 +104,10 @@ def compose(
         p[:, 2] = ground + ctx.foot_radius + res[:, 2]
         return p
 
-    g = guards.apply(ctx, add(residual), residual)
+    g = guards.apply(ctx, add(residual), residual, legs)
     applied = residual if g.residual is None else g.residual
     if g.residual_scale < 1.0:
-        g2 = guards.apply(ctx, add(applied))
+        g2 = guards.apply(ctx, add(applied), legs=legs)
         g = GuardResult(
             footholds=g2.footholds,
             residual_scale=g.residual_scale,
@@ -179,6 +190,18 @@ class ResidualConfig:
     """Hold only the legs the residual moved during the swing (SwingHold.moved_only)."""
     policy_dt: float = 0.05
     """Policy period [s]: the residual is held this long."""
+    hazard_only: bool = False
+    """Ignore each leg's action unless the planner's ``hazard`` test finds its prior foothold
+    unsafe (in or on the rim of a hole, on a step edge) when the policy is queried: the
+    residual acts only where the prior needs a correction. residual_v6 on flat ground with
+    pushes at difficulty 0.75 (validation seeds 500-509) walked 1 of 10 acting everywhere
+    (its actor moves safe feet by 1-3 cm, pushes never having been in its training) and 3 of
+    10 with this (Raibert alone: 5)."""
+    guard_moved_only: bool = False
+    """The guards act only on the legs the residual moves; a leg it leaves alone keeps the
+    prior's own foothold, unguarded, so a residual that does nothing is its prior exactly.
+    The workspace guard clamps the capture steps Raibert takes after a push: residual_v6
+    with ``hazard_only`` and this walked 5 of the 10 trials above, the same as Raibert."""
 
     def __post_init__(self) -> None:
         if not self.policy_dt > 0:
@@ -205,10 +228,15 @@ class ResidualPlanner(FootstepPlanner):
         prior: FootstepPlanner | None = None,
         policy: Policy = zero_policy,
         cfg: ResidualConfig = ResidualConfig(),
+        hazard: Hazard | None = None,
     ) -> None:
+        if cfg.hazard_only and hazard is None:
+            raise ConfigError("ResidualConfig.hazard_only needs the planner's hazard test")
         self.prior = prior if prior is not None else RaibertPlanner()
         self.policy = policy
         self.cfg = cfg
+        self.hazard = hazard
+        """Which prior footholds are unsafe (used with ``cfg.hazard_only``)."""
         self.guards = SafetyGuards(cfg=cfg.guards)
         """The guards of the robot of the last plan (rebuilt from PlanContext.robot)."""
         self.hold = SwingHold(cfg.freeze_after, moved_only=cfg.hold_moved_only)
@@ -233,10 +261,15 @@ class ResidualPlanner(FootstepPlanner):
         queried = t >= self._next_query - _TIME_TOL
         if queried:
             action = self.policy(ctx, nominal)
+            if self.cfg.hazard_only:
+                assert self.hazard is not None
+                unsafe = np.asarray(self.hazard(ctx, nominal), dtype=bool)
+                action = np.where(np.repeat(unsafe, 3), np.asarray(action, dtype=float), 0.0)
             self._residual = self.cfg.action.residual(action, float(ctx.state.rpy[2]))
             self._next_query = t + self.cfg.policy_dt
         self.guards = guards_for(self.guards, ctx.robot, self.cfg.guards)
-        footholds, applied, g = compose(ctx, nominal, self._residual, self.guards)
+        legs = np.any(self._residual != 0.0, axis=1) if self.cfg.guard_moved_only else None
+        footholds, applied, g = compose(ctx, nominal, self._residual, self.guards, legs)
         footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
         counters = {**g.counters, "policy_queries": int(queried)}
         return FootholdPlan(footholds=footholds, residual=applied, counters=counters)
@@ -244,6 +277,7 @@ class ResidualPlanner(FootstepPlanner):
 
 __all__ = [
     "ActionConfig",
+    "Hazard",
     "Policy",
     "ResidualConfig",
     "ResidualPlanner",

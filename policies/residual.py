@@ -47,8 +47,17 @@ MODEL_FILE = "model.zip"
 VECNORM_FILE = "vecnormalize.pkl"
 CURVE_FILE = "learning_curve.csv"
 MANIFEST_FILE = "manifest.json"
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v5"
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v6"
 """The committed policy."""
+DEPLOY_FIELDS = ("hazard_only", "guard_moved_only")
+"""The manifest's ``deploy``: planners.residual.ResidualConfig switches the planner of a
+checkpoint turns on when deployed (each a bool; missing: off). They change what the
+residual planner does with the policy's action, not the policy, and training does not use
+them (policies.train writes ``DEFAULT_DEPLOY``)."""
+DEFAULT_DEPLOY = {"hazard_only": True, "guard_moved_only": True}
+"""What ``policies.train`` writes: the residual acts only where the prior's foothold is
+unsafe, and the legs it leaves alone keep the prior's foothold (a residual that does
+nothing is Raibert): see planners.residual.ResidualConfig."""
 CELL_CHOICES = ("best", "mean")
 """How a cell actor (policies.cellnet) acts when deployed, the manifest's ``cell_choice``
 (default "best"): each leg's best-scored cell, or the softmax mean of the cells' actions
@@ -205,6 +214,16 @@ class ResidualPolicy:
         """The action (12,) for the planner's view: PlanContext and prior footholds (4, 3)."""
         return self.act(observe(ctx, nominal, self.env_cfg.obs, self.cells))
 
+    def unsafe(self, ctx: PlanContext, nominal: np.ndarray) -> np.ndarray:
+        """(4,) the legs whose prior foothold is not a safe cell of the teacher's map (in or
+        on the rim of a hole, on a step edge: where the teacher corrects it); a
+        planners.residual.Hazard. Needs the cell observation (ObsConfig.cells)."""
+        if self.cells is None:
+            raise ConfigError(f"residual checkpoint {self.directory}: no cells, no hazard test")
+        self.cells.prepare(ctx)
+        safe, _ = self.cells.lookup(np.asarray(nominal, dtype=float)[:, 0:2])
+        return ~safe
+
 
 _LOADED: dict[tuple[str, str], ResidualPolicy] = {}
 """Policies loaded in this process, by (directory, manifest): a benchmark worker builds one
@@ -266,30 +285,58 @@ def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
             f"residual checkpoint {directory}: cell_choice {choice!r}; valid: "
             f"{', '.join(CELL_CHOICES)}"
         )
+    deploy_of(directory, manifest)
     extractor: Any = getattr(model.policy, "mlp_extractor", None)
     if hasattr(extractor, "hard"):  # a cell actor (policies.cellnet)
         extractor.hard = choice == "best"
     return ResidualPolicy(directory, manifest, model, vecnorm)
 
 
+def deploy_of(directory: Path, manifest: dict[str, Any]) -> dict[str, bool]:
+    """The validated ``deploy`` switches of a manifest (DEPLOY_FIELDS; missing: none)."""
+    deploy = manifest.get("deploy", {})
+    if not isinstance(deploy, dict):
+        raise ConfigError(f"residual checkpoint {directory}: deploy must be a mapping")
+    bad = sorted(k for k in deploy if k not in DEPLOY_FIELDS)
+    if bad:
+        raise ConfigError(
+            f"residual checkpoint {directory}: unknown deploy field {bad[0]!r}; valid: "
+            f"{', '.join(DEPLOY_FIELDS)}"
+        )
+    for k, v in deploy.items():
+        if not isinstance(v, bool):
+            raise ConfigError(f"residual checkpoint {directory}: deploy.{k} must be true or false")
+    return dict(deploy)
+
+
 # --------------------------------------------------------------------------- planner
 def planner_from_checkpoint(checkpoint: str | Path | None = None) -> ResidualPlanner:
     """The residual planner of a checkpoint (None: the committed default): the Raibert prior,
     guards, action scaling, swing hold and policy period of the checkpoint's EnvConfig, so
-    the planner runs exactly what the policy was trained on. Raises ConfigError."""
+    the planner runs what the policy was trained on, with the manifest's ``deploy``
+    switches (DEPLOY_FIELDS) on top. Raises ConfigError."""
     policy = load_policy(checkpoint)
-    cfg = policy.env_cfg
-    return ResidualPlanner(RaibertPlanner(cfg.prior), policy, cfg.residual())
+    deploy = deploy_of(policy.directory, policy.manifest)
+    cfg = dataclasses.replace(
+        policy.env_cfg.residual(),
+        hazard_only=deploy.get("hazard_only", False),
+        guard_moved_only=deploy.get("guard_moved_only", False),
+    )
+    hazard = policy.unsafe if cfg.hazard_only else None
+    return ResidualPlanner(RaibertPlanner(policy.env_cfg.prior), policy, cfg, hazard)
 
 
 __all__ = [
     "CELL_CHOICES",
     "DEFAULT_CHECKPOINT",
+    "DEFAULT_DEPLOY",
+    "DEPLOY_FIELDS",
     "FORMAT",
     "ResidualPolicy",
     "checkpoint_dir",
     "config_from_dict",
     "config_to_dict",
+    "deploy_of",
     "file_sha256",
     "load_policy",
     "planner_from_checkpoint",

@@ -56,6 +56,7 @@ from policies.guided import GuidanceConfig
 from policies.imitation import ImitationConfig, pretrain
 from policies.residual import (
     CURVE_FILE,
+    DEFAULT_DEPLOY,
     MODEL_FILE,
     VECNORM_FILE,
     config_from_dict,
@@ -384,6 +385,7 @@ def save_policy(
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "git": git_info(),
         "versions": _versions(),
+        **({"deploy": dict(DEFAULT_DEPLOY)} if env_cfg.obs.cells else {}),
         **manifest,
         "env_config": config_to_dict(env_cfg),
         "observation": {

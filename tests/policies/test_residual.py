@@ -4,6 +4,7 @@ benchmark runs exactly the trained environment, and bad checkpoints fail loudly.
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,10 +21,13 @@ from policies.features import ObsConfig
 from policies.imitation import ImitationConfig
 from policies.residual import (
     DEFAULT_CHECKPOINT,
+    DEFAULT_DEPLOY,
     config_from_dict,
     config_to_dict,
     load_policy,
     planner_from_checkpoint,
+    read_manifest,
+    write_manifest,
 )
 from policies.train import TrainConfig, save_policy, train
 from sim.exceptions import ConfigError
@@ -131,9 +135,23 @@ def test_save_then_load_gives_identical_deterministic_actions(tmp_path):
     assert policy.vecnorm.training is False and policy.vecnorm.norm_reward is False
 
 
-def test_benchmark_trial_runs_exactly_the_training_environment(trained):
-    """Same terrain, command and policy: env.step and bench.trial end in the same state."""
+def _without_deploy(out: Path, to: Path) -> Path:
+    """A copy of checkpoint ``out`` whose manifest has no deploy switches."""
+    shutil.copytree(out, to)
+    m = read_manifest(to)
+    files = list(m.pop("files"))
+    m.pop("format")
+    m.pop("deploy", None)
+    write_manifest(to, m, files)
+    return to
+
+
+def test_benchmark_trial_runs_exactly_the_training_environment(trained, tmp_path):
+    """Same terrain, command and policy: env.step and bench.trial end in the same state
+    (without the deploy switches, which training does not use)."""
     out, _ = trained
+    assert read_manifest(out)["deploy"] == DEFAULT_DEPLOY  # what policies.train writes
+    out = _without_deploy(out, tmp_path / "nodeploy")
     policy = load_policy(out)
     cfg = config_from_dict(
         EnvConfig, {**config_to_dict(policy.env_cfg), "terrain": config_to_dict(TerrainConfig())}
@@ -185,6 +203,27 @@ def test_committed_default_checkpoint_loads():
     p = planner_from_checkpoint()
     assert p.policy.directory == DEFAULT_CHECKPOINT
     assert p.policy.manifest["steps"] >= 10_000
+    assert p.cfg.hazard_only and p.cfg.guard_moved_only and p.hazard is not None
+
+
+def test_bad_deploy_switches_are_a_clear_error(trained, tmp_path):
+    out, _ = trained
+    for i, deploy in enumerate(({"gate": True}, {"hazard_only": "yes"}, [1])):
+        ck = _without_deploy(out, tmp_path / f"d{i}")
+        m = json.loads((ck / "manifest.json").read_text())
+        m["deploy"] = deploy
+        (ck / "manifest.json").write_text(json.dumps(m))
+        match = "valid: hazard_only, guard_moved_only" if i == 0 else "deploy"
+        _one_line_config_error(lambda ck=ck: load_policy(ck), match)
+
+
+def test_the_deployed_residual_leaves_safe_ground_to_raibert():
+    """Flat ground, pushes at difficulty 0.75 (validation seed 500): every foothold safe, so
+    the committed residual (hazard_only, guard_moved_only) walks exactly Raibert's trial."""
+    kw = {"terrain": "flat", "difficulty": 0.75, "seed": 500, "duration": 3.0}
+    rows = {p: run_trial(TrialSpec(planner=p, **kw)) for p in ("raibert", "residual")}
+    for col in ("outcome", "distance_m", "cross_track_max", "vel_err_rms"):
+        assert rows["residual"][col] == rows["raibert"][col]
 
 
 def _one_line_config_error(fn, match):
