@@ -62,8 +62,10 @@ from policies.env_config import (
 from policies.features import OBS_BOUND, ObsConfig, goal_direction, observe
 from policies.hazard import hazard_map
 from policies.teacher import TeacherPlanner, teacher_action
+from sim.disturbances import disturbances_for
 from sim.exceptions import ConfigError
 from sim.geometry import support_geometry
+from sim.start import stream_rng
 from sim.state import Command, RobotState
 from sim.terrain_families import make_terrain
 from sim.world import World
@@ -143,6 +145,12 @@ class ResidualFootstepEnv(gym.Env):
             c = opts["command"]
             cmd = c if isinstance(c, Command) else Command(*map(float, c))
         self.terrain = make_terrain(family, difficulty, tseed, cfg.terrain)
+        pushes: tuple = ()
+        if cfg.pushes:
+            stream_seed = int(rng.integers(2**62))
+            pushes = disturbances_for(
+                family, difficulty, lambda name: stream_rng(stream_seed, name), cfg.episode_time
+            )
         self.hazard = hazard_map(self.terrain, cfg.reward.hazard_falloff, cfg.reward.hazard_max)
         self._action = np.zeros(12)
         # the same start, loop and limits as bench.trial's trial of this seed
@@ -155,6 +163,7 @@ class ResidualFootstepEnv(gym.Env):
             stack_cfg=StackConfig(gait=cfg.gait),
             limits=cfg.termination.limits(),
             on_plan=self._on_plan,
+            disturbances=pushes,
         )
         self._world, self.stack, self.command = ep.world, ep.stack, cmd
         self._teacher = None
@@ -170,6 +179,7 @@ class ResidualFootstepEnv(gym.Env):
             "difficulty": difficulty,
             "terrain_seed": tseed,
             "command": (cmd.vx, cmd.vy, cmd.yaw_rate),
+            "pushes": len(pushes),
         }
         return self._observe(), dict(self.episode)
 

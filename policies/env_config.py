@@ -210,6 +210,11 @@ class EnvConfig:
     """Policy period [s]: the residual is held this long (a multiple of 5 sim ticks)."""
     episode_time: float = 10.0
     """Simulated time limit of an episode [s]."""
+    pushes: bool = False
+    """Apply the benchmark's disturbances of the episode's family and difficulty
+    (sim.disturbances: the flat family's push train), drawn from the episode's generator.
+    Off for the checkpoints so far: residual_v6, trained without, moves safe feet after a
+    push (docs/training.md)."""
 
     def __post_init__(self) -> None:
         if not (self.policy_dt > 0 and self.episode_time > 0):

@@ -473,6 +473,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--policy", default=d.policy, help=f"actor: {', '.join(POLICIES)}")
     p.add_argument("--episode-time", type=float, default=EnvConfig().episode_time)
     p.add_argument("--blind", action="store_true", help="no heightmap patches")
+    p.add_argument(
+        "--pushes", action="store_true", help="the benchmark's pushes on flat ground in training"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
 
@@ -499,7 +502,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             policy=a.policy,
         )
         obs = ObsConfig(terrain=False) if a.blind else EnvConfig().obs
-        env_cfg = EnvConfig(obs=obs, episode_time=a.episode_time)
+        env_cfg = EnvConfig(obs=obs, episode_time=a.episode_time, pushes=a.pushes)
         command = shlex.join(["python", "-m", "policies.train", *argv])
         out = train(
             cfg,

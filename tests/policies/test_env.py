@@ -176,3 +176,24 @@ def test_foothold_term_penalises_swing_feet_over_holes_only():
         if terminated or truncated:
             break
     assert min(stones) < -0.1 and max(stones) <= 0.0
+
+
+def test_pushes_in_training_are_the_benchmarks_push_train():
+    """With EnvConfig.pushes a flat episode at 0.75 is pushed as the benchmark's flat trials
+    are (22.5 N s lateral every ~2 s): the base's lateral speed jumps; without, it does not."""
+    opts = {"terrain": "flat", "difficulty": 0.75, "terrain_seed": 100_001, "command": (0.4, 0, 0)}
+    peaks = {}
+    for pushes in (False, True):
+        e = ResidualFootstepEnv(EnvConfig(episode_time=3.0, pushes=pushes))
+        _, info = e.reset(seed=3, options=opts)
+        assert info["pushes"] == (1 if pushes else 0)  # one push before 3 s
+        vy = []
+        for _ in range(55):
+            _, _, term, trunc, _ = e.step(np.zeros(12))
+            st = e.state
+            c, s = math.cos(st.rpy[2]), math.sin(st.rpy[2])
+            vy.append(abs(-s * st.vel[0] + c * st.vel[1]))
+            if term or trunc:
+                break
+        peaks[pushes] = max(vy)
+    assert peaks[False] < 0.3 < peaks[True]
