@@ -260,11 +260,16 @@ class ResidualPlanner(FootstepPlanner):
         t = float(ctx.state.t)
         queried = t >= self._next_query - _TIME_TOL
         if queried:
-            action = self.policy(ctx, nominal)
-            if self.cfg.hazard_only:
+            if self.cfg.hazard_only:  # the policy is asked only when some leg needs it
                 assert self.hazard is not None
                 unsafe = np.asarray(self.hazard(ctx, nominal), dtype=bool)
-                action = np.where(np.repeat(unsafe, 3), np.asarray(action, dtype=float), 0.0)
+                action = (
+                    np.where(np.repeat(unsafe, 3), np.asarray(self.policy(ctx, nominal)), 0.0)
+                    if unsafe.any()
+                    else np.zeros(12)
+                )
+            else:
+                action = self.policy(ctx, nominal)
             self._residual = self.cfg.action.residual(action, float(ctx.state.rpy[2]))
             self._next_query = t + self.cfg.policy_dt
         self.guards = guards_for(self.guards, ctx.robot, self.cfg.guards)
