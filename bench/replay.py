@@ -51,7 +51,9 @@ def replay(directory: str | Path, trial_id: str, video: VideoConfig | None = Non
     recorded = match.iloc[0].to_dict()
     spec = spec_from_row(recorded)
     manifest = read_manifest(directory) or {}
-    metrics = MetricsConfig(**manifest.get("config", {}).get("metrics", {}))
+    # the row's metrics, without re-writing the folder's saved traces
+    settings = {**manifest.get("config", {}).get("metrics", {}), "trace_dir": None}
+    metrics = MetricsConfig(**settings)
     recorder = VideoRecorder(video) if video is not None else None
     extra = [recorder] if recorder is not None else []
     replayed = execute(TrialTask(0, spec, metrics), extra_observers=extra)

@@ -78,6 +78,18 @@ class RunResult:
     """Outcome counts of the trials run by this call."""
 
 
+def _metrics_key(metrics: MetricsConfig, out: Path) -> dict:
+    """The metrics settings as the manifest records them: a trace folder inside ``out`` as a
+    path relative to it, so a results folder resumes from any checkout or working directory."""
+    d = asdict(metrics)
+    trace = d.get("trace_dir")
+    if trace:
+        t, o = Path(trace).resolve(), out.resolve()
+        if t.is_relative_to(o):
+            d["trace_dir"] = t.relative_to(o).as_posix()
+    return d
+
+
 def _timeout(run: RunConfig, grid: GridConfig) -> float:
     t = run.trial_timeout if run.trial_timeout is not None else 60.0 + 10.0 * grid.duration
     if not (math.isfinite(t) and t > 0):
@@ -161,7 +173,7 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
         "trial_timeout_s": timeout,
     }
     manifest = build_manifest(
-        grid.to_dict(), asdict(run.metrics), run_info, list(grid.seed_values), len(specs)
+        grid.to_dict(), _metrics_key(run.metrics, out), run_info, list(grid.seed_values), len(specs)
     )
     if run.rerun_planners:
         if not run.resume:

@@ -336,3 +336,24 @@ def test_ray_missing_is_a_clear_config_error(monkeypatch, tmp_path, capsys):
     rc, err = _run_cli([*TINY, "--executor", "ray", "--out", str(tmp_path / "o")], capsys)
     assert rc == 2 and "needs the ray package" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_fault_grid_resumes_after_its_folder_moved(tmp_path):
+    """A fault grid keeps its traces inside the results folder; the manifest records that
+    folder relative to it, so the grid resumes from another path (another checkout)."""
+    args = [*TINY, "--planners", "raibert", "--faults", "push", "--workers", "1", "--seeds", "2"]
+    first = tmp_path / "a" / "faults"
+    assert compare.main([*args, "--out", str(first)]) == 0
+    manifest = json.loads((first / "manifest.json").read_text())
+    assert manifest["config"]["metrics"]["trace_dir"] == "traces"
+    moved = tmp_path / "b" / "faults"
+    shutil.copytree(first, moved)
+    shutil.rmtree(first)
+    lines = (moved / "trials.csv").read_text().splitlines(keepends=True)
+    (moved / "trials.csv").write_text("".join(lines[:2]))  # the second trial to run again
+    assert len(read_csv(moved / "trials.csv")) == 1
+    (moved / "traces" / f"{lines[2].split(',')[0]}.npz").unlink()
+    assert compare.main([*args, "--out", str(moved), "--resume"]) == 0
+    assert len(read_csv(moved / "trials.csv")) == 2
+    assert len(list((moved / "traces").glob("*.npz"))) == 2
+    assert not first.exists()
