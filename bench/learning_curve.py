@@ -10,6 +10,11 @@ periodic PPO checkpoint (``checkpoints/step_<n>``, exported by policies.export i
 ``<run-dir>/exported/``, at the warm start's steps plus n; ``--last-only``: the last one).
 ``--checkpoint DIR[:label]`` adds an exported checkpoint (a policies.train ``--out``) as one
 more point of its line, at its manifest's DAgger plus PPO steps.
+``--deploy`` says how each point's policy drives the planner: ``deployed`` (the default) with
+the switches ``policies.train`` writes (policies.residual.DEFAULT_DEPLOY, what a shipped
+checkpoint runs with), ``as-trained`` with none (the policy acting everywhere, as in the
+training env); a point whose manifest says otherwise is scored through a copy of it under
+OUT/checkpoints/ with the manifest's ``deploy`` field set.
 Each point runs the residual planner with that checkpoint on every family at the given
 difficulties and VALIDATION seeds (sim.seeds: the range for choosing checkpoints; reference
 and held-out seeds are refused), through the same trials as bench.compare. Writes
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -36,6 +42,8 @@ from sim.terrain_families import TERRAINS
 
 CURVE_FILE = "curve.csv"
 FIGURE_FILE = "learning_curve.png"
+DEPLOY_MODES = ("deployed", "as-trained")
+"""How a point's policy drives the residual planner (see the module docstring)."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +85,30 @@ def checkpoint_point(directory: Path, label: str) -> Point:
     m = read_manifest(directory)
     im = m.get("imitation") or (m.get("warm_start") or {}).get("imitation") or {}
     return Point(label, int(im.get("steps", 0)) + int(m.get("steps", 0)), directory)
+
+
+def with_deploy(point: Point, mode: str, cache: Path) -> Point:
+    """The point with a checkpoint whose ``deploy`` switches are those of ``mode``
+    (DEPLOY_MODES): its own where they already are, else a copy under ``cache``."""
+    from policies.residual import DEFAULT_DEPLOY, DEPLOY_FIELDS, read_manifest
+
+    if mode not in DEPLOY_MODES:
+        raise ConfigError(f"unknown --deploy {mode!r}; valid: {', '.join(DEPLOY_MODES)}")
+    want = {k: mode == "deployed" and bool(DEFAULT_DEPLOY.get(k, False)) for k in DEPLOY_FIELDS}
+    manifest = read_manifest(point.checkpoint)
+    have = manifest.get("deploy") or {}
+    if {k: bool(have.get(k, False)) for k in DEPLOY_FIELDS} == want:
+        return point
+    dst = cache / f"{point.label}_{point.steps:010d}_{mode}"
+    if not (dst / "manifest.json").is_file():
+        tmp = dst.with_name(dst.name + ".partial")
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.copytree(point.checkpoint, tmp)
+        manifest["deploy"] = want
+        manifest["deploy_from"] = str(point.checkpoint)
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+        tmp.rename(dst)
+    return replace(point, checkpoint=dst)
 
 
 def evaluate(point: Point, grid: GridConfig, out: Path, workers: int) -> pd.DataFrame:
@@ -161,8 +193,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--last-only", action="store_true", help="the warm start and the last checkpoint only"
     )
+    p.add_argument(
+        "--deploy",
+        default=DEPLOY_MODES[0],
+        help=f"how each point's policy drives the planner: {', '.join(DEPLOY_MODES)}",
+    )
     a = p.parse_args(argv)
     try:
+        if a.deploy not in DEPLOY_MODES:
+            raise ConfigError(f"unknown --deploy {a.deploy!r}; valid: {', '.join(DEPLOY_MODES)}")
         if (
             not seeds.VALIDATION.start
             <= a.first_seed
@@ -188,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         runs = [_labelled(spec) for spec in a.run]
         points = [pt for d, lab in runs for pt in run_points(d, lab, d / "exported", a.last_only)]
         points += [checkpoint_point(d, lab) for d, lab in map(_labelled, a.checkpoint)]
+        points = [with_deploy(pt, a.deploy, a.out / "checkpoints") for pt in points]
         rows: list[dict[str, object]] = []
         for pt in points:
             df = evaluate(pt, grid, a.out / pt.label / f"{pt.steps:07d}", a.workers)
