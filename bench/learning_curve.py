@@ -19,7 +19,9 @@ Each point runs the residual planner with that checkpoint on every family at the
 difficulties and VALIDATION seeds (sim.seeds: the range for choosing checkpoints; reference
 and held-out seeds are refused), through the same trials as bench.compare. Writes
 OUT/<label>/<steps>/trials.csv per point (resumable), OUT/curve.csv (one row per run, point
-and family) and OUT/learning_curve.png.
+and family) and OUT/learning_curve.png; with ``--baselines CSV`` (a results trials.csv that
+holds other planners on the same trials, e.g. results/calibration) OUT/baselines.csv and
+a dashed line per planner.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from sim.terrain_families import TERRAINS
 
 CURVE_FILE = "curve.csv"
 FIGURE_FILE = "learning_curve.png"
+BASELINE_FILE = "baselines.csv"
 DEPLOY_MODES = ("deployed", "as-trained")
 """How a point's policy drives the residual planner (see the module docstring)."""
 
@@ -138,8 +141,40 @@ def curve_rows(point: Point, df: pd.DataFrame) -> list[dict[str, object]]:
     return rows
 
 
-def plot(curve: pd.DataFrame, path: Path) -> Path:
-    """One panel per family: success rate against environment steps, a line per run."""
+def baseline_rows(trials: Path, grid: GridConfig) -> list[dict[str, object]]:
+    """Per planner other than the residual and family: successes on the trials of ``grid``
+    (the same families, difficulties and seeds) found in the results CSV ``trials``."""
+    df = pd.read_csv(trials)
+    seed_set = set(grid.seed_values)
+    df = df[
+        df["terrain"].isin(grid.terrains)
+        & df["difficulty"].isin(grid.difficulties)
+        & df["seed"].isin(seed_set)
+        & ~df["planner"].isin(grid.planners)
+    ]
+    want = len(grid.difficulties) * len(seed_set)
+    rows = []
+    for (planner, family), g in df.groupby(["planner", "terrain"], sort=True):
+        if len(g) != want:
+            raise ConfigError(
+                f"{trials}: {planner} has {len(g)} of the {want} {family} trials of the curve"
+            )
+        ok = g["success"].astype(str).str.lower().eq("true")
+        rows.append(
+            {
+                "planner": planner,
+                "terrain": family,
+                "trials": int(len(g)),
+                "successes": int(ok.sum()),
+                "success_rate": round(float(ok.mean()), 4),
+            }
+        )
+    return rows
+
+
+def plot(curve: pd.DataFrame, path: Path, baselines: pd.DataFrame | None = None) -> Path:
+    """One panel per family: success rate against environment steps, a line per run; each
+    baseline planner (``baseline_rows``) a dashed horizontal line."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -153,6 +188,17 @@ def plot(curve: pd.DataFrame, path: Path) -> Path:
         for run, g in curve[curve["terrain"] == fam].groupby("run", sort=True):
             g = g.sort_values("env_steps")
             ax.plot(g["env_steps"] / 1000, g["success_rate"], marker="o", label=run)
+        if baselines is not None and len(baselines):
+            for k, (planner, g) in enumerate(
+                baselines[baselines["terrain"] == fam].groupby("planner", sort=True)
+            ):
+                ax.axhline(
+                    float(g["success_rate"].iloc[0]),
+                    color=f"C{k + 4}",
+                    linestyle="--",
+                    linewidth=1.2,
+                    label=planner,
+                )
         ax.set_title(fam)
         ax.set_ylim(-0.05, 1.05)
         ax.set_xlabel("environment steps [k]")
@@ -194,6 +240,11 @@ def main(argv: list[str] | None = None) -> int:
         "--last-only", action="store_true", help="the warm start and the last checkpoint only"
     )
     p.add_argument(
+        "--baselines",
+        type=Path,
+        help="a results trials.csv holding the other planners on the curve's trials (dashed lines)",
+    )
+    p.add_argument(
         "--deploy",
         default=DEPLOY_MODES[0],
         help=f"how each point's policy drives the planner: {', '.join(DEPLOY_MODES)}",
@@ -228,6 +279,9 @@ def main(argv: list[str] | None = None) -> int:
         points = [pt for d, lab in runs for pt in run_points(d, lab, d / "exported", a.last_only)]
         points += [checkpoint_point(d, lab) for d, lab in map(_labelled, a.checkpoint)]
         points = [with_deploy(pt, a.deploy, a.out / "checkpoints") for pt in points]
+        if a.baselines is not None and not a.baselines.is_file():
+            raise ConfigError(f"--baselines {a.baselines}: no such file")
+        base = baseline_rows(a.baselines, grid) if a.baselines is not None else []
         rows: list[dict[str, object]] = []
         for pt in points:
             df = evaluate(pt, grid, a.out / pt.label / f"{pt.steps:07d}", a.workers)
@@ -243,7 +297,12 @@ def main(argv: list[str] | None = None) -> int:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    plot(pd.DataFrame(rows), a.out / FIGURE_FILE)
+    if base:
+        with (a.out / BASELINE_FILE).open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(base[0]))
+            w.writeheader()
+            w.writerows(base)
+    plot(pd.DataFrame(rows), a.out / FIGURE_FILE, pd.DataFrame(base) if base else None)
     print(f"{len(points)} points; {a.out / CURVE_FILE}, {a.out / FIGURE_FILE}")
     return 0
 

@@ -76,3 +76,51 @@ def test_deploy_modes_score_a_copy_with_the_switches_set(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "deployed, as-trained" in err and "\n" not in err
     assert not (tmp_path / "o").exists()
+
+
+def test_baselines_are_the_other_planners_on_the_curves_trials(tmp_path):
+    import pytest
+
+    from bench.grid import GridConfig
+    from sim.exceptions import ConfigError
+
+    grid = GridConfig(
+        planners=("residual",), terrains=("gaps",), difficulties=(0.4, 0.6), seeds=2, first_seed=500
+    )
+    rows = [
+        # planner, terrain, difficulty, seed, success
+        ("raibert", "gaps", 0.4, 500, "true"),
+        ("raibert", "gaps", 0.4, 501, "false"),
+        ("raibert", "gaps", 0.6, 500, "false"),
+        ("raibert", "gaps", 0.6, 501, "false"),
+        ("raibert", "gaps", 0.8, 500, "true"),  # another difficulty
+        ("raibert", "gaps", 0.4, 502, "true"),  # another seed
+        ("raibert", "stones", 0.4, 500, "true"),  # another family
+        ("residual", "gaps", 0.4, 500, "true"),  # the curve's own planner
+    ]
+    csv = tmp_path / "trials.csv"
+    pd.DataFrame(rows, columns=["planner", "terrain", "difficulty", "seed", "success"]).to_csv(
+        csv, index=False
+    )
+    base = lc.baseline_rows(csv, grid)
+    assert base == [
+        {"planner": "raibert", "terrain": "gaps", "trials": 4, "successes": 1, "success_rate": 0.25}
+    ]
+    path = lc.plot(
+        pd.DataFrame(
+            lc.curve_rows(
+                lc.Point("s0", 1, tmp_path),
+                pd.DataFrame(
+                    {"terrain": ["gaps"], "success": ["true"], "residual_norm_mean": [0.01]}
+                ),
+            )
+        ),
+        tmp_path / "fig.png",
+        pd.DataFrame(base),
+    )
+    assert path.stat().st_size > 1000
+    pd.DataFrame(rows[:3], columns=["planner", "terrain", "difficulty", "seed", "success"]).to_csv(
+        csv, index=False
+    )
+    with pytest.raises(ConfigError, match="3 of the 4 gaps trials"):
+        lc.baseline_rows(csv, grid)
