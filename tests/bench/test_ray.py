@@ -31,13 +31,11 @@ def local_ray():
 
 
 def test_ray_executor_matches_local(local_ray, tmp_path):
-    on_ray = run_grid(
-        GRID,
-        RunConfig(out=tmp_path / "ray", executor="ray", workers=2, progress=False, test_hook=HOOK),
-    )
-    local = run_grid(
-        GRID, RunConfig(out=tmp_path / "local", workers=2, progress=False, test_hook=HOOK)
-    )
+    # a generous trial timeout: a fresh Ray worker imports the whole stack before its first
+    # trial, which on a loaded 2-core machine once took longer than the default 65 s
+    common = {"workers": 2, "progress": False, "test_hook": HOOK, "trial_timeout": 600.0}
+    on_ray = run_grid(GRID, RunConfig(out=tmp_path / "ray", executor="ray", **common))
+    local = run_grid(GRID, RunConfig(out=tmp_path / "local", **common))
     a, b = _rows(on_ray.csv), _rows(local.csv)
     assert a == b and len(a) == 3
     assert [r["outcome"] == "crashed" for r in a] == [False, True, False]
