@@ -90,13 +90,18 @@ def checkpoint_point(directory: Path, label: str) -> Point:
     return Point(label, int(im.get("steps", 0)) + int(m.get("steps", 0)), directory)
 
 
+def check_deploy_mode(mode: str) -> None:
+    """Raise ConfigError unless ``mode`` is one of DEPLOY_MODES."""
+    if mode not in DEPLOY_MODES:
+        raise ConfigError(f"unknown --deploy {mode!r}; valid: {', '.join(DEPLOY_MODES)}")
+
+
 def with_deploy(point: Point, mode: str, cache: Path) -> Point:
     """The point with a checkpoint whose ``deploy`` switches are those of ``mode``
     (DEPLOY_MODES): its own where they already are, else a copy under ``cache``."""
     from policies.residual import DEFAULT_DEPLOY, DEPLOY_FIELDS, read_manifest
 
-    if mode not in DEPLOY_MODES:
-        raise ConfigError(f"unknown --deploy {mode!r}; valid: {', '.join(DEPLOY_MODES)}")
+    check_deploy_mode(mode)
     want = {k: mode == "deployed" and bool(DEFAULT_DEPLOY.get(k, False)) for k in DEPLOY_FIELDS}
     manifest = read_manifest(point.checkpoint)
     have = manifest.get("deploy") or {}
@@ -213,6 +218,13 @@ def plot(curve: pd.DataFrame, path: Path, baselines: pd.DataFrame | None = None)
     return path
 
 
+def _write_rows(path: Path, rows: list[dict[str, object]]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
 def _labelled(spec: str) -> tuple[Path, str]:
     """``PATH[:label]`` -> (path, label), the label defaulting to the folder's name."""
     path, _, label = spec.partition(":")
@@ -251,8 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     a = p.parse_args(argv)
     try:
-        if a.deploy not in DEPLOY_MODES:
-            raise ConfigError(f"unknown --deploy {a.deploy!r}; valid: {', '.join(DEPLOY_MODES)}")
+        check_deploy_mode(a.deploy)  # before any export or copy
         if (
             not seeds.VALIDATION.start
             <= a.first_seed
@@ -293,15 +304,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     a.out.mkdir(parents=True, exist_ok=True)
-    with (a.out / CURVE_FILE).open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_rows(a.out / CURVE_FILE, rows)
     if base:
-        with (a.out / BASELINE_FILE).open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(base[0]))
-            w.writeheader()
-            w.writerows(base)
+        _write_rows(a.out / BASELINE_FILE, base)
     plot(pd.DataFrame(rows), a.out / FIGURE_FILE, pd.DataFrame(base) if base else None)
     print(f"{len(points)} points; {a.out / CURVE_FILE}, {a.out / FIGURE_FILE}")
     return 0
