@@ -149,9 +149,16 @@ class LocalExecutor:
         for var in _THREAD_VARS:  # one BLAS thread per worker; inherited by the forkserver
             os.environ.setdefault(var, "1")
         self._ctx = mp.get_context("forkserver")
-        # SB3 brings torch (3-13 s to import): paid once in the server, not per trial.
+        # SB3 brings torch (3-13 s to import): paid once in the server, not per trial; and
+        # bench.warm_server runs a short trial per planner there: no trial pays first calls.
         self._ctx.set_forkserver_preload(
-            ["bench.executors", "bench.trial", "policies.residual", "stable_baselines3"]
+            [
+                "bench.executors",
+                "bench.trial",
+                "policies.residual",
+                "stable_baselines3",
+                "bench.warm_server",
+            ]
         )
 
     def _start(self, task: TrialTask):
