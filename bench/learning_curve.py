@@ -127,23 +127,28 @@ def evaluate(point: Point, grid: GridConfig, out: Path, workers: int) -> pd.Data
     return pd.read_csv(out / "trials.csv")
 
 
+def _successes(g: pd.DataFrame) -> dict[str, object]:
+    """Trials, successes and the success rate of the trials ``g``."""
+    ok = g["success"].astype(str).str.lower().eq("true")
+    return {
+        "trials": int(len(g)),
+        "successes": int(ok.sum()),
+        "success_rate": round(float(ok.mean()), 4),
+    }
+
+
 def curve_rows(point: Point, df: pd.DataFrame) -> list[dict[str, object]]:
     """Per family: trials, successes and the success rate of one point's trials."""
-    rows = []
-    for family, g in df.groupby("terrain", sort=True):
-        ok = g["success"].astype(str).str.lower().eq("true")
-        rows.append(
-            {
-                "run": point.label,
-                "env_steps": point.steps,
-                "terrain": family,
-                "trials": int(len(g)),
-                "successes": int(ok.sum()),
-                "success_rate": round(float(ok.mean()), 4),
-                "residual_norm_mean": round(float(g["residual_norm_mean"].mean()), 5),
-            }
-        )
-    return rows
+    return [
+        {
+            "run": point.label,
+            "env_steps": point.steps,
+            "terrain": family,
+            **_successes(g),
+            "residual_norm_mean": round(float(g["residual_norm_mean"].mean()), 5),
+        }
+        for family, g in df.groupby("terrain", sort=True)
+    ]
 
 
 def baseline_rows(trials: Path, grid: GridConfig) -> list[dict[str, object]]:
@@ -164,16 +169,7 @@ def baseline_rows(trials: Path, grid: GridConfig) -> list[dict[str, object]]:
             raise ConfigError(
                 f"{trials}: {planner} has {len(g)} of the {want} {family} trials of the curve"
             )
-        ok = g["success"].astype(str).str.lower().eq("true")
-        rows.append(
-            {
-                "planner": planner,
-                "terrain": family,
-                "trials": int(len(g)),
-                "successes": int(ok.sum()),
-                "success_rate": round(float(ok.mean()), 4),
-            }
-        )
+        rows.append({"planner": planner, "terrain": family, **_successes(g)})
     return rows
 
 

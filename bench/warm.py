@@ -24,10 +24,10 @@ import contextlib
 import io
 
 from bench.spec import TrialSpec
+from planners.registry import PLANNERS
 
 WARM_TRIALS: tuple[TrialSpec, ...] = tuple(
-    TrialSpec(planner=p, terrain="flat", difficulty=0.0, seed=0, duration=0.6)
-    for p in ("raibert", "quadsdk", "residual")
+    TrialSpec(planner=p, terrain="flat", difficulty=0.0, seed=0, duration=0.6) for p in PLANNERS
 )
 """One trial per built-in planner, long enough to pass the 0.3 s stand and take steps (the
 MPC, the swing and the planners' searches run); flat, so the terrain map is small."""

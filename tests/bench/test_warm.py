@@ -1,5 +1,4 @@
-"""bench.warm: the forkserver's warm-up changes no trial's row, and a warmed process pays no
-first-call cost for a residual trial."""
+"""bench.warm: the forkserver's warm-up changes no trial's row, and every warm-up trial runs."""
 
 from __future__ import annotations
 
