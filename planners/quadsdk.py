@@ -32,6 +32,10 @@ from planners.traversability import TraversabilityConfig, TraversabilityMap, tra
 from sim.exceptions import ConfigError
 
 
+GUARD_SEARCH_SCOPES = ("all", "invalid_nominal")
+"""Valid QuadSDKConfig.guard_search_scope values."""
+
+
 @dataclass(frozen=True)
 class QuadSDKConfig:
     """Quad-SDK local footstep planner parameters (its Go2 values by default)."""
@@ -85,10 +89,28 @@ class QuadSDKConfig:
     """Search only cells that pass the side and workspace guards (when guards are on), so the
     guards never push a chosen foothold off its stone; the search falls back to the guards'
     projection only when no such cell exists."""
+    guard_search_scope: str = "invalid_nominal"
+    """Which legs the guard-aware search applies to (with guard_search): "all", every leg;
+    "invalid_nominal", only a leg whose nominal cell the map rejects. There the search must
+    move the foothold anyway and the guard-feasible cells keep a guarded foot on its stone;
+    a leg whose nominal cell is valid gets Quad-SDK's own search, and the guards clamp its
+    foothold afterwards. Chosen on validation seeds (docs/planners.md): with "all" (the
+    default before 2026-12-24) the search moved valid nominal footholds at stair risers,
+    where the workspace guard rejects them, and the base drifted sideways. Successes "all" /
+    "invalid_nominal", validation seeds 510-519, every family at difficulty 0.25, 0.5, 0.75
+    and 1: 162 / 166 of 280 (paired 3 : 7), stairs 26 / 30 (0 : 4), rough 30 / 28 (3 : 1),
+    flat 20 / 22, the other families equal. A scratch version of the same rule on seeds
+    510-529 at 0.75: stairs 7 / 19 of 20 (0 : 12, p = 0.0005), rough 16 / 13, stones, gaps
+    and mixed equal (43 / 52 of 100)."""
 
     def __post_init__(self) -> None:
         if not self.search_radius > 0.0 or self.prev_weight < 0.0 or self.gravity <= 0.0:
             raise ConfigError("QuadSDKConfig needs search_radius > 0, prev_weight >= 0, g > 0")
+        if self.guard_search_scope not in GUARD_SEARCH_SCOPES:
+            raise ConfigError(
+                f"QuadSDKConfig.guard_search_scope {self.guard_search_scope!r}: "
+                f"expected one of {', '.join(GUARD_SEARCH_SCOPES)}"
+            )
         if self.replan_period < 0.0:
             raise ConfigError("QuadSDKConfig.replan_period must be >= 0 [s]")
         if not 0.0 <= self.freeze_after <= 1.0:
@@ -299,6 +321,8 @@ class QuadSDKPlanner(FootstepPlanner):
             ok = self.guards.feasible(ctx, cand)
             k_ok = np.argmin(np.where(ok, cost, np.inf), axis=1)
             have = np.isfinite(cost[rows, k_ok])
+            if self.cfg.guard_search_scope == "invalid_nominal":
+                have &= ~valid[:, 0]  # offset 0 (the spiral's first cell) is the nominal
             masked = have & (k_ok != k)
             k = np.where(have, k_ok, k)
         found = valid[rows, k]
@@ -387,6 +411,7 @@ class QuadSDKPlanner(FootstepPlanner):
 
 
 __all__ = [
+    "GUARD_SEARCH_SCOPES",
     "QuadSDKConfig",
     "QuadSDKPlanner",
     "hips_under_twist",

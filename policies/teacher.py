@@ -56,7 +56,7 @@ class TeacherPlanner(QuadSDKPlanner):
         self.grid = grid
         """The heading-aligned candidate cells searched (policies.cells); None: Quad-SDK's
         world-aligned disk and its world-angle tie-break (the teacher of residual_v4)."""
-        super().__init__(cfg or QuadSDKConfig(prev_weight=0.0))
+        super().__init__(cfg or QuadSDKConfig(prev_weight=0.0, guard_search_scope="all"))
 
     step_edges: bool = True
     """Step vertices (the map's edge layer: a 3 x 3 height span above 5 cm) farther than

@@ -19,6 +19,7 @@ from planners.quadsdk import (
 )
 from planners.traversability import compute_traversability, traversability_map
 from sim.robot import hip_positions_body, load_pinocchio
+from sim.exceptions import ConfigError
 from sim.state import Command, RobotState, rpy_to_rot
 from sim.terrain import Heightfield
 
@@ -320,3 +321,52 @@ def test_late_swing_foothold_is_held_only_near_a_hazard(trench):
         np.testing.assert_array_equal(pushed[0], first[0])
     else:
         assert moved[0] > 0.05
+
+
+class _AheadOnly:
+    """Guards whose feasible cells lie ahead of world x = ``x_min`` (a constructed workspace
+    limit that rejects the nominal footholds)."""
+
+    def __init__(self, x_min: np.ndarray) -> None:
+        self.x_min = x_min
+
+    def feasible(self, ctx, cand: np.ndarray) -> np.ndarray:
+        return cand[..., 0] >= self.x_min[:, None]
+
+
+@pytest.mark.parametrize("scope", ["all", "invalid_nominal"])
+def test_guard_search_scope(scope):
+    """A valid nominal cell the guards reject: "all" moves it to the nearest guard-feasible
+    cell (3 cells ahead), "invalid_nominal" keeps Quad-SDK's choice (the nominal). A trench
+    under the nominal: both take the nearest cell that is valid and guard-feasible."""
+    h = _flat()
+    hf0 = _field(h)
+    nom = QuadSDKPlanner().nominal(_ctx(hf0))[:, 0:2]
+    i0 = int(np.rint((nom[0, 0] - hf0.origin[0]) / RES))
+    j0 = int(np.rint((nom[0, 1] - hf0.origin[1]) / RES))
+    h[j0 - 1 : j0 + 2, i0 - 1 : i0 + 2] = -0.3  # a 3 x 3-cell hole under leg 0's nominal only
+    hf = _field(h)
+    planner = QuadSDKPlanner(QuadSDKConfig(guard_search_scope=scope))
+    ctx = _ctx(hf)
+    planner.traversability(hf)
+    planner.guards = _AheadOnly(nom[:, 0] + 2.5 * RES)  # type: ignore[assignment]
+    best, found, masked = planner.search(nom, nom, ctx)
+    assert found.all()
+    tmap = planner._map
+    assert tmap is not None
+    # leg 0: nominal in the trench; the search must move it, guard-aware in both scopes
+    assert best[0, 0] >= nom[0, 0] + 2.5 * RES and masked[0]
+    assert float(tmap.traversability(best[0, 0], best[0, 1])) > planner.cfg.trav_threshold
+    # legs 1-3: a valid nominal the guards reject
+    if scope == "all":
+        np.testing.assert_allclose(best[1:, 0], nom[1:, 0] + 3 * RES, atol=1e-9)
+        np.testing.assert_allclose(best[1:, 1], nom[1:, 1], atol=1e-9)
+        assert masked[1:].all()
+    else:
+        np.testing.assert_array_equal(best[1:], nom[1:])
+        assert not masked[1:].any()
+
+
+def test_guard_search_scope_is_validated():
+    with pytest.raises(ConfigError, match="all, invalid_nominal"):
+        QuadSDKConfig(guard_search_scope="some")
