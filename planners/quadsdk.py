@@ -31,7 +31,6 @@ from planners.guards import GuardConfig, SafetyGuards, guards_for
 from planners.traversability import TraversabilityConfig, TraversabilityMap, traversability_map
 from sim.exceptions import ConfigError
 
-
 GUARD_SEARCH_SCOPES = ("all", "invalid_nominal")
 """Valid QuadSDKConfig.guard_search_scope values."""
 

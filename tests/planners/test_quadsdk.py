@@ -18,8 +18,8 @@ from planners.quadsdk import (
     swing_apex_quadsdk,
 )
 from planners.traversability import compute_traversability, traversability_map
-from sim.robot import hip_positions_body, load_pinocchio
 from sim.exceptions import ConfigError
+from sim.robot import hip_positions_body, load_pinocchio
 from sim.state import Command, RobotState, rpy_to_rot
 from sim.terrain import Heightfield
 
