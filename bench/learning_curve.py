@@ -3,6 +3,7 @@
     python -m bench.learning_curve --run runs/residual_v5:seed0 --run runs/residual_v5_seed1:seed1 \
         --out results/learning_curve [--difficulties 0.4,0.6] [--seeds 5] [--first-seed 500] \
         [--last-only] [--checkpoint policies/checkpoints/residual_v5:seed0]
+    python -m bench.learning_curve --replot --out results/learning_curve --baselines CSV
 
 For each training run directory (policies.train's ``--run-dir``; ``:label`` names its line)
 the points are the DAgger warm start (``imitation/``, at its environment steps) and every
@@ -21,7 +22,8 @@ and held-out seeds are refused), through the same trials as bench.compare. Write
 OUT/<label>/<steps>/trials.csv per point (resumable), OUT/curve.csv (one row per run, point
 and family) and OUT/learning_curve.png; with ``--baselines CSV`` (a results trials.csv that
 holds other planners on the same trials, e.g. results/calibration) OUT/baselines.csv and
-a dashed line per planner.
+a dashed line per planner. ``--replot`` runs nothing: it redraws OUT's figure from its
+curve.csv (after a baseline's rows changed; the run directories are not committed).
 """
 
 from __future__ import annotations
@@ -229,7 +231,12 @@ def _labelled(spec: str) -> tuple[Path, str]:
 
 def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog="python -m bench.learning_curve", description=__doc__)
-    p.add_argument("--run", action="append", required=True, help="RUN_DIR[:label]")
+    p.add_argument("--run", action="append", default=[], help="RUN_DIR[:label]")
+    p.add_argument(
+        "--replot",
+        action="store_true",
+        help="no runs: redraw OUT's figure from its curve.csv (with --baselines, new dashed lines)",
+    )
     p.add_argument(
         "--checkpoint", action="append", default=[], help="CHECKPOINT_DIR[:label], one point"
     )
@@ -282,6 +289,12 @@ def main(argv: list[str] | None = None) -> int:
             first_seed=a.first_seed,
             duration=a.duration,
         )
+        if not a.run and not a.checkpoint and not a.replot:
+            raise ConfigError("give --run RUN_DIR (or --checkpoint DIR), or --replot")
+        if a.replot and (a.run or a.checkpoint):
+            raise ConfigError("--replot redraws OUT/curve.csv: give no --run or --checkpoint")
+        if a.replot and not (a.out / CURVE_FILE).is_file():
+            raise ConfigError(f"--replot: no {a.out / CURVE_FILE}; run the points first")
         runs = [_labelled(spec) for spec in a.run]
         points = [pt for d, lab in runs for pt in run_points(d, lab, d / "exported", a.last_only)]
         points += [checkpoint_point(d, lab) for d, lab in map(_labelled, a.checkpoint)]
@@ -299,6 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     except StepbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if a.replot:
+        rows = pd.read_csv(a.out / CURVE_FILE).to_dict("records")
     a.out.mkdir(parents=True, exist_ok=True)
     _write_rows(a.out / CURVE_FILE, rows)
     if base:

@@ -124,3 +124,37 @@ def test_baselines_are_the_other_planners_on_the_curves_trials(tmp_path):
     )
     with pytest.raises(ConfigError, match="3 of the 4 gaps trials"):
         lc.baseline_rows(csv, grid)
+
+
+def test_replot_redraws_the_curve_with_new_baselines(tmp_path, capsys):
+    out = tmp_path / "lc"
+    assert lc.main(["--replot", "--terrain", "gaps", "--out", str(out)]) == 2
+    assert "no " in capsys.readouterr().err and not out.exists()
+    assert lc.main(["--terrain", "gaps", "--out", str(out)]) == 2
+    assert "--replot" in capsys.readouterr().err
+    out.mkdir()
+    curve = pd.DataFrame(
+        lc.curve_rows(
+            lc.Point("s0", 40000, tmp_path),
+            pd.DataFrame(
+                {"terrain": ["gaps"] * 2, "success": ["true", "false"], "residual_norm_mean": 0.02}
+            ),
+        )
+    )
+    curve.to_csv(out / lc.CURVE_FILE, index=False)
+    rows = [
+        ("quadsdk", "gaps", d, s, str(s % 2 == 0).lower()) for d in (0.4, 0.6) for s in (500, 501)
+    ]
+    csv = tmp_path / "trials.csv"
+    pd.DataFrame(rows, columns=["planner", "terrain", "difficulty", "seed", "success"]).to_csv(
+        csv, index=False
+    )
+    args = ["--replot", "--terrain", "gaps", "--seeds", "2", "--out", str(out)]
+    assert lc.main([*args, "--baselines", str(csv)]) == 0
+    assert pd.read_csv(out / lc.CURVE_FILE).equals(curve)
+    base = pd.read_csv(out / lc.BASELINE_FILE)
+    assert base.to_dict("records") == [
+        {"planner": "quadsdk", "terrain": "gaps", "trials": 4, "successes": 2, "success_rate": 0.5}
+    ]
+    assert (out / lc.FIGURE_FILE).stat().st_size > 1000
+    assert lc.main([*args, "--run", str(tmp_path)]) == 2
