@@ -223,6 +223,10 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
                 p = out / name
                 shutil.rmtree(p) if p.is_dir() else p.unlink(missing_ok=True)
         old = read_manifest(out) if run.resume else None
+        if old is not None and old.get("complete") and not tasks:
+            # nothing to run: the folder's provenance (the command and commit of the runs
+            # that made its rows) stays as it is
+            return RunResult(csv_path, len(specs), 0, {})
         runs = (old or {}).get("runs", [])
         started = datetime.now(UTC).isoformat(timespec="seconds")
         entry = {"started": started, "trials": len(tasks), **run_info}

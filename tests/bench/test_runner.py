@@ -265,9 +265,12 @@ def test_resume_of_a_complete_run_runs_nothing(baseline, tmp_path, capsys):
     out = tmp_path / "again"
     shutil.copytree(baseline, out)
     before = (out / "trials.csv").read_bytes()
-    rc = compare.main([*TINY, "--seeds", "2", "--out", str(out), "--resume"])
+    manifest = (out / "manifest.json").read_bytes()
+    rc = compare.main([*TINY, "--seeds", "2", "--out", str(out), "--resume", "--workers", "2"])
     assert rc == 0 and "0 of 4 trials run" in capsys.readouterr().out
     assert (out / "trials.csv").read_bytes() == before
+    # the manifest still names the command (and commit) that made the rows
+    assert (out / "manifest.json").read_bytes() == manifest
 
 
 def test_user_terrain_file_faults_and_checkpoint_are_carried(tmp_path):
