@@ -313,15 +313,21 @@ class QuadSDKPlanner(FootstepPlanner):
         rows = np.arange(p_nom.shape[0])
         k = np.argmin(cost, axis=1)
         masked = np.zeros(p_nom.shape[0], dtype=bool)
-        if ctx is not None and self.guards is not None and self.cfg.guard_search:
+        # the legs the guard-aware search applies to; offset 0 (the spiral's first cell) is
+        # the nominal
+        scoped = ~valid[:, 0] if self.cfg.guard_search_scope == "invalid_nominal" else ~masked
+        if (
+            ctx is not None
+            and self.guards is not None
+            and self.cfg.guard_search
+            and scoped.any()  # no guard test when no leg needs it (most plans)
+        ):
             cand = np.empty(valid.shape + (3,))
             cand[..., 0:2] = p_nom[:, None, :] + self._off[None, :, :]
             cand[..., 2] = self._z_pad[jj, ii] + self._toe(ctx)
             ok = self.guards.feasible(ctx, cand)
             k_ok = np.argmin(np.where(ok, cost, np.inf), axis=1)
-            have = np.isfinite(cost[rows, k_ok])
-            if self.cfg.guard_search_scope == "invalid_nominal":
-                have &= ~valid[:, 0]  # offset 0 (the spiral's first cell) is the nominal
+            have = np.isfinite(cost[rows, k_ok]) & scoped
             masked = have & (k_ok != k)
             k = np.where(have, k_ok, k)
         found = valid[rows, k]
