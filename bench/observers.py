@@ -51,33 +51,45 @@ class CoreMetrics:
 
     def start(self, ctx: TrialContext, state: RobotState) -> None:
         n = int(round(ctx.spec.duration / ctx.world.dt)) + 1
-        self._err = np.zeros((n, 2))
-        self._yaw_err = np.zeros(n)
         self._xtrack = np.zeros(n)
         self._k = 0
         self._k0 = int(round(TRANSIENT_S / ctx.world.dt))
         self._expected = 0.0
         self._ref_yaw = float(state.rpy[2])
+        self._rows: list[tuple[float, ...]] = []
+        """Per tick: yaw, world vx, vy, yaw rate; commanded vx, vy, yaw rate (the errors are
+        computed from them in ``summary``, elementwise as they were per tick)."""
+        self._dt = ctx.world.dt
+        self._stand_time = ctx.stack.cfg.stand_time
 
     def on_step(self, ctx, state, cmd, plan, tau) -> None:
         k = self._k
-        c, s = np.cos(state.rpy[2]), np.sin(state.rpy[2])
-        vx = c * state.vel[0] + s * state.vel[1]
-        vy = -s * state.vel[0] + c * state.vel[1]
-        self._err[k, 0] = vx - cmd.vx
-        self._err[k, 1] = vy - cmd.vy
-        self._yaw_err[k] = state.omega[2] - cmd.yaw_rate
+        vel = state.vel
+        self._rows.append(
+            (state.rpy[2], vel[0], vel[1], state.omega[2], cmd.vx, cmd.vy, cmd.yaw_rate)
+        )
         if ctx.follower is not None:
             self._xtrack[k] = ctx.follower.cross_track
         elif k % COURSE_EVERY == 0 and ctx.course is not None:
             self._xtrack[k] = ctx.course.measure(float(state.pos[0]), float(state.pos[1]))[1]
         else:
             self._xtrack[k] = self._xtrack[k - 1] if k else 0.0
-        if state.t >= ctx.stack.cfg.stand_time:
+        if state.t >= self._stand_time:
             if ctx.follower is not None:  # velocity mode: the course knows its distance
-                self._expected += np.hypot(cmd.vx, cmd.vy) * ctx.world.dt
-            self._ref_yaw += cmd.yaw_rate * ctx.world.dt
+                self._expected += np.hypot(cmd.vx, cmd.vy) * self._dt
+            self._ref_yaw += cmd.yaw_rate * self._dt
         self._k = k + 1
+
+    def _errors(self, k0: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Planar velocity errors in the yaw frame (k - k0, 2) and yaw-rate errors of ticks
+        k0..k-1 (numpy's cos / sin of an array are its scalar ones, bit for bit)."""
+        rows = np.array(self._rows[k0:k], dtype=float).reshape(-1, 7)
+        yaw, v0, v1, om = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]
+        c, s = np.cos(yaw), np.sin(yaw)
+        err = np.empty((len(rows), 2))
+        err[:, 0] = (c * v0 + s * v1) - rows[:, 4]
+        err[:, 1] = (-s * v0 + c * v1) - rows[:, 5]
+        return err, om - rows[:, 6]
 
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
         k, k0 = self._k, self._k0
@@ -94,10 +106,10 @@ class CoreMetrics:
             expected = ctx.course.expected_m
         progress = 1.0 if expected < 1e-9 else distance / expected
         if k > k0:
-            err = self._err[k0:k]
+            err, yaw_errs = self._errors(k0, k)
             vel_err = float(np.linalg.norm(err.mean(axis=0)))
             vel_rms = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
-            yaw_err = float(abs(self._yaw_err[k0:k].mean()))
+            yaw_err = float(abs(yaw_errs.mean()))
         else:
             vel_err = vel_rms = yaw_err = float("nan")
         xt = np.append(self._xtrack[:k], final_cross)

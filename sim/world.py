@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from sim.mjcf import TERRAIN_CONTYPE, ContactParams, MjIndex, robot_spec
 from sim.robot import PinRobot, load_pinocchio
@@ -96,6 +97,36 @@ def has_fallen(
         or abs(state.rpy[0]) > max_tilt
         or abs(state.rpy[1]) > max_tilt
     )
+
+
+@njit(cache=True, nogil=True)
+def _all_finite(x):  # pragma: no cover - compiled
+    """Whether every entry of the 1-D array ``x`` is finite."""
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _diverged(warn_number, warn_idx, qpos, qvel, max_speed):  # pragma: no cover - compiled
+    """World.step's divergence test in one pass: a divergence warning counted, a qpos entry
+    not finite, or the largest |qvel| above ``max_speed`` (a NaN in qvel makes numpy's max
+    NaN, which compares False: the same here; a NaN there is MuJoCo's bad-qvel warning)."""
+    for i in warn_idx:
+        if warn_number[i] != 0:
+            return True
+    for v in qpos:
+        if not math.isfinite(v):
+            return True
+    m = 0.0
+    for v in qvel:
+        a = abs(v)
+        if a != a:
+            return False
+        if a > m:
+            m = a
+    return m > max_speed
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
@@ -221,8 +252,7 @@ class World:
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques `tau` (12, canonical order) [N m] for one step."""
         d = self.data
-        # a finite sum means every entry is finite (the exact test only when it is not)
-        if not math.isfinite(tau.sum()) and not np.all(np.isfinite(tau)):
+        if not _all_finite(tau):
             self.diverged = True
             tau = np.zeros(12)
         self._ctrl[self.index.act] = tau
@@ -237,14 +267,10 @@ class World:
         mujoco.mj_step1(self.model, d)
         if self._patch is not None:
             self._apply_friction_patch()
-        if not self.diverged:
-            bad = self._warn_number[self._warn_idx].any()
-            if (
-                bad
-                or not math.isfinite(self._qpos.sum())
-                or np.abs(self._qvel).max() > self.cfg.max_speed
-            ):
-                self.diverged = True
+        if not self.diverged and _diverged(
+            self._warn_number, self._warn_idx, self._qpos, self._qvel, self.cfg.max_speed
+        ):
+            self.diverged = True
 
     @property
     def friction_patch(self) -> FrictionPatch | None:
