@@ -107,9 +107,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     for name, d in diff.items():
         print(f"{name}: max |difference| {d:.3g}")
-    n = len(policy_tensors(checkpoint_dir(args.a)))
     if not diff:
-        print(f"identical: {n} policy tensors and the normalisation statistics, bit for bit")
+        print("identical: every policy tensor and the normalisation statistics, bit for bit")
         return 0
     print(f"{len(diff)} differ")
     return 1
