@@ -11,11 +11,12 @@ TRAIN_OUT ?= policies/checkpoints/residual_v6
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  %-14s %s\n", $$1, $$2}'
 
-setup: ## Create .venv and install the pinned versions of constraints.txt (torch CPU wheel first)
+setup: ## Create .venv, install the pinned versions of constraints.txt (torch CPU wheel first), compile sim/native
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c constraints.txt torch==2.13.0
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
+	$(PY) -m sim.native.build
 
 lock: ## Rewrite constraints.txt from the current .venv (after a deliberate upgrade)
 	$(PY) -m pip freeze --exclude-editable | grep -v -i '^stepbench' | sed 's/+cpu//' > constraints.txt

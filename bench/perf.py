@@ -49,6 +49,9 @@ from sim.world import World
 
 MPC_BACKENDS = ("quadprog", "daqp", "proxsuite", "osqp", "casadi", "qpsolvers:daqp")
 WBC_BACKENDS = ("daqp", "proxsuite", "qpsolvers:quadprog", "osqp")
+PYTHON_SETUP = "/python set-up"
+"""Suffix of a WBC backend replayed with the QP set up in Python (WBCConfig.native=False),
+beside the same backend with the compiled set-up (sim.native), in one run."""
 
 LOOP_REPEATS = 3
 """Closed-loop runs timed per variant (plain, suite observers); the median is reported."""
@@ -140,6 +143,7 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
     """Per-tick cost of every part of the closed loop, suite observers included [µs/tick]."""
     clock = _Clock()
     marks: dict[str, float] = {}
+    holder: dict[str, Any] = {}
 
     def planner_factory(s: TrialSpec) -> Any:
         planner = make_planner(s.planner)
@@ -154,9 +158,15 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
         stack.reference.update = clock.wrap("reference", stack.reference.update)
         stack._run_mpc = clock.wrap("mpc", stack._run_mpc)
         stack._wbc_reference = clock.wrap("swing", stack._wbc_reference)
-        stack.wbc.compute = clock.wrap("wbc", stack.wbc.compute)
-        qp = stack.wbc._hot if stack.wbc._hot is not None else stack.wbc.backend
-        qp.solve = clock.wrap("wbc_qp", qp.solve)
+        compute = clock.wrap("wbc", stack.wbc.compute)
+
+        def wbc_compute(*args: Any) -> Any:
+            out = compute(*args)
+            clock.s["wbc_qp"] += out.solve_time_s  # the solve (compiled or not), its checks
+            return out
+
+        stack.wbc.compute = wbc_compute
+        holder["world"] = world
         marks["dt"] = world.dt
         marks["start"] = time.perf_counter()
 
@@ -179,6 +189,9 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
         )
         wall = time.perf_counter() - marks["start"]
     s = clock.s
+    native_world = holder["world"]._native
+    if native_world is not None:  # the compiled step clocks its own mj_step2 + mj_step1
+        s["physics"] += native_world.physics_s
     ticks = max(1, int(round(row["duration_s"] / marks["dt"])))
     us = {
         "physics": s["physics"],
@@ -274,10 +287,16 @@ def _time_mpc(stack_cfg: StackConfig, rec: _Recorder, mass: float, inertia: np.n
 
 
 def _time_wbc(robot, stack_cfg: StackConfig, rec: _Recorder):
+    def build(name: str) -> WholeBodyController:
+        backend, python = name.removesuffix(PYTHON_SETUP), name.endswith(PYTHON_SETUP)
+        cfg = replace(stack_cfg.wbc, backend=backend, native=stack_cfg.wbc.native and not python)
+        return WholeBodyController(robot, cfg)
+
+    default = stack_cfg.wbc.backend
     return _replay(
         "WBC",
-        WBC_BACKENDS,
-        lambda name: WholeBodyController(robot, replace(stack_cfg.wbc, backend=name)),
+        (*WBC_BACKENDS, default + PYTHON_SETUP),
+        build,
         rec.wbc_inputs[:WBC_REPLAY_TICKS],
         lambda wbc, inp: wbc.compute(*inp),
         "us",
@@ -345,6 +364,7 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
         "mpc_tick_ms_median": mpc[default_mpc]["tick_ms"]["median"],
         "mpc": mpc,
         "wbc_default_backend": default_wbc,
+        "wbc_engine": stack.wbc.engine,
         "wbc_tick_us_median": wbc[default_wbc]["tick_us"]["median"],
         "wbc": wbc,
         "control_step_us": _stats(rec.step_us),
@@ -374,7 +394,7 @@ def _print_table(res: dict[str, Any]) -> None:
             f"  {name + star:<32}{t['median']:>10.3f} ms {t['p99']:>10.3f} ms (p99)   "
             f"solve {s['median']:.3f} ms   failures {r['failures']}"
         )
-    print("WBC tick, per backend:")
+    print(f"WBC tick, per backend (QP set-up: {res['wbc_engine']}):")
     for name, r in res["wbc"].items():
         star = " *" if name == res["wbc_default_backend"] else ""
         t, s = r["tick_us"], r["solve_us"]

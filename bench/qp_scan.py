@@ -26,6 +26,7 @@ import numpy as np
 from bench.spec import TrialSpec
 from bench.trial import run_trial
 from controllers.stack import StackConfig
+from controllers.wbc import WBCConfig
 
 Problem = tuple[np.ndarray, ...]
 
@@ -72,7 +73,8 @@ def record(duration: float) -> list[Problem]:
         hot._solve = rec
 
     spec = TrialSpec(terrain="rough", difficulty=0.3, seed=0, duration=duration, vx=0.4)
-    run_trial(spec, stack_cfg=StackConfig(), setup=setup)
+    # the Python set-up and solve (bit for bit the compiled ones): its solve call is hooked
+    run_trial(spec, stack_cfg=StackConfig(wbc=WBCConfig(native=False)), setup=setup)
     return problems
 
 

@@ -63,6 +63,15 @@ def violation(A, b, C, lo, up, x):
     return worst, bmax
 
 
+DAQP_SETTINGS = (
+    "primal_tol", "dual_tol", "zero_tol", "pivot_tol", "progress_tol", "cycle_tol",
+    "iter_limit", "fval_bound", "eps_prox", "eta_prox", "rho_soft", "rel_subopt",
+    "abs_subopt", "sing_tol", "refactor_tol", "time_limit", "w_soft", "eq_reduction",
+    "presolve",
+)  # fmt: skip
+"""The fields of DAQP's settings struct, in its order (daqp.solve's keyword names)."""
+
+
 class HotQP:
     """min ½xᵀHx + gᵀx  s.t.  A x = b,  l ≤ C x ≤ u, fixed (n, n_eq, n_in)."""
 
@@ -164,6 +173,22 @@ class DaqpHot(HotQP):
         self._bu = np.zeros(n_eq + n_in)
         self._bl = np.zeros(n_eq + n_in)
         self._sense = np.concatenate([np.full(n_eq, 5), np.zeros(n_in)]).astype(np.int32)
+
+    def buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The stacked constraint matrix, its upper and lower bounds and the sense array
+        this workspace passes to DAQP (for sim.native's compiled call of the same solve)."""
+        return self._A, self._bu, self._bl, self._sense
+
+    def library(self) -> str:
+        """Path of the daqp module's shared library (DAQP's C functions are in it)."""
+        return str(self._daqp.__file__)
+
+    def settings(self) -> dict[str, float]:
+        """The settings `daqp.solve` passes to DAQP when none are given: its defaults."""
+        import inspect
+
+        params = inspect.signature(self._daqp.solve).parameters
+        return {k: params[k].default for k in DAQP_SETTINGS}
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray]:
         """Views (A, C) of the solver's own stacked constraint matrix: a caller that fills

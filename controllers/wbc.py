@@ -25,6 +25,7 @@ import pinocchio as pin
 from controllers.hotqp import HOT_BACKENDS, DaqpHot, make_hot
 from controllers.qp import QPProblem, make_backend
 from controllers.wbc_kernel import J0, NV, assemble, task_gradient
+from sim import native
 from sim.robot import PinRobot
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -38,6 +39,10 @@ class WBCConfig:
     """QP backend name: "daqp" or "proxsuite" (hot-path workspaces, controllers.hotqp), or any
     controllers.qp backend ("osqp", "casadi", "qpsolvers:<name>"). DAQP is the default because
     it solves this 30-variable QP in less than half ProxSuite's time (bench.perf shows both)."""
+    native: bool = True
+    """Set the QP up in one compiled call (sim.native: Pinocchio's terms, the
+    products and the assembly, bit for bit the Python path) when it is built; False, or
+    not built: the Python path."""
     mu: float = 0.5
     """Friction coefficient of the pyramid (the simulator's is 0.8)."""
     fz_min: float = 0.0
@@ -213,6 +218,32 @@ class WholeBodyController:
         )
         if nv != NV or self._jv != slice(J0, J0 + 12) or self._jq != slice(7, 19):
             raise ValueError(f"WBC kernel expects nv={NV} with joints at {J0}:{J0 + 12}")
+        self._native_solve = False
+        self._front = self._native_front() if cfg.native else None
+
+    @property
+    def engine(self) -> str:
+        """ "native" (the compiled set-up) or "python"."""
+        return "python" if self._front is None else "native"
+
+    def _native_front(self):
+        """The compiled set-up bound to this controller's buffers, with the compiled DAQP
+        solve when DAQP is the backend (None: not built)."""
+        module = native.module()
+        if module is None:
+            return None
+        front = module.Front(
+            self.model, self.data, list(self.robot.foot_frames),
+            self._Jt, self._dJv, self._A, self._b, self._C, self._l, self._u, self._hj,
+            self._rt, self._Jw, self._g, self._H, self._Hc_qq, self._JtJw, self._wt,
+            self._damping12, self._gains, self._q_nom,
+        )  # fmt: skip
+        hot = self._hot
+        self._native_solve = isinstance(hot, DaqpHot)
+        if isinstance(hot, DaqpHot):
+            stacked, bu, bl, sense = hot.buffers()
+            front.bind_daqp(hot.library(), stacked, bu, bl, sense, hot.settings(), hot.tol)
+        return front
 
     # -- fault mode (never called in a fault-free trial) -------------------------------------
     def set_capacity(self, capacity: np.ndarray, limp_band: float = 0.05) -> None:
@@ -267,12 +298,16 @@ class WholeBodyController:
         foot_pos: (4, 3) measured foot positions, world [m]; R: base rotation (body -> world).
         """
         m, d, nv = self.model, self.data, self.nv
-        pin.computeAllTerms(m, d, q, v)
-        pin.centerOfMass(m, d, q, v, self._a0)
-        Jc3, dJv3 = self._Jc3, self._dJv3
-        for i, fid in self._feet:
-            Jc3[i] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
-            dJv3[i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
+        front = self._front
+        if front is None:
+            pin.computeAllTerms(m, d, q, v)
+            pin.centerOfMass(m, d, q, v, self._a0)
+            Jc3, dJv3 = self._Jc3, self._dJv3
+            for i, fid in self._feet:
+                Jc3[i] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3]
+                dJv3[i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
+        else:
+            front.terms(q, v)
         key = ref.stance.tobytes()
         A, b, C, lo, up = self._A, self._b, self._C, self._l, self._u
         Jt, wt, H, g = self._Jt, self._wt, self._H, self._g
@@ -286,21 +321,31 @@ class WholeBodyController:
         ov = self._override
         if ov is not None:
             wt[6 + 3 * ov.leg : 9 + 3 * ov.leg] = 0.0
-        Jt[0:3] = d.Jcom
-        Jt[3:6, 3:6] = R
-        M, hj, rt, Jw = d.M, self._hj, self._rt, self._Jw
-        assemble(
-            M, d.nle, Jt, self._dJv, self._rows, self._damping12, v, self._tau_max, wt,
-            self._gains, ref.R.dot(R.T), R.dot(v[3:6]), self._Jc.dot(v),
-            ref.com_acc, ref.com_pos, ref.com_vel, d.com[0], d.vcom[0], d.acom[0], ref.ang_acc,
-            ref.omega, ref.foot_acc, ref.foot_pos, foot_pos, ref.foot_vel, ref.forces,
-            A, b, C, lo, up, hj, rt, Jw, g,
-        )  # fmt: skip
-        np.add(self._Hc_qq, np.dot(Jt.T, Jw, out=self._JtJw), out=H[0:nv, 0:nv])
-        task_gradient(g, Jw.T.dot(rt), v, q[self._jq], self._q_nom, self._gains)
+        M, hj = d.M, self._hj
+        if front is not None:
+            front.assemble(
+                v, q, self._rows, self._tau_max, ref.R, R, ref.com_acc, ref.com_pos,
+                ref.com_vel, ref.ang_acc, ref.omega, ref.foot_acc, ref.foot_pos, foot_pos,
+                ref.foot_vel, ref.forces,
+            )  # fmt: skip
+        else:
+            self._assemble(q, v, ref, foot_pos, R)
         if ov is not None:
             self._add_leg_posture(ov, q, v, H, g)
         problem = None
+        if front is not None and self._native_solve:
+            x, status, iters, solve_time, tau = front.solve()
+            if status != "solved" or self.keep_problem:
+                problem = self._problem(H, g)
+            return WBCOutput(
+                tau=np.full(12, np.nan) if tau is None else tau,
+                qdd=x[0:nv],
+                forces=x[nv:].reshape(4, 3),
+                status=status,
+                solve_time_s=solve_time,
+                iterations=iters,
+                problem=problem,
+            )
         t0 = time.perf_counter()
         if self._hot is not None:
             x, status = self._hot.solve(H, g, A, b, C, lo, up)
@@ -326,6 +371,23 @@ class WholeBodyController:
             iterations=iters,
             problem=problem,
         )
+
+    def _assemble(
+        self, q: np.ndarray, v: np.ndarray, ref: WBCReference, foot_pos: np.ndarray, R: np.ndarray
+    ) -> None:
+        """The QP's set-up after Pinocchio's terms, in Python (what the compiled front does)."""
+        d, nv, Jt, Jw, rt = self.data, self.nv, self._Jt, self._Jw, self._rt
+        Jt[0:3] = d.Jcom
+        Jt[3:6, 3:6] = R
+        assemble(
+            d.M, d.nle, Jt, self._dJv, self._rows, self._damping12, v, self._tau_max, self._wt,
+            self._gains, ref.R.dot(R.T), R.dot(v[3:6]), self._Jc.dot(v),
+            ref.com_acc, ref.com_pos, ref.com_vel, d.com[0], d.vcom[0], d.acom[0], ref.ang_acc,
+            ref.omega, ref.foot_acc, ref.foot_pos, foot_pos, ref.foot_vel, ref.forces,
+            self._A, self._b, self._C, self._l, self._u, self._hj, rt, Jw, self._g,
+        )  # fmt: skip
+        np.add(self._Hc_qq, np.dot(Jt.T, Jw, out=self._JtJw), out=self._H[0:nv, 0:nv])
+        task_gradient(self._g, Jw.T.dot(rt), v, q[self._jq], self._q_nom, self._gains)
 
     def _add_leg_posture(
         self, ov: LegPosture, q: np.ndarray, v: np.ndarray, H: np.ndarray, g: np.ndarray

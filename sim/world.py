@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from sim import native
 from sim.mjcf import TERRAIN_CONTYPE, ContactParams, MjIndex, robot_spec
 from sim.robot import PinRobot, load_pinocchio
 from sim.state import RobotState, rot_to_rpy
@@ -75,6 +76,9 @@ class WorldConfig:
     max_speed: float = 500.0
     """|qvel| above which the state counts as diverged [rad/s or m/s]. Far above anything
     physical: a leg whipping into a hole reaches ~50 rad/s and is a fall, not a divergence."""
+    native: bool = True
+    """Step and read the state in one compiled call each (sim.native, bit for bit the Python
+    path) when it is built; False, or not built: the Python path."""
 
 
 MIN_BASE_CLEARANCE = 0.10
@@ -195,6 +199,26 @@ class World:
         self._geom_leg_list = self._geom_leg.tolist()
         self._dt = float(self.model.opt.timestep)
         self._geom_trunk_list = self._geom_trunk.tolist()
+        self._native = self._native_step() if cfg.native else None
+
+    @property
+    def engine(self) -> str:
+        """ "native" (the compiled step and readout) or "python"."""
+        return "python" if self._native is None else "native"
+
+    def _native_step(self):
+        """The compiled step and readout of this world (None: not built)."""
+        module = native.module()
+        if module is None:
+            return None
+        m, d, ix = self.model, self.data, self.index
+        return module.WorldStep(
+            m._address, d._address, m, d, ix.act.tolist(), ix.foot_bodies.tolist(),
+            ix.foot_geoms.tolist(), int(ix.base_body), int(self.terrain_geom),
+            self._geom_leg_list, self._geom_trunk_list, self._pin_from_qpos.tolist(),
+            self._pin_from_qvel.tolist(), ix.qpos.tolist(), ix.dof.tolist(),
+            self._warn_idx.tolist(), float(self.cfg.max_speed), self._foot_force,
+        )  # fmt: skip
 
     @property
     def dt(self) -> float:
@@ -251,6 +275,17 @@ class World:
 
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques `tau` (12, canonical order) [N m] for one step."""
+        nat = self._native
+        if nat is not None and self._patch is None:
+            bad_tau, diverged, load = nat.step(tau, self._track_load, self.diverged)
+            if bad_tau or diverged:
+                self.diverged = True
+            if load is not None:
+                h = self._dt
+                self.terrain_impulse = tuple(
+                    a + h * b for a, b in zip(self.terrain_impulse, load, strict=True)
+                )
+            return
         d = self.data
         if not _all_finite(tau):
             self.diverged = True
@@ -323,6 +358,8 @@ class World:
 
     def state(self) -> RobotState:
         """State of the robot now (the contact list belongs to this state)."""
+        if self._native is not None:
+            return RobotState(*self._native.state())
         d = self.data
         ix = self.index
         qpos, qvel = self._qpos, self._qvel

@@ -44,7 +44,10 @@ def test_nan_wbc_solution_is_caught_and_last_torques_held(monkeypatch):
     # This test feeds the same state tick after tick (no physics in between): the fault
     # detector would read that as joints that do not move under their torques, so it is
     # switched off (an unreachable threshold).
-    world, state, stack, feet = _setup(StackConfig(detector=DetectorConfig(r_min=1e9)))
+    # The Python solve (WBCConfig.native=False: its DAQP call is replaced here); the
+    # compiled one's failures are tests/sim/test_native.py's.
+    cfg = StackConfig(detector=DetectorConfig(r_min=1e9), wbc=WBCConfig(native=False))
+    world, state, stack, feet = _setup(cfg)
     for _ in range(5):  # some good ticks first
         tau_good = stack.step(state, feet, Command())
         world.step(tau_good)

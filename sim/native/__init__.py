@@ -1,0 +1,47 @@
+"""Compiled parts of the control stack, bit for bit the Python code they replace.
+
+`python -m sim.native.build` (run by `make setup`) compiles them into one module,
+`_native`: the set-up of the whole-body QP (`wbc_front.cpp`, for controllers.wbc) and the
+world's step and state readout (`world.cpp`, for sim.world). `module()` gives it when it is
+built, else None, and the Python paths run instead with the same results, only slower
+(bench.perf prints which).
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+from functools import cache
+from types import ModuleType
+
+
+@cache
+def numpy_blas() -> str:
+    """Path of the OpenBLAS library numpy computes its products with (already loaded)."""
+    import numpy as np
+
+    libs = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
+    found = sorted(glob.glob(os.path.join(libs, "libscipy_openblas64_*.so*")))
+    if not found:
+        raise ImportError(f"numpy's OpenBLAS (libscipy_openblas64_) not found in {libs}")
+    return found[0]
+
+
+@cache
+def module() -> ModuleType | None:
+    """The compiled `_native` module, or None when it is not built (or fails to load)."""
+    try:
+        from sim.native import _native  # type: ignore[attr-defined]
+
+        _native.init_blas(numpy_blas())
+    except (ImportError, RuntimeError):
+        return None
+    return _native
+
+
+def available() -> bool:
+    """Whether the compiled module is built and loads."""
+    return module() is not None
+
+
+__all__ = ["available", "module", "numpy_blas"]

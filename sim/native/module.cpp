@@ -1,0 +1,39 @@
+// The sim.native extension module: numpy's BLAS, the WBC set-up, the world step.
+#include <dlfcn.h>
+
+#include "native.hpp"
+
+namespace native {
+
+namespace {
+Blas g_blas;
+}
+
+const Blas& blas() {
+  if (g_blas.gemm == nullptr) {
+    throw std::runtime_error("sim.native: init_blas was not called");
+  }
+  return g_blas;
+}
+
+void init_blas(const std::string& path) {
+  void* lib = dlopen(path.c_str(), RTLD_NOW | RTLD_NOLOAD);
+  if (lib == nullptr) {
+    throw std::runtime_error("numpy's OpenBLAS is not loaded: " + path);
+  }
+  auto gemm = reinterpret_cast<gemm_t>(dlsym(lib, "scipy_cblas_dgemm64_"));
+  auto gemv = reinterpret_cast<gemv_t>(dlsym(lib, "scipy_cblas_dgemv64_"));
+  if (gemm == nullptr || gemv == nullptr) {
+    throw std::runtime_error("scipy_cblas_dgemm64_ / dgemv64_ not found in " + path);
+  }
+  g_blas = Blas{gemm, gemv};
+}
+
+}  // namespace native
+
+PYBIND11_MODULE(_native, mod) {
+  mod.doc() = "Compiled parts of the control loop, bit for bit their Python (sim.native).";
+  mod.def("init_blas", &native::init_blas, "Find numpy's dgemm / dgemv in the library at PATH.");
+  native::bind_wbc_front(mod);
+  native::bind_world(mod);
+}

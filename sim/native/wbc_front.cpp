@@ -1,0 +1,430 @@
+// The whole-body QP's set-up in one compiled call: Pinocchio's terms, the foot Jacobians,
+// the products and the elementwise assembly of controllers.wbc.WholeBodyController.compute,
+// bit for bit what the Python path computes (sim/native/README.md says how).
+//
+// - Pinocchio: the same library functions the Python bindings call (the template
+//   instantiations of libpinocchio_default), on the model and data objects of the Python
+//   side (taken from their boost.python wrappers), so that everything the Python code reads
+//   from `data` afterwards is there as before. The binding of computeAllTerms fills the lower
+//   triangle of M from the upper one; so does this.
+// - Products: numpy's own OpenBLAS (looked up in the process, by the path Python gives),
+//   called with the arguments numpy's dot passes, so that the sums are numpy's.
+// - Elementwise steps: the operations of controllers.wbc_kernel in the same order, compiled
+//   without contraction into fused multiply-adds (-ffp-contract=off), as numba compiles them.
+#include <dlfcn.h>
+
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <string>
+
+#include <boost/python.hpp>
+#include <pybind11/eigen.h>
+
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/algorithm/center-of-mass.hpp>
+#include <pinocchio/algorithm/compute-all-terms.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+
+#include "native.hpp"
+
+namespace native {
+
+namespace bp = boost::python;
+namespace pin = pinocchio;
+
+namespace {
+
+constexpr int NV = 18;  // velocity dimension (6 + 12); controllers.wbc_kernel.NV
+constexpr int J0 = 6;   // first joint column; controllers.wbc_kernel.J0
+constexpr int NX = NV + 12;
+constexpr int NE = 18, NI = 32;  // equality and inequality rows of the QP
+
+// DAQP 0.11's C interface (api.h / types.h), called in the library the daqp package built
+// (constraints.txt pins the version): the problem, settings and result of daqp_quadprog,
+// field for field.
+struct DaqpProblem {
+  int n, m, ms;
+  double *H, *f, *A, *bupper, *blower;
+  int* sense;
+  int* break_points;
+  int nh;
+  int problem_type;
+};
+struct DaqpSettings {
+  double primal_tol, dual_tol, zero_tol, pivot_tol, progress_tol;
+  int cycle_tol, iter_limit;
+  double fval_bound, eps_prox, eta_prox, rho_soft, rel_subopt, abs_subopt, sing_tol,
+      refactor_tol, time_limit, w_soft;
+  int eq_reduction, presolve;
+};
+struct DaqpResult {
+  double *x, *lam;
+  double fval, soft_slack;
+  int exitflag, iter, nodes;
+  double solve_time, setup_time;
+};
+using quadprog_t = void (*)(DaqpResult*, DaqpProblem*, DaqpSettings*);
+
+template <class T>
+T& unwrap(const py::object& h, const char* what) {
+  bp::object o(bp::handle<>(bp::borrowed(h.ptr())));
+  bp::extract<T&> e(o);
+  if (!e.check()) {
+    throw std::invalid_argument(std::string("not a Pinocchio ") + what);
+  }
+  return e();
+}
+
+class Front {
+ public:
+  Front(py::object model, py::object data, std::array<int, 4> feet,
+        py::array Jt, py::array dJv, py::array A, py::array b, py::array C, py::array lo,
+        py::array up, py::array hj, py::array rt, py::array Jw, py::array g, py::array H,
+        py::array Hc_qq, py::array JtJw, py::array wt, py::array damping, py::array gains,
+        py::array q_nom)
+      : model_obj_(model), data_obj_(data), feet_(feet),
+        keep_{Jt, dJv, A, b, C, lo, up, hj, rt, Jw, g, H, Hc_qq, JtJw, wt, damping, gains, q_nom} {
+    m_ = &unwrap<pin::Model>(model, "Model");
+    d_ = &unwrap<pin::Data>(data, "Data");
+    if (m_->nv != NV || m_->nq != NV + 1) {
+      throw std::invalid_argument("the WBC front expects nq = 19, nv = 18");
+    }
+    gemm_ = blas().gemm;
+    gemv_ = blas().gemv;
+    Jt_ = bound(Jt, 18 * NV, "Jt");
+    dJv_ = bound(dJv, 12, "dJv");
+    A_ = bound(A, 18 * NX, "A");
+    b_ = bound(b, 18, "b");
+    C_ = bound(C, 32 * NX, "C");
+    lo_ = bound(lo, 32, "lo");
+    up_ = bound(up, 32, "up");
+    hj_ = bound(hj, 12, "hj");
+    rt_ = bound(rt, 18, "rt");
+    Jw_ = bound(Jw, 18 * NV, "Jw");
+    g_ = bound(g, NX, "g");
+    H_ = bound(H, NX * NX, "H");
+    Hc_ = bound(Hc_qq, NV * NV, "Hc_qq");
+    JtJw_ = bound(JtJw, NV * NV, "JtJw");
+    wt_ = bound(wt, 18, "wt");
+    damping_ = bound(damping, 12, "damping");
+    gains_ = bound(gains, 18, "gains");
+    q_nom_ = bound(q_nom, 12, "q_nom");
+    J6_.setZero(6, NV);
+  }
+
+  // Pinocchio's terms and the foot Jacobians into data and Jt / dJv (the first lines of
+  // WholeBodyController.compute).
+  void terms(const Eigen::Ref<const Eigen::VectorXd>& q,
+             const Eigen::Ref<const Eigen::VectorXd>& v) {
+    pin::Model& m = *m_;
+    pin::Data& d = *d_;
+    d.M.fill(0.0);
+    pin::computeAllTerms(m, d, q, v);
+    d.M.triangularView<Eigen::StrictlyLower>() =
+        d.M.transpose().triangularView<Eigen::StrictlyLower>();
+    a0_.setZero(NV);
+    pin::centerOfMass(m, d, q, v, a0_, true);
+    for (int i = 0; i < 4; ++i) {
+      J6_.setZero();
+      pin::getFrameJacobian(m, d, feet_[i], pin::LOCAL_WORLD_ALIGNED, J6_);
+      for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < NV; ++c) {
+          Jt_[(6 + 3 * i + r) * NV + c] = J6_(r, c);
+        }
+      }
+      const pin::Motion acc =
+          pin::getFrameClassicalAcceleration(m, d, feet_[i], pin::LOCAL_WORLD_ALIGNED);
+      for (int r = 0; r < 3; ++r) {
+        dJv_[3 * i + r] = acc.linear()[r];
+      }
+    }
+  }
+
+  // Everything from `Jt[0:3] = d.Jcom` to `task_gradient`, after `terms`.
+  void assemble(Arr v_a, Arr q_a, Arr rows_a, Arr tau_max_a, Arr Rref_a, Arr R_a,
+                Arr com_acc_a, Arr com_ref_a, Arr vcom_ref_a, Arr ang_acc_a, Arr omega_ref_a,
+                Arr foot_acc_a, Arr foot_ref_a, Arr foot_pos_a, Arr foot_vel_ref_a,
+                Arr f_mpc_a) {
+    const double* v = in(v_a, NV, "v");
+    const double* q = in(q_a, NV + 1, "q");
+    const double* rows = in(rows_a, 12, "rows");
+    const double* tau_max = in(tau_max_a, 12, "tau_max");
+    const double* Rref = in(Rref_a, 9, "Rref");
+    const double* R = in(R_a, 9, "R");
+    const double* com_acc = in(com_acc_a, 3, "com_acc");
+    const double* com_ref = in(com_ref_a, 3, "com_ref");
+    const double* vcom_ref = in(vcom_ref_a, 3, "vcom_ref");
+    const double* ang_acc = in(ang_acc_a, 3, "ang_acc");
+    const double* omega_ref = in(omega_ref_a, 3, "omega_ref");
+    const double* foot_acc = in(foot_acc_a, 12, "foot_acc");
+    const double* foot_ref = in(foot_ref_a, 12, "foot_ref");
+    const double* foot_pos = in(foot_pos_a, 12, "foot_pos");
+    const double* foot_vel_ref = in(foot_vel_ref_a, 12, "foot_vel_ref");
+    const double* f_mpc = in(f_mpc_a, 12, "f_mpc");
+    const pin::Data& d = *d_;
+    double* Jt = Jt_;
+    // Jt[0:3] = d.Jcom; Jt[3:6, 3:6] = R
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < NV; ++c) {
+        Jt[r * NV + c] = d.Jcom(r, c);
+      }
+      for (int c = 0; c < 3; ++c) {
+        Jt[(3 + r) * NV + 3 + c] = R[3 * r + c];
+      }
+    }
+    // the products numpy's dot makes: E = R_ref Rᵀ, omega = R v[3:6], foot_vel = Jc v
+    alignas(64) double E[9];
+    alignas(64) double omega[3];
+    alignas(64) double foot_vel[12];
+    gemm_(kRowMajor, kNoTrans, kTrans, 3, 3, 3, 1.0, Rref, 3, R, 3, 0.0, E, 3);
+    gemv_(kRowMajor, kNoTrans, 3, 3, 1.0, R, 3, v + 3, 1, 0.0, omega, 1);
+    gemv_(kRowMajor, kNoTrans, 12, NV, 1.0, Jt + 6 * NV, NV, v, 1, 0.0, foot_vel, 1);
+    const double* gains = gains_;
+    double* A = A_;
+    double* C = C_;
+    // controllers.wbc_kernel.assemble, statement for statement
+    for (int k = 0; k < 12; ++k) {
+      hj_[k] = d.nle[J0 + k] + damping_[k] * v[J0 + k];
+    }
+    for (int r = 0; r < 6; ++r) {
+      for (int c = 0; c < NV; ++c) {
+        A[r * NX + c] = d.M(r, c);
+      }
+      for (int c = 0; c < 12; ++c) {
+        A[r * NX + NV + c] = -Jt[(6 + c) * NV + r];
+      }
+      b_[r] = -d.nle[r];
+    }
+    for (int r = 0; r < 12; ++r) {
+      const double s = rows[r];
+      for (int c = 0; c < NV; ++c) {
+        A[(6 + r) * NX + c] = Jt[(6 + r) * NV + c] * s;
+      }
+      b_[6 + r] = -(dJv_[r] * s);
+    }
+    for (int r = 0; r < 12; ++r) {
+      for (int c = 0; c < NV; ++c) {
+        C[r * NX + c] = d.M(J0 + r, c);
+      }
+      for (int c = 0; c < 12; ++c) {
+        C[r * NX + NV + c] = -Jt[(6 + c) * NV + J0 + r];
+      }
+      lo_[r] = -tau_max[r] - hj_[r];
+      up_[r] = tau_max[r] - hj_[r];
+    }
+    const Eigen::Vector3d com = d.com[0], vcom = d.vcom[0], acom = d.acom[0];
+    for (int k = 0; k < 3; ++k) {
+      rt_[k] = com_acc[k] + gains[k] * (com_ref[k] - com[k]) +
+               gains[3 + k] * (vcom_ref[k] - vcom[k]) - acom[k];
+    }
+    const double e0 = 0.5 * (E[7] - E[5]);
+    const double e1 = 0.5 * (E[2] - E[6]);
+    const double e2 = 0.5 * (E[3] - E[1]);
+    rt_[3] = ang_acc[0] + gains[6] * e0 + gains[9] * (omega_ref[0] - omega[0]);
+    rt_[4] = ang_acc[1] + gains[7] * e1 + gains[10] * (omega_ref[1] - omega[1]);
+    rt_[5] = ang_acc[2] + gains[8] * e2 + gains[11] * (omega_ref[2] - omega[2]);
+    const double kp_sw = gains[12], kd_sw = gains[13];
+    for (int r = 0; r < 12; ++r) {
+      rt_[6 + r] = foot_acc[r] + kp_sw * (foot_ref[r] - foot_pos[r]) +
+                   kd_sw * (foot_vel_ref[r] - foot_vel[r]) - dJv_[r];
+    }
+    for (int r = 0; r < 18; ++r) {
+      const double w = wt_[r];
+      for (int c = 0; c < NV; ++c) {
+        Jw_[r * NV + c] = Jt[r * NV + c] * w;
+      }
+    }
+    const double w_f = gains[14];
+    for (int k = 0; k < 12; ++k) {
+      g_[NV + k] = f_mpc[k] * -w_f;
+    }
+    // H[0:nv, 0:nv] = Hc_qq + Jtᵀ Jw
+    gemm_(kRowMajor, kTrans, kNoTrans, NV, NV, 18, 1.0, Jt, NV, Jw_, NV, 0.0, JtJw_, NV);
+    for (int r = 0; r < NV; ++r) {
+      for (int c = 0; c < NV; ++c) {
+        H_[r * NX + c] = Hc_[r * NV + c] + JtJw_[r * NV + c];
+      }
+    }
+    // controllers.wbc_kernel.task_gradient(g, Jwᵀ rt, v, q[7:19], q_nom, gains)
+    alignas(64) double Jw_rt[NV];
+    gemv_(kRowMajor, kTrans, 18, NV, 1.0, Jw_, NV, rt_, 1, 0.0, Jw_rt, 1);
+    for (int i = 0; i < NV; ++i) {
+      g_[i] = -Jw_rt[i];
+    }
+    const double w_p = gains[15], kp_p = gains[16], kd_p = gains[17];
+    for (int k = 0; k < 12; ++k) {
+      g_[J0 + k] -= w_p * (kp_p * (q_nom_[k] - q[7 + k]) - kd_p * v[J0 + k]);
+    }
+  }
+
+  // Bind DaqpHot's stacked constraint matrix, bounds and sense, daqp.solve's default
+  // settings (read off its signature by the caller) and HotQP.tol.
+  void bind_daqp(const std::string& library, py::array stacked, py::array bu, py::array bl,
+                 py::array sense, py::dict settings, double tol) {
+    void* lib = dlopen(library.c_str(), RTLD_NOW | RTLD_NOLOAD);
+    if (lib == nullptr) throw std::runtime_error("the daqp module is not loaded: " + library);
+    quadprog_ = reinterpret_cast<quadprog_t>(dlsym(lib, "daqp_quadprog"));
+    if (quadprog_ == nullptr) throw std::runtime_error("daqp_quadprog not found in " + library);
+    if (bound(stacked, (NE + NI) * NX, "stacked") != A_ || C_ != A_ + NE * NX) {
+      throw std::invalid_argument("stacked: A and C must be its two views");
+    }
+    bu_ = bound(bu, NE + NI, "bu");
+    bl_ = bound(bl, NE + NI, "bl");
+    if (!(sense.dtype().is(py::dtype::of<int32_t>()) && (sense.flags() & py::array::c_style) &&
+          sense.size() == NE + NI && sense.writeable())) {
+      throw std::invalid_argument("sense: not a writeable C-contiguous int32 array of 50");
+    }
+    sense_ = static_cast<int*>(sense.request().ptr);
+    keep_daqp_ = {stacked, bu, bl, sense};
+    auto f = [&](const char* k) { return settings[k].cast<double>(); };
+    auto i = [&](const char* k) { return settings[k].cast<int>(); };
+    st_ = DaqpSettings{f("primal_tol"), f("dual_tol"), f("zero_tol"), f("pivot_tol"),
+                       f("progress_tol"), i("cycle_tol"), i("iter_limit"), f("fval_bound"),
+                       f("eps_prox"), f("eta_prox"), f("rho_soft"), f("rel_subopt"),
+                       f("abs_subopt"), f("sing_tol"), f("refactor_tol"), f("time_limit"),
+                       f("w_soft"), i("eq_reduction"), i("presolve")};
+    tol_ = tol;
+  }
+
+  // HotQP.solve + DaqpHot._solve on the assembled QP, then the torques of
+  // WholeBodyController.compute (solved only): (x, status, iterations, solve time [s], tau).
+  py::tuple solve() {
+    const auto t0 = std::chrono::steady_clock::now();
+    if (quadprog_ == nullptr) throw std::runtime_error("bind_daqp was not called");
+    py::array_t<double> x_a(NX);
+    double* x = x_a.mutable_data();
+    py::object tau_obj = py::none();
+    const char* status = "solved";
+    bool crossed = false;
+    for (int i = 0; i < NI; ++i) {
+      if (lo_[i] > up_[i]) crossed = true;
+    }
+    if (crossed) {
+      for (int i = 0; i < NX; ++i) x[i] = std::nan("");
+      status = "infeasible";
+    } else {
+      // controllers.hotqp.daqp_bounds
+      for (int i = 0; i < NE; ++i) {
+        bu_[i] = b_[i];
+        bl_[i] = b_[i];
+      }
+      for (int i = 0; i < NI; ++i) {
+        bu_[NE + i] = 1e30 < up_[i] ? 1e30 : up_[i];  // Python's min / max
+        bl_[NE + i] = -1e30 > lo_[i] ? -1e30 : lo_[i];
+      }
+      double lam[NE + NI];
+      DaqpProblem qp{NX, NE + NI, 0, H_, g_, A_, bu_, bl_, sense_, nullptr, 0, 0};
+      DaqpResult res{x, lam, 0.0, 0.0, 0, 0, 0, 0.0, 0.0};
+      DaqpSettings st = st_;
+      quadprog_(&res, &qp, &st);
+      iterations_ = res.iter;
+      status = (res.exitflag == 1 || res.exitflag == 2) ? "solved"
+               : res.exitflag == -1                     ? "infeasible"
+                                                        : "error";
+      if (res.exitflag == 1 || res.exitflag == 2) {
+        status = check(x);
+      }
+    }
+    const double solve_time =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (std::string(status) == "solved") {
+      // tau = M[jv] @ qdd + hj - Jt[6:18, jv].T @ f
+      py::array_t<double> tau_a(12);
+      double* tau = tau_a.mutable_data();
+      alignas(64) double Mq[12];
+      alignas(64) double Jf[12];
+      gemv_(kRowMajor, kTrans, NV, 12, 1.0, d_->M.data() + J0, NV, x, 1, 0.0, Mq, 1);
+      gemv_(kRowMajor, kTrans, 12, 12, 1.0, Jt_ + 6 * NV + J0, NV, x + NV, 1, 0.0, Jf, 1);
+      for (int k = 0; k < 12; ++k) tau[k] = (Mq[k] + hj_[k]) - Jf[k];
+      tau_obj = tau_a;
+    }
+    return py::make_tuple(x_a, py::str(status), iterations_, solve_time, tau_obj);
+  }
+
+  // The products behind the checks of tests/controllers/test_native.py: numpy's dot for
+  // the shapes used above, through the same BLAS calls.
+  py::array_t<double> dot_nt(Arr a, Arr b) {  // a (n, k) · b (m, k)ᵀ
+    const auto n = a.shape(0), k = a.shape(1), m = b.shape(0);
+    py::array_t<double> out({n, m});
+    gemm_(kRowMajor, kNoTrans, kTrans, n, m, k, 1.0, a.data(), k, b.data(), k, 0.0,
+          out.mutable_data(), m);
+    return out;
+  }
+  py::array_t<double> dot_tn(Arr a, Arr b) {  // a (k, n)ᵀ · b (k, m)
+    const auto k = a.shape(0), n = a.shape(1), m = b.shape(1);
+    py::array_t<double> out({n, m});
+    gemm_(kRowMajor, kTrans, kNoTrans, n, m, k, 1.0, a.data(), n, b.data(), m, 0.0,
+          out.mutable_data(), m);
+    return out;
+  }
+  py::array_t<double> dot_mv(Arr a, Arr x, bool trans) {  // a · x or aᵀ · x
+    const auto r = a.shape(0), c = a.shape(1);
+    py::array_t<double> out(trans ? c : r);
+    gemv_(kRowMajor, trans ? kTrans : kNoTrans, r, c, 1.0, a.data(), c, x.data(), 1, 0.0,
+          out.mutable_data(), 1);
+    return out;
+  }
+
+ private:
+  py::object model_obj_, data_obj_;  // keep the wrapped objects alive
+  pin::Model* m_ = nullptr;
+  pin::Data* d_ = nullptr;
+  std::array<int, 4> feet_;
+  std::array<py::array, 18> keep_;  // the bound buffers, kept alive
+  gemm_t gemm_ = nullptr;
+  gemv_t gemv_ = nullptr;
+  double *Jt_, *dJv_, *A_, *b_, *C_, *lo_, *up_, *hj_, *rt_, *Jw_, *g_, *H_, *Hc_, *JtJw_,
+      *wt_, *damping_, *gains_, *q_nom_;
+  Eigen::VectorXd a0_;
+  pin::Data::Matrix6x J6_;
+  quadprog_t quadprog_ = nullptr;
+  double *bu_ = nullptr, *bl_ = nullptr;
+  int* sense_ = nullptr;
+  std::array<py::array, 4> keep_daqp_;
+  DaqpSettings st_{};
+  double tol_ = 0.0;
+  int iterations_ = 0;
+
+  // HotQP.solve's check of a "solved" x (controllers.hotqp.violation): "nan" for a
+  // non-finite x, "infeasible" beyond tol, else "solved".
+  const char* check(const double* x) const {
+    for (int c = 0; c < NX; ++c) {
+      if (!std::isfinite(x[c])) return "nan";
+    }
+    double worst = 0.0, bmax = 0.0;
+    for (int r = 0; r < NE; ++r) {
+      double s = 0.0;
+      for (int c = 0; c < NX; ++c) s += A_[r * NX + c] * x[c];
+      worst = max_(worst, std::fabs(s - b_[r]));
+      bmax = max_(bmax, std::fabs(b_[r]));
+    }
+    for (int r = 0; r < NI; ++r) {
+      double s = 0.0;
+      for (int c = 0; c < NX; ++c) s += C_[r * NX + c] * x[c];
+      worst = max_(max_(worst, s - up_[r]), lo_[r] - s);
+    }
+    if (worst != worst) return "nan";
+    return worst > tol_ * (1.0 + bmax) ? "infeasible" : "solved";
+  }
+  static double max_(double a, double b) { return b > a ? b : a; }  // Python's max
+};
+
+}  // namespace
+
+void bind_wbc_front(py::module_& mod) {
+  py::class_<Front>(mod, "Front")
+      .def(py::init<py::object, py::object, std::array<int, 4>, py::array, py::array,
+                    py::array, py::array, py::array, py::array, py::array, py::array,
+                    py::array, py::array, py::array, py::array, py::array, py::array,
+                    py::array, py::array, py::array, py::array>())
+      .def("terms", &Front::terms)
+      .def("bind_daqp", &Front::bind_daqp)
+      .def("solve", &Front::solve)
+      .def("assemble", &Front::assemble)
+      .def("dot_nt", &Front::dot_nt)
+      .def("dot_tn", &Front::dot_tn)
+      .def("dot_mv", &Front::dot_mv);
+}
+
+}  // namespace native
