@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim import native as sim_native
 from sim.state import Command
 
 
@@ -59,10 +60,22 @@ class BodyTarget:
 
 
 class BodyReference:
-    """Stateful reference generator, one update per control tick."""
+    """Stateful reference generator, one update per control tick.
 
-    def __init__(self, cfg: ReferenceConfig = ReferenceConfig()) -> None:
+    native: `update` in one compiled call (sim.native, bit for bit this module's arithmetic)
+    when it is built."""
+
+    def __init__(self, cfg: ReferenceConfig = ReferenceConfig(), native: bool = False) -> None:
         self.cfg = cfg
+        module = sim_native.module() if native else None
+        self._native = (
+            None
+            if module is None
+            else module.Reference(
+                cfg.com_height, cfg.max_lead, cfg.max_yaw_lead, cfg.terrain_filter,
+                cfg.max_pitch, cfg.max_accel, cfg.max_yaw_accel,
+            )
+        )  # fmt: skip
         self._pos: np.ndarray | None = None
         self._yaw = 0.0
         self._ground = 0.0
@@ -88,6 +101,13 @@ class BodyReference:
         foot_radius: float,
     ) -> BodyTarget:
         """Advance by `dt` [s] and return the target; `footholds` (4, 3) planned, world."""
+        if self._native is not None:
+            return BodyTarget(
+                *self._native.update(
+                    dt, com, yaw, command.vx, command.vy, command.yaw_rate, footholds,
+                    foot_radius,
+                )
+            )  # fmt: skip
         cfg = self.cfg
         if self._pos is None:
             self.reset(com, yaw, float(np.mean(footholds[:, 2]) - foot_radius))

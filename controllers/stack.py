@@ -35,6 +35,7 @@ from controllers.swing import SwingConfig, swing_apex, swing_reference
 from controllers.three_leg import HeightMap, ThreeLegConfig, ThreeLegStance, flattest_spot
 from controllers.three_leg_gait import ThreeLegGait, TripodGaitConfig
 from controllers.wbc import WBCConfig, WBCReference, WholeBodyController
+from sim import native
 from sim.robot import PinRobot, body_inertia, hip_positions_body
 from sim.state import Command, RobotState, rpy_to_rot
 
@@ -67,6 +68,9 @@ class StackConfig:
     """Three-legged mode after a calf failure (controllers.three_leg)."""
     three_leg_gait: TripodGaitConfig = field(default_factory=TripodGaitConfig)
     """Three-legged walk (controllers.three_leg_gait)."""
+    native: bool = True
+    """The body reference and the swing references in compiled calls (sim.native, bit for
+    bit the Python) when built; the WBC's and the world's have their own switches."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,7 +110,8 @@ class LocomotionStack:
         self.mass = robot.mass
         self.mpc = ConvexMPC(cfg.mpc, self.mass, inertia)
         self.wbc = WholeBodyController(robot, cfg.wbc)
-        self.reference = BodyReference(cfg.reference)
+        self.reference = BodyReference(cfg.reference, native=cfg.native)
+        self._native = native.module() if cfg.native else None
         self.hips_body = hip_positions_body(robot)
         self.hips_body[:, 2] = 0.0
         self.foot_radius = robot.desc.foot_radius
@@ -306,8 +311,15 @@ class LocomotionStack:
         phase: np.ndarray,
     ) -> WBCReference:
         # Swing references for all four legs (stance legs' rows are ignored by the WBC).
+        nat = self._native
         if contact.all():
             pos = vel = acc = self._zero43
+        elif nat is not None:
+            sw = self.cfg.swing
+            pos, vel, acc = nat.swing(
+                phase, gait.duty, gait.swing_time, self._liftoff, footholds,
+                float(state.pos[2]), sw.clearance, sw.max_apex_below_hip,
+            )  # fmt: skip
         else:
             s = gait.swing_progress_of(phase)
             p0 = self._liftoff
@@ -317,7 +329,7 @@ class LocomotionStack:
             com_pos=target.pos,
             com_vel=target.vel,
             com_acc=self._zero3,
-            R=rpy_to_rot(target.rpy),
+            R=rpy_to_rot(target.rpy) if nat is None else nat.rpy_to_rot(target.rpy),
             omega=target.omega,
             ang_acc=self._zero3,
             stance=contact,

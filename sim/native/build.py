@@ -22,7 +22,9 @@ import tempfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SOURCES = {"_native": tuple(HERE / f for f in ("module.cpp", "wbc_front.cpp", "world.cpp"))}
+SOURCES = {
+    "_native": tuple(HERE / f for f in ("module.cpp", "wbc_front.cpp", "world.cpp", "stack.cpp"))
+}
 """Module name -> its C++ sources."""
 HEADERS = (HERE / "native.hpp",)
 DEFINES = (

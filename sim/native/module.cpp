@@ -23,17 +23,19 @@ void init_blas(const std::string& path) {
   }
   auto gemm = reinterpret_cast<gemm_t>(dlsym(lib, "scipy_cblas_dgemm64_"));
   auto gemv = reinterpret_cast<gemv_t>(dlsym(lib, "scipy_cblas_dgemv64_"));
-  if (gemm == nullptr || gemv == nullptr) {
-    throw std::runtime_error("scipy_cblas_dgemm64_ / dgemv64_ not found in " + path);
+  auto ddot = reinterpret_cast<ddot_t>(dlsym(lib, "scipy_cblas_ddot64_"));
+  if (gemm == nullptr || gemv == nullptr || ddot == nullptr) {
+    throw std::runtime_error("scipy_cblas_dgemm64_ / dgemv64_ / ddot64_ not found in " + path);
   }
-  g_blas = Blas{gemm, gemv};
+  g_blas = Blas{gemm, gemv, ddot};
 }
 
 }  // namespace native
 
 PYBIND11_MODULE(_native, mod) {
   mod.doc() = "Compiled parts of the control loop, bit for bit their Python (sim.native).";
-  mod.def("init_blas", &native::init_blas, "Find numpy's dgemm / dgemv in the library at PATH.");
+  mod.def("init_blas", &native::init_blas, "Find numpy's dgemm / dgemv / ddot in the library at PATH.");
   native::bind_wbc_front(mod);
   native::bind_world(mod);
+  native::bind_stack(mod);
 }

@@ -19,13 +19,15 @@ using gemm_t = void (*)(int, int, int, int64_t, int64_t, int64_t, double, const 
                         int64_t, const double*, int64_t, double, double*, int64_t);
 using gemv_t = void (*)(int, int, int64_t, int64_t, double, const double*, int64_t,
                         const double*, int64_t, double, double*, int64_t);
+using ddot_t = double (*)(int64_t, const double*, int64_t, const double*, int64_t);
 
 struct Blas {
   gemm_t gemm = nullptr;
   gemv_t gemv = nullptr;
+  ddot_t ddot = nullptr;
 };
 
-// numpy's dgemm / dgemv, found by `init_blas` (sim/native/__init__.py calls it on import);
+// numpy's dgemm / dgemv / ddot, found by `init_blas` (sim/native/__init__.py calls it on import);
 // throws before that.
 const Blas& blas();
 void init_blas(const std::string& path);
@@ -53,5 +55,6 @@ inline double* bound(const py::array& a, py::ssize_t size, const char* name) {
 
 void bind_wbc_front(py::module_& mod);
 void bind_world(py::module_& mod);
+void bind_stack(py::module_& mod);
 
 }  // namespace native

@@ -234,3 +234,47 @@ def test_world_step_and_state_are_the_python_paths():
     assert s_fast.trunk_contact and s_fast.nonfoot_contact
     assert fast.diverged  # the NaN torque
     assert fast.terrain_impulse[0] > 0.0
+
+
+def test_reference_and_swing_are_the_python_paths():
+    """BodyReference.update over a command that accelerates, turns past its yaw lead and
+    reverses, on footholds over slopes (the pitch filter, the lead clamp), and the swing
+    references of every phase: bit for bit the Python arithmetic."""
+    from controllers.gait import make_gait
+    from controllers.reference import BodyReference, ReferenceConfig
+    from controllers.swing import SwingConfig, swing_apex, swing_reference
+    from sim.state import Command
+
+    rng = np.random.default_rng(13)
+    fast = BodyReference(ReferenceConfig(), native=True)
+    slow = BodyReference(ReferenceConfig(), native=False)
+    assert fast._native is not None and slow._native is None
+    com = np.array([0.0, 0.0, 0.3])
+    yaw = 0.0
+    for k in range(600):
+        cmd = Command(vx=1.5 * np.sin(k / 60), vy=0.3 * np.cos(k / 40), yaw_rate=2.0 * (k > 300))
+        feet = rng.normal(0.0, 0.25, (4, 3)) + np.array([com[0], com[1], 0.1 * np.sin(k / 50)])
+        a = fast.update(0.002, com, yaw, cmd, feet, 0.022)
+        b = slow.update(0.002, com, yaw, cmd, feet, 0.022)
+        for name in ("pos", "vel", "rpy", "omega"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        com = com + rng.normal(0.0, 0.004, 3)  # the robot lags and wanders
+        yaw = float(yaw + rng.normal(0.0, 0.01))
+    assert abs(a.pos[0] - com[0]) > 0 and a.rpy[1] != 0.0
+    module = native.module()
+    gait, cfg = make_gait("trot"), SwingConfig()
+    for t in np.linspace(0.0, 0.6, 97):
+        phase = gait.phase(float(t))
+        p0, pf = rng.normal(0, 0.3, (4, 3)), rng.normal(0, 0.3, (4, 3))
+        base_z = float(rng.uniform(0.1, 0.4))
+        s = gait.swing_progress_of(phase)
+        apex = swing_apex(p0[:, 2], pf[:, 2], cfg, base_z)
+        want = swing_reference(p0, pf, apex, s, gait.swing_time)
+        got = module.swing(
+            phase, gait.duty, gait.swing_time, p0, pf, base_z, cfg.clearance,
+            cfg.max_apex_below_hip,
+        )  # fmt: skip
+        for x, y in zip(got, want, strict=True):
+            np.testing.assert_array_equal(x, y)
+        rpy = rng.uniform(-3, 3, 3)
+        np.testing.assert_array_equal(module.rpy_to_rot(rpy), rpy_to_rot(rpy))
