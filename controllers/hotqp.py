@@ -72,6 +72,11 @@ DAQP_SETTINGS = (
 """The fields of DAQP's settings struct, in its order (daqp.solve's keyword names)."""
 
 
+NATIVE_DAQP = "0.11.0"
+"""The daqp release whose C structs sim/native/wbc_front.cpp declares (constraints.txt pins
+it); with another, the WBC solves through `daqp.solve`."""
+
+
 class HotQP:
     """min ½xᵀHx + gᵀx  s.t.  A x = b,  l ≤ C x ≤ u, fixed (n, n_eq, n_in)."""
 
@@ -178,6 +183,12 @@ class DaqpHot(HotQP):
         """The stacked constraint matrix, its upper and lower bounds and the sense array
         this workspace passes to DAQP (for sim.native's compiled call of the same solve)."""
         return self._A, self._bu, self._bl, self._sense
+
+    def version(self) -> str:
+        """The installed daqp package's version."""
+        from importlib.metadata import version
+
+        return version("daqp")
 
     def library(self) -> str:
         """Path of the daqp module's shared library (DAQP's C functions are in it)."""

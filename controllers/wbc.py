@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from controllers.hotqp import HOT_BACKENDS, DaqpHot, make_hot
+from controllers.hotqp import HOT_BACKENDS, NATIVE_DAQP, DaqpHot, make_hot
 from controllers.qp import QPProblem, make_backend
 from controllers.wbc_kernel import J0, NV, assemble, task_gradient
 from sim import native
@@ -239,8 +239,8 @@ class WholeBodyController:
             self._damping12, self._gains, self._q_nom,
         )  # fmt: skip
         hot = self._hot
-        self._native_solve = isinstance(hot, DaqpHot)
-        if isinstance(hot, DaqpHot):
+        self._native_solve = isinstance(hot, DaqpHot) and hot.version() == NATIVE_DAQP
+        if isinstance(hot, DaqpHot) and self._native_solve:
             stacked, bu, bl, sense = hot.buffers()
             front.bind_daqp(hot.library(), stacked, bu, bl, sense, hot.settings(), hot.tol)
         return front

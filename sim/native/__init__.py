@@ -10,6 +10,7 @@ built, else None, and the Python paths run instead with the same results, only s
 from __future__ import annotations
 
 import glob
+import json
 import os
 from functools import cache
 from types import ModuleType
@@ -29,7 +30,13 @@ def numpy_blas() -> str:
 
 @cache
 def module() -> ModuleType | None:
-    """The compiled `_native` module, or None when it is not built (or fails to load)."""
+    """The compiled `_native` module, or None when it is not built, was built against other
+    versions of the packages it uses (`build.STAMPED`), or fails to load."""
+    from sim.native import build
+
+    stamp = build.stamp_path("_native")
+    if not stamp.is_file() or json.loads(stamp.read_text()) != build.versions():
+        return None
     try:
         from sim.native import _native  # type: ignore[attr-defined]
 

@@ -13,6 +13,7 @@ Exit 0 when the module is built (or up to date), 2 with a one-line error when it
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
@@ -36,6 +37,29 @@ DEFINES = (
 )
 """Pinocchio's interface definitions (its CMake targets' INTERFACE_COMPILE_DEFINITIONS)."""
 FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
+
+
+STAMPED = ("pin", "mujoco", "numpy", "daqp", "cmeel-boost", "cmeel-eigen", "pybind11")
+"""Packages whose headers or libraries the module is built against (or whose ABI it calls):
+their versions are stamped beside it, and a module built against others is not loaded."""
+
+
+def versions() -> dict[str, str]:
+    """Installed versions of the STAMPED packages."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in STAMPED:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "missing"
+    return out
+
+
+def stamp_path(name: str) -> Path:
+    """The versions module `name` was built against (JSON beside it)."""
+    return HERE / f"{name}.stamp.json"
 
 
 class BuildError(RuntimeError):
@@ -108,7 +132,10 @@ def build(name: str, force: bool = False) -> Path:
     """Build module `name` (unless newer than its source); its path."""
     out = module_path(name)
     newest = max(f.stat().st_mtime for f in (*SOURCES[name], *HEADERS))
-    if not force and out.is_file() and out.stat().st_mtime >= newest:
+    stamp = stamp_path(name)
+    current = json.dumps(versions(), sort_keys=True)
+    fresh = out.is_file() and out.stat().st_mtime >= newest
+    if not force and fresh and stamp.is_file() and stamp.read_text() == current:
         return out
     fd, tmp = tempfile.mkstemp(suffix=out.suffix, dir=HERE)
     os.close(fd)
@@ -119,6 +146,7 @@ def build(name: str, force: bool = False) -> Path:
             first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr)
             raise BuildError(f"g++ failed on {name}: {first.strip()[:300]}")
         os.replace(tmp, out)
+        stamp.write_text(current)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)

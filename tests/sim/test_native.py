@@ -278,3 +278,19 @@ def test_reference_and_swing_are_the_python_paths():
             np.testing.assert_array_equal(x, y)
         rpy = rng.uniform(-3, 3, 3)
         np.testing.assert_array_equal(module.rpy_to_rot(rpy), rpy_to_rot(rpy))
+
+
+def test_another_daqp_release_solves_through_python(monkeypatch):
+    """The compiled solve declares DAQP 0.11's structs: with another release installed the
+    set-up stays compiled and the solve goes through `daqp.solve`, with the same result."""
+    from controllers.hotqp import DaqpHot
+
+    monkeypatch.setattr(DaqpHot, "version", lambda self: "0.12.0")
+    robot = load_pinocchio("go2")
+    other = WholeBodyController(robot, WBCConfig(native=True))
+    assert other.engine == "native" and not other._native_solve
+    monkeypatch.undo()
+    fast = WholeBodyController(robot, WBCConfig(native=True))
+    assert fast._native_solve
+    case = _random_case(robot, np.random.default_rng(2), [True, False, False, True])
+    np.testing.assert_array_equal(other.compute(*case).tau, fast.compute(*case).tau)
