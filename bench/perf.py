@@ -41,10 +41,12 @@ from bench.stability import suite_observers
 from bench.trial import run_trial, terrain_for
 from controllers.mpc import ConvexMPC
 from controllers.stack import LocomotionStack, StackConfig
-from controllers.wbc import WholeBodyController
+from controllers.swing import SwingConfig, swing_apex, swing_reference
+from controllers.wbc import WBCReference, WholeBodyController
 from episode.loop import Episode
 from planners import make_planner
 from sim.robot import body_inertia
+from sim.state import rpy_to_rot
 from sim.world import World
 
 MPC_BACKENDS = ("quadprog", "daqp", "proxsuite", "osqp", "casadi", "qpsolvers:daqp")
@@ -90,7 +92,7 @@ BREAKDOWN_ROWS = (
     ("planner", "plan context + planner.plan (every 5th tick)"),
     ("reference", "BodyReference.update"),
     ("mpc", "MPC build + solve (every 15th tick)"),
-    ("swing", "swing references + WBC reference"),
+    ("swing", "swing references + WBC reference (compiled: and the WBC call's overhead)"),
     ("wbc_terms", "WBC: Pinocchio terms + QP assembly"),
     ("wbc_qp", "WBC: QP solve"),
     ("stack_bookkeeping", "rest of LocomotionStack.step"),
@@ -166,6 +168,19 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
             return out
 
         stack.wbc.compute = wbc_compute
+        wbc_tick = stack._wbc_tick
+
+        def timed_tick(*args: Any) -> Any:  # the compiled tick: swing + WBC in one call
+            t0 = time.perf_counter()
+            out = wbc_tick(*args)
+            wall = time.perf_counter() - t0
+            _, _, seconds, solve_s = out
+            clock.s["swing"] += wall - seconds  # swing references, rotation, the call
+            clock.s["wbc"] += seconds
+            clock.s["wbc_qp"] += solve_s
+            return out
+
+        stack._wbc_tick = timed_tick
         holder["world"] = world
         marks["dt"] = world.dt
         marks["start"] = time.perf_counter()
@@ -245,8 +260,32 @@ class _Recorder:
             self.step_us.append((time.perf_counter() - t0) * 1e6)
             return tau
 
+        wbc_tick = stack._wbc_tick
+
+        def rec_tick(tick, q, v, R, foot_pos, contact, forces, *rest):
+            """The compiled tick's inputs as compute's: its WBCReference rebuilt (bit for
+            bit what the tick computes, tests/sim/test_native.py)."""
+            t_pos, t_vel, t_rpy, t_omega, phase, duty, swing_time, liftoff, feet = rest[:9]
+            base_z, clearance, max_apex = rest[9:12]
+            if contact.all():
+                pos = vel = acc = np.zeros((4, 3))
+            else:
+                s = np.where(phase >= duty, (phase - duty) / (1.0 - duty), 0.0)
+                apex = swing_apex(
+                    liftoff[:, 2], feet[:, 2], SwingConfig(clearance, max_apex), base_z
+                )
+                pos, vel, acc = swing_reference(liftoff, feet, apex, s, swing_time)
+            ref = WBCReference(
+                com_pos=t_pos, com_vel=t_vel, com_acc=np.zeros(3), R=rpy_to_rot(t_rpy),
+                omega=t_omega, ang_acc=np.zeros(3), stance=contact.copy(), forces=forces,
+                foot_pos=pos, foot_vel=vel, foot_acc=acc,
+            )  # fmt: skip
+            self.wbc_inputs.append((q.copy(), v.copy(), ref, foot_pos.copy(), R.copy()))
+            return wbc_tick(tick, q, v, R, foot_pos, contact, forces, *rest)
+
         stack.mpc.solve = rec_mpc
         stack.wbc.compute = rec_wbc
+        stack._wbc_tick = rec_tick
         stack.step = timed_step
 
 

@@ -29,6 +29,7 @@ reads the stack's numbers and never changes them: it is pure observation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -128,6 +129,26 @@ class ActuatorFaultDetector:
         only feet touching) [N m]: the margin to `r_min`."""
         self.detected: DetectedFault | None = None
         """The first detection (None while every joint looks healthy)."""
+        self._native: Any = None
+
+    def attach(self, front: Any) -> None:
+        """Record and take the residual through a compiled WBC set-up (sim.native's Front:
+        this tick's model terms are in it after its `compute`), bit for bit `_record` and
+        `_residual` with numpy's products."""
+        front.bind_detector(
+            self._v, self._Mj, self._hj, self._JjT, self._tau, self._free, self._q_lo,
+            self._q_hi, self.max_abs_residual, self.dt, self.cfg.r_min,
+        )  # fmt: skip
+        self._native = front
+
+    def record_native(
+        self, t: float, v: np.ndarray, tau: np.ndarray, feet_only: bool, q: np.ndarray
+    ) -> None:
+        """`record` with the model terms of the attached front's last `compute`."""
+        self._feet_only = feet_only
+        self._t = t
+        self._native.record(v, tau, q)
+        self._have = True
 
     def record(
         self,
@@ -168,18 +189,21 @@ class ActuatorFaultDetector:
             for caps in self._caps:
                 caps.clear()
             return None
-        qdd = (v - self._v) / self.dt
-        r = np.empty(12)
-        any_big = _residual(
-            self._Mj.dot(qdd),
-            self._hj,
-            self._JjT.dot(foot_force.reshape(12)),
-            self._tau,
-            self._free,
-            self.cfg.r_min,
-            r,
-            self.max_abs_residual,
-        )
+        if self._native is not None:
+            r, any_big = self._native.residual(v, foot_force)
+        else:
+            qdd = (v - self._v) / self.dt
+            r = np.empty(12)
+            any_big = _residual(
+                self._Mj.dot(qdd),
+                self._hj,
+                self._JjT.dot(foot_force.reshape(12)),
+                self._tau,
+                self._free,
+                self.cfg.r_min,
+                r,
+                self.max_abs_residual,
+            )
         self.residual = r
         if not any_big and not self._running:
             return None

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -69,8 +70,9 @@ class StackConfig:
     three_leg_gait: TripodGaitConfig = field(default_factory=TripodGaitConfig)
     """Three-legged walk (controllers.three_leg_gait)."""
     native: bool = True
-    """The body reference and the swing references in compiled calls (sim.native, bit for
-    bit the Python) when built; the WBC's and the world's have their own switches."""
+    """The body reference, and with a compiled WBC (WBCConfig.native) the nominal tick's
+    whole-body part (swing references, compute, clamped torques) and the fault detector's
+    arithmetic, in compiled calls (sim.native, bit for bit the Python) when built."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,6 +137,9 @@ class LocomotionStack:
         qi = np.asarray(robot.q_idx)
         q_limits = (robot.model.lowerPositionLimit[qi], robot.model.upperPositionLimit[qi])
         self.detector = ActuatorFaultDetector(dt, cfg.detector, q_limits)
+        front = self.wbc._front if cfg.native else None
+        if front is not None and self.wbc._native_solve:
+            self.detector.attach(front)
         self.three: ThreeLegStance | None = None
         """The three-legged stance, once a calf failure has been detected."""
         self._capacity = np.ones(12)
@@ -209,8 +214,11 @@ class LocomotionStack:
             tau = self._step_three_legs(state, footholds, command)
         else:
             tau = self._step_nominal(state, footholds, command)
-        Mj, hj, Jc = self.wbc.joint_terms(state.v_pin)
-        self.detector.record(state.t, state.v_pin, Mj, hj, Jc, tau, feet_only, state.q)
+        if self.detector._native is not None:
+            self.detector.record_native(state.t, state.v_pin, tau, feet_only, state.q)
+        else:
+            Mj, hj, Jc = self.wbc.joint_terms(state.v_pin)
+            self.detector.record(state.t, state.v_pin, Mj, hj, Jc, tau, feet_only, state.q)
         return tau
 
     def _step_nominal(
@@ -235,6 +243,23 @@ class LocomotionStack:
         if self._tick % cfg.mpc_every == 0 or self._plan is None:
             self._run_mpc(state, target, footholds, t)
         forces = self._current_forces(contact)
+        tick = self.wbc.native_tick if self._native is not None else None
+        if tick is not None:
+            sw = cfg.swing
+            status, tau, seconds, _ = self._wbc_tick(
+                tick,
+                state.q_pin, state.v_pin, state.R, state.foot_pos, contact, forces,
+                target.pos, target.vel, target.rpy, target.omega, phase, gait.duty,
+                gait.swing_time, self._liftoff, footholds, float(state.pos[2]), sw.clearance,
+                sw.max_apex_below_hip, self.wbc._tau_max, self.tau_max,
+            )  # fmt: skip
+            self.counters.wbc_us.append(seconds * 1e6)
+            self._tick += 1
+            if tau is not None:
+                self._wbc_bad = 0
+                self._last_tau = tau
+                return tau
+            return self._wbc_failed(state)
         ref = self._wbc_reference(state, target, contact, forces, footholds, gait, phase)
         t0 = time.perf_counter()
         out = self.wbc.compute(state.q_pin, state.v_pin, ref, state.foot_pos, state.R)
@@ -245,6 +270,17 @@ class LocomotionStack:
             tau = np.minimum(np.maximum(out.tau, self._neg_tau_max), self.tau_max)
             self._last_tau = tau
             return tau
+        return self._wbc_failed(state)
+
+    @staticmethod
+    def _wbc_tick(tick: Any, *args: Any) -> tuple[str, np.ndarray | None, float, float]:
+        """The compiled WBC tick (WholeBodyController.native_tick) on `args`; a method of its
+        own so that bench.perf can clock it."""
+        return tick(*args)
+
+    def _wbc_failed(self, state: RobotState) -> np.ndarray:
+        """A nominal tick whose WBC failed: its count, then the fallback torques."""
+        cfg = self.cfg
         self.counters.wbc_fail += 1
         self.counters.fallback_ticks += 1
         self._wbc_bad += 1

@@ -222,6 +222,15 @@ class WholeBodyController:
         self._front = self._native_front() if cfg.native else None
 
     @property
+    def native_tick(self):
+        """The compiled nominal tick of the WBC (sim.native's `Front.tick`: swing references,
+        compute, clamped torques) when the set-up and the solve are compiled and no leg
+        posture overrides a foot task; else None."""
+        if self._front is None or not self._native_solve or self._override is not None:
+            return None
+        return self._front.tick
+
+    @property
     def engine(self) -> str:
         """ "native" (the compiled set-up) or "python"."""
         return "python" if self._front is None else "native"
@@ -238,6 +247,7 @@ class WholeBodyController:
             self._rt, self._Jw, self._g, self._H, self._Hc_qq, self._JtJw, self._wt,
             self._damping12, self._gains, self._q_nom,
         )  # fmt: skip
+        front.set_pattern_config(self.cfg.fz_min, self.cfg.fz_max, self.cfg.w_swing)
         hot = self._hot
         self._native_solve = isinstance(hot, DaqpHot) and hot.version() == NATIVE_DAQP
         if isinstance(hot, DaqpHot) and self._native_solve:
@@ -258,6 +268,8 @@ class WholeBodyController:
         """Drive one leg by a joint-space PD instead of its foot task (None: back to normal)."""
         self._override = posture
         self._pattern_key = None  # the task weights are rewritten on the next compute
+        if self._front is not None:
+            self._front.reset_pattern()
 
     def _stance_pattern(self, stance: np.ndarray) -> tuple[np.ndarray, ...]:
         """Cached per stance mask: row mask (12,), swing force-identity block, lower / upper
@@ -308,10 +320,11 @@ class WholeBodyController:
                 dJv3[i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
         else:
             front.terms(q, v)
-        key = ref.stance.tobytes()
         A, b, C, lo, up = self._A, self._b, self._C, self._l, self._u
         Jt, wt, H, g = self._Jt, self._wt, self._H, self._g
-        if key != self._pattern_key:
+        if front is not None:
+            front.pattern(ref.stance)
+        elif (key := ref.stance.tobytes()) != self._pattern_key:
             self._pattern_key = key
             self._rows, swing_eye, fz_bounds, w_sw = self._stance_pattern(ref.stance)
             A[6:, nv:] = swing_eye
@@ -324,7 +337,7 @@ class WholeBodyController:
         M, hj = d.M, self._hj
         if front is not None:
             front.assemble(
-                v, q, self._rows, self._tau_max, ref.R, R, ref.com_acc, ref.com_pos,
+                v, q, self._tau_max, ref.R, R, ref.com_acc, ref.com_pos,
                 ref.com_vel, ref.ang_acc, ref.omega, ref.foot_acc, ref.foot_pos, foot_pos,
                 ref.foot_vel, ref.forces,
             )  # fmt: skip

@@ -53,6 +53,13 @@ inline double* bound(const py::array& a, py::ssize_t size, const char* name) {
   return static_cast<double*>(a.request().ptr);
 }
 
+// stack.cpp's kernels, for wbc_front.cpp's tick: the swing references (4 feet, (4, 3)
+// outputs) and the rotation of roll, pitch, yaw.
+void swing_refs(const double* phase, double duty, double swing_time, const double* liftoff,
+                const double* footholds, double base_z, double clearance,
+                double max_apex_below_hip, double* pos, double* vel, double* acc);
+void rot_from_rpy(const double* rpy, double* R);
+
 void bind_wbc_front(py::module_& mod);
 void bind_world(py::module_& mod);
 void bind_stack(py::module_& mod);

@@ -137,11 +137,24 @@ class Reference {
 py::tuple swing(const Arr& phase_a, double duty, double swing_time, const Arr& liftoff_a,
                 const Arr& footholds_a, double base_z, double clearance,
                 double max_apex_below_hip) {
-  const double* ph = in(phase_a, 4, "phase");
-  const double* p0 = in(liftoff_a, 12, "liftoff");
-  const double* pf = in(footholds_a, 12, "footholds");
   py::array_t<double> pos_a({4, 3}), vel_a({4, 3}), acc_a({4, 3});
-  double *pos = pos_a.mutable_data(), *vel = vel_a.mutable_data(), *acc = acc_a.mutable_data();
+  swing_refs(in(phase_a, 4, "phase"), duty, swing_time, in(liftoff_a, 12, "liftoff"),
+             in(footholds_a, 12, "footholds"), base_z, clearance, max_apex_below_hip,
+             pos_a.mutable_data(), vel_a.mutable_data(), acc_a.mutable_data());
+  return py::make_tuple(pos_a, vel_a, acc_a);
+}
+
+py::array_t<double> rpy_to_rot(const Arr& rpy_a) {
+  py::array_t<double> R({3, 3});
+  rot_from_rpy(in(rpy_a, 3, "rpy"), R.mutable_data());
+  return R;
+}
+
+}  // namespace
+
+void swing_refs(const double* ph, double duty, double swing_time, const double* p0,
+                const double* pf, double base_z, double clearance, double max_apex_below_hip,
+                double* pos, double* vel, double* acc) {
   const double r = 1.0 / swing_time;
   const double rz = 2.0 / swing_time;
   const double hip = base_z - max_apex_below_hip;
@@ -182,17 +195,13 @@ py::tuple swing(const Arr& phase_a, double duty, double swing_time, const Arr& l
     acc[3 * i + 1] = cc * dry * r;
     acc[3 * i + 2] = (6.0 - 12.0 * Sz) * drz * rz;
   }
-  return py::make_tuple(pos_a, vel_a, acc_a);
 }
 
 // sim.state.rpy_to_rot
-py::array_t<double> rpy_to_rot(const Arr& rpy_a) {
-  const double* rpy = in(rpy_a, 3, "rpy");
+void rot_from_rpy(const double* rpy, double* m) {
   const double cr = std::cos(rpy[0]), sr = std::sin(rpy[0]), cp = std::cos(rpy[1]),
                sp = std::sin(rpy[1]);
   const double cy = std::cos(rpy[2]), sy = std::sin(rpy[2]);
-  py::array_t<double> R({3, 3});
-  double* m = R.mutable_data();
   m[0] = cy * cp;
   m[1] = cy * sp * sr - sy * cr;
   m[2] = cy * sp * cr + sy * sr;
@@ -202,10 +211,7 @@ py::array_t<double> rpy_to_rot(const Arr& rpy_a) {
   m[6] = -sp;
   m[7] = cp * sr;
   m[8] = cp * cr;
-  return R;
 }
-
-}  // namespace
 
 void bind_stack(py::module_& mod) {
   py::class_<Reference>(mod, "Reference")

@@ -13,6 +13,7 @@
 //   without contraction into fused multiply-adds (-ffp-contract=off), as numba compiles them.
 #include <dlfcn.h>
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -117,6 +118,12 @@ class Front {
   // WholeBodyController.compute).
   void terms(const Eigen::Ref<const Eigen::VectorXd>& q,
              const Eigen::Ref<const Eigen::VectorXd>& v) {
+    if (q.size() != NV + 1 || v.size() != NV) throw std::invalid_argument("terms: q (19), v (18)");
+    terms_raw(q.data(), v.data());
+  }
+
+  void terms_raw(const double* q_p, const double* v_p) {
+    const Eigen::Map<const Eigen::VectorXd> q(q_p, NV + 1), v(v_p, NV);
     pin::Model& m = *m_;
     pin::Data& d = *d_;
     d.M.fill(0.0);
@@ -142,26 +149,25 @@ class Front {
   }
 
   // Everything from `Jt[0:3] = d.Jcom` to `task_gradient`, after `terms`.
-  void assemble(Arr v_a, Arr q_a, Arr rows_a, Arr tau_max_a, Arr Rref_a, Arr R_a,
-                Arr com_acc_a, Arr com_ref_a, Arr vcom_ref_a, Arr ang_acc_a, Arr omega_ref_a,
-                Arr foot_acc_a, Arr foot_ref_a, Arr foot_pos_a, Arr foot_vel_ref_a,
-                Arr f_mpc_a) {
-    const double* v = in(v_a, NV, "v");
-    const double* q = in(q_a, NV + 1, "q");
-    const double* rows = in(rows_a, 12, "rows");
-    const double* tau_max = in(tau_max_a, 12, "tau_max");
-    const double* Rref = in(Rref_a, 9, "Rref");
-    const double* R = in(R_a, 9, "R");
-    const double* com_acc = in(com_acc_a, 3, "com_acc");
-    const double* com_ref = in(com_ref_a, 3, "com_ref");
-    const double* vcom_ref = in(vcom_ref_a, 3, "vcom_ref");
-    const double* ang_acc = in(ang_acc_a, 3, "ang_acc");
-    const double* omega_ref = in(omega_ref_a, 3, "omega_ref");
-    const double* foot_acc = in(foot_acc_a, 12, "foot_acc");
-    const double* foot_ref = in(foot_ref_a, 12, "foot_ref");
-    const double* foot_pos = in(foot_pos_a, 12, "foot_pos");
-    const double* foot_vel_ref = in(foot_vel_ref_a, 12, "foot_vel_ref");
-    const double* f_mpc = in(f_mpc_a, 12, "f_mpc");
+  // (the stance pattern's row mask is `pattern`'s)
+  void assemble(Arr v_a, Arr q_a, Arr tau_max_a, Arr Rref_a, Arr R_a, Arr com_acc_a,
+                Arr com_ref_a, Arr vcom_ref_a, Arr ang_acc_a, Arr omega_ref_a, Arr foot_acc_a,
+                Arr foot_ref_a, Arr foot_pos_a, Arr foot_vel_ref_a, Arr f_mpc_a) {
+    assemble_raw(in(v_a, NV, "v"), in(q_a, NV + 1, "q"), in(tau_max_a, 12, "tau_max"),
+                 in(Rref_a, 9, "Rref"), in(R_a, 9, "R"), in(com_acc_a, 3, "com_acc"),
+                 in(com_ref_a, 3, "com_ref"), in(vcom_ref_a, 3, "vcom_ref"),
+                 in(ang_acc_a, 3, "ang_acc"), in(omega_ref_a, 3, "omega_ref"),
+                 in(foot_acc_a, 12, "foot_acc"), in(foot_ref_a, 12, "foot_ref"),
+                 in(foot_pos_a, 12, "foot_pos"), in(foot_vel_ref_a, 12, "foot_vel_ref"),
+                 in(f_mpc_a, 12, "f_mpc"));
+  }
+
+  void assemble_raw(const double* v, const double* q, const double* tau_max, const double* Rref,
+                    const double* R, const double* com_acc, const double* com_ref,
+                    const double* vcom_ref, const double* ang_acc, const double* omega_ref,
+                    const double* foot_acc, const double* foot_ref, const double* foot_pos,
+                    const double* foot_vel_ref, const double* f_mpc) {
+    const double* rows = rows_;
     const pin::Data& d = *d_;
     double* Jt = Jt_;
     // Jt[0:3] = d.Jcom; Jt[3:6, 3:6] = R
@@ -290,11 +296,23 @@ class Front {
   // HotQP.solve + DaqpHot._solve on the assembled QP, then the torques of
   // WholeBodyController.compute (solved only): (x, status, iterations, solve time [s], tau).
   py::tuple solve() {
+    py::array_t<double> x_a(NX);
+    alignas(64) double tau[12];
+    bool have_tau = false;
+    double seconds = 0.0;
+    const char* status = solve_raw(x_a.mutable_data(), tau, &have_tau, &seconds);
+    py::object tau_obj = py::none();
+    if (have_tau) {
+      py::array_t<double> tau_a(12);
+      std::copy(tau, tau + 12, tau_a.mutable_data());
+      tau_obj = tau_a;
+    }
+    return py::make_tuple(x_a, py::str(status), iterations_, seconds, tau_obj);
+  }
+
+  const char* solve_raw(double* x, double* tau, bool* have_tau, double* seconds) {
     const auto t0 = std::chrono::steady_clock::now();
     if (quadprog_ == nullptr) throw std::runtime_error("bind_daqp was not called");
-    py::array_t<double> x_a(NX);
-    double* x = x_a.mutable_data();
-    py::object tau_obj = py::none();
     const char* status = "solved";
     bool crossed = false;
     for (int i = 0; i < NI; ++i) {
@@ -326,20 +344,175 @@ class Front {
         status = check(x);
       }
     }
-    const double solve_time =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (std::string(status) == "solved") {
+    *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    *have_tau = status[0] == 's';  // "solved"
+    if (*have_tau) {
       // tau = M[jv] @ qdd + hj - Jt[6:18, jv].T @ f
-      py::array_t<double> tau_a(12);
-      double* tau = tau_a.mutable_data();
       alignas(64) double Mq[12];
       alignas(64) double Jf[12];
       gemv_(kRowMajor, kTrans, NV, 12, 1.0, d_->M.data() + J0, NV, x, 1, 0.0, Mq, 1);
       gemv_(kRowMajor, kTrans, 12, 12, 1.0, Jt_ + 6 * NV + J0, NV, x + NV, 1, 0.0, Jf, 1);
       for (int k = 0; k < 12; ++k) tau[k] = (Mq[k] + hj_[k]) - Jf[k];
-      tau_obj = tau_a;
     }
-    return py::make_tuple(x_a, py::str(status), iterations_, solve_time, tau_obj);
+    return status;
+  }
+
+  // WholeBodyController._stance_pattern and its writes, when the stance changes: the row
+  // mask, the swing feet's force identity in A, the 20 friction / normal-force bounds and
+  // the swing task weights.
+  void set_pattern_config(double fz_min, double fz_max, double w_swing) {
+    fz_min_ = fz_min;
+    fz_max_ = fz_max;
+    w_swing_ = w_swing;
+    key_ = -1;
+  }
+  void reset_pattern() { key_ = -1; }
+  void pattern(const py::array_t<bool, py::array::c_style | py::array::forcecast>& stance) {
+    if (stance.size() != 4) throw std::invalid_argument("stance: 4 flags");
+    pattern_raw(stance.data());
+  }
+  void pattern_raw(const bool* stance) {
+    const int key = stance[0] | stance[1] << 1 | stance[2] << 2 | stance[3] << 3;
+    if (key == key_) return;
+    key_ = key;
+    for (int r = 0; r < 12; ++r) rows_[r] = stance[r / 3] ? 1.0 : 0.0;
+    for (int r = 0; r < 12; ++r) {
+      for (int c = 0; c < 12; ++c) A_[(6 + r) * NX + NV + c] = r == c ? 1.0 - rows_[r] : 0.0;
+    }
+    for (int i = 0; i < 4; ++i) {
+      for (int j = 0; j < 5; ++j) {
+        lo_[12 + 5 * i + j] = -1e20;
+        up_[12 + 5 * i + j] = stance[i] ? 0.0 : 1e20;
+      }
+      if (stance[i]) {
+        lo_[12 + 5 * i + 4] = fz_min_;
+        up_[12 + 5 * i + 4] = fz_max_;
+      }
+    }
+    for (int r = 0; r < 12; ++r) wt_[6 + r] = rows_[r] > 0.0 ? 0.0 : w_swing_;
+  }
+
+  // The nominal tick's whole-body part (LocomotionStack._step_nominal from the MPC forces
+  // on): the swing references when a foot swings, the target's rotation, `compute` and the
+  // torques clamped to ±tau_clamp; (status, torques or None, seconds of compute, of which
+  // the solve's).
+  py::tuple tick(const Arr& q_a, const Arr& v_a, const Arr& R_a, const Arr& foot_pos_a,
+                 const py::array_t<bool, py::array::c_style | py::array::forcecast>& stance_a,
+                 const Arr& forces_a, const Arr& t_pos_a, const Arr& t_vel_a,
+                 const Arr& t_rpy_a, const Arr& t_omega_a, const Arr& phase_a, double duty,
+                 double swing_time, const Arr& liftoff_a, const Arr& footholds_a,
+                 double base_z, double clearance, double max_apex_below_hip,
+                 const Arr& tau_max_a, const Arr& tau_clamp_a) {
+    if (stance_a.size() != 4) throw std::invalid_argument("stance: 4 flags");
+    const bool* stance = stance_a.data();
+    const double* q = in(q_a, NV + 1, "q");
+    const double* v = in(v_a, NV, "v");
+    const double* tau_clamp = in(tau_clamp_a, 12, "tau_clamp");
+    alignas(64) double pos[12], vel[12], acc[12], Rref[9];
+    const bool all = stance[0] && stance[1] && stance[2] && stance[3];
+    if (all) {
+      std::fill(pos, pos + 12, 0.0);
+      std::fill(vel, vel + 12, 0.0);
+      std::fill(acc, acc + 12, 0.0);
+    } else {
+      swing_refs(in(phase_a, 4, "phase"), duty, swing_time, in(liftoff_a, 12, "liftoff"),
+                 in(footholds_a, 12, "footholds"), base_z, clearance, max_apex_below_hip, pos,
+                 vel, acc);
+    }
+    rot_from_rpy(in(t_rpy_a, 3, "target rpy"), Rref);
+    const auto t0 = std::chrono::steady_clock::now();
+    terms_raw(q, v);
+    pattern_raw(stance);
+    const double zero3[3] = {0.0, 0.0, 0.0};
+    assemble_raw(v, q, in(tau_max_a, 12, "tau_max"), Rref, in(R_a, 9, "R"), zero3,
+                 in(t_pos_a, 3, "target pos"), in(t_vel_a, 3, "target vel"), zero3,
+                 in(t_omega_a, 3, "target omega"), acc, pos, in(foot_pos_a, 12, "foot_pos"),
+                 vel, in(forces_a, 12, "forces"));
+    alignas(64) double x[NX], tau[12];
+    bool have_tau = false;
+    double solve_s = 0.0;
+    const char* status = solve_raw(x, tau, &have_tau, &solve_s);
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    py::object out = py::none();
+    // LocomotionStack: out.ok and math.isfinite(out.tau.sum()), then
+    // np.minimum(np.maximum(tau, -tau_max), tau_max)
+    if (have_tau && std::isfinite(pairwise_sum12(tau))) {
+      py::array_t<double> tau_a(12);
+      double* t = tau_a.mutable_data();
+      for (int k = 0; k < 12; ++k) {
+        const double lo = -tau_clamp[k];
+        const double a = (tau[k] != tau[k] || tau[k] > lo) ? tau[k] : lo;  // np.maximum
+        t[k] = (a != a || a < tau_clamp[k]) ? a : tau_clamp[k];           // np.minimum
+      }
+      out = tau_a;
+    }
+    return py::make_tuple(py::str(status), out, seconds, solve_s);
+  }
+
+  // ActuatorFaultDetector's buffers and thresholds (controllers.fault_detect): `record` and
+  // `residual` below are its compiled _record and observe's arithmetic.
+  void bind_detector(py::array v_, py::array Mj, py::array hj, py::array JjT, py::array tau,
+                     py::array free, py::array q_lo, py::array q_hi, py::array max_abs,
+                     double dt, double r_min) {
+    det_v_ = bound(v_, NV, "v_");
+    det_Mj_ = bound(Mj, 12 * NV, "Mj");
+    det_hj_ = bound(hj, 12, "hj");
+    det_JjT_ = bound(JjT, 144, "JjT");
+    det_tau_ = bound(tau, 12, "tau_");
+    if (!(free.dtype().is(py::dtype::of<bool>()) && (free.flags() & py::array::c_style) &&
+          free.size() == 12 && free.writeable())) {
+      throw std::invalid_argument("free: not a writeable C-contiguous bool array of 12");
+    }
+    det_free_ = static_cast<bool*>(free.request().ptr);
+    det_q_lo_ = bound(q_lo, 12, "q_lo");
+    det_q_hi_ = bound(q_hi, 12, "q_hi");
+    det_max_abs_ = bound(max_abs, 12, "max_abs");
+    keep_det_ = {v_, Mj, hj, JjT, tau, free, q_lo, q_hi, max_abs};
+    det_dt_ = dt;
+    det_r_min_ = r_min;
+  }
+
+  // fault_detect._record with this tick's model terms (those of the last `compute`: M's
+  // joint rows, the joint bias + damping, the feet's joint-column Jacobian transposed).
+  void record(const Arr& v_a, const Arr& tau_a, const Arr& q_a) {
+    if (det_v_ == nullptr) throw std::runtime_error("bind_detector was not called");
+    const double* v = in(v_a, NV, "v");
+    const double* tau = in(tau_a, 12, "tau");
+    const double* q = in(q_a, 12, "q");
+    for (int c = 0; c < NV; ++c) det_v_[c] = v[c];
+    for (int r = 0; r < 12; ++r) {
+      for (int c = 0; c < NV; ++c) det_Mj_[r * NV + c] = d_->M(J0 + r, c);
+      det_hj_[r] = d_->nle[J0 + r] + damping_[r] * v[J0 + r];
+      det_tau_[r] = tau[r];
+      for (int c = 0; c < 12; ++c) det_JjT_[r * 12 + c] = Jt_[(6 + c) * NV + J0 + r];
+      det_free_[r] = q[r] > det_q_lo_[r] && q[r] < det_q_hi_[r];
+    }
+  }
+
+  // ActuatorFaultDetector.observe's residual of the recorded tick from the velocity that
+  // followed it: (r, any |r| > r_min), the running max of |r| updated in place.
+  py::tuple residual(const Arr& v_a, const Arr& foot_force_a) {
+    if (det_v_ == nullptr) throw std::runtime_error("bind_detector was not called");
+    const double* v = in(v_a, NV, "v");
+    const double* ff = in(foot_force_a, 12, "foot_force");
+    alignas(64) double qdd[NV], Mq[12], Jf[12];
+    for (int c = 0; c < NV; ++c) qdd[c] = (v[c] - det_v_[c]) / det_dt_;
+    gemv_(kRowMajor, kNoTrans, 12, NV, 1.0, det_Mj_, NV, qdd, 1, 0.0, Mq, 1);
+    gemv_(kRowMajor, kNoTrans, 12, 12, 1.0, det_JjT_, 12, ff, 1, 0.0, Jf, 1);
+    py::array_t<double> r_a(12);
+    double* r = r_a.mutable_data();
+    bool big = false;
+    for (int k = 0; k < 12; ++k) {
+      const double rk = Mq[k] + det_hj_[k] - Jf[k] - det_tau_[k];
+      r[k] = rk;
+      const double a = std::fabs(rk);
+      const double m = a * (det_free_[k] ? 1.0 : 0.0);
+      const double cur = det_max_abs_[k];
+      if (cur == cur && (m != m || m > cur)) det_max_abs_[k] = m;
+      if (a > det_r_min_) big = true;
+    }
+    return py::make_tuple(r_a, big);
   }
 
   // The products behind the checks of tests/controllers/test_native.py: numpy's dot for
@@ -385,6 +558,25 @@ class Front {
   DaqpSettings st_{};
   double tol_ = 0.0;
   int iterations_ = 0;
+  double rows_[12] = {1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1};
+  int key_ = -1;
+  double fz_min_ = 0.0, fz_max_ = 0.0, w_swing_ = 0.0;
+  double *det_v_ = nullptr, *det_Mj_ = nullptr, *det_hj_ = nullptr, *det_JjT_ = nullptr,
+         *det_tau_ = nullptr, *det_q_lo_ = nullptr, *det_q_hi_ = nullptr,
+         *det_max_abs_ = nullptr;
+  bool* det_free_ = nullptr;
+  double det_dt_ = 0.0, det_r_min_ = 0.0;
+  std::array<py::array, 9> keep_det_;
+
+  // numpy's add.reduce of 12 contiguous doubles (its pairwise sum: 8 partial sums, then the
+  // rest in order)
+  static double pairwise_sum12(const double* a) {
+    double r[8];
+    for (int i = 0; i < 8; ++i) r[i] = a[i];
+    double res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+    for (int i = 8; i < 12; ++i) res += a[i];
+    return res;
+  }
 
   // HotQP.solve's check of a "solved" x (controllers.hotqp.violation): "nan" for a
   // non-finite x, "infeasible" beyond tol, else "solved".
@@ -421,6 +613,13 @@ void bind_wbc_front(py::module_& mod) {
       .def("terms", &Front::terms)
       .def("bind_daqp", &Front::bind_daqp)
       .def("solve", &Front::solve)
+      .def("set_pattern_config", &Front::set_pattern_config)
+      .def("reset_pattern", &Front::reset_pattern)
+      .def("pattern", &Front::pattern)
+      .def("tick", &Front::tick)
+      .def("bind_detector", &Front::bind_detector)
+      .def("record", &Front::record)
+      .def("residual", &Front::residual)
       .def("assemble", &Front::assemble)
       .def("dot_nt", &Front::dot_nt)
       .def("dot_tn", &Front::dot_tn)

@@ -142,6 +142,19 @@ def _same(a, b) -> bool:
     return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
 
 
+def test_a_lost_calf_trial_is_the_same_row(monkeypatch):
+    """A calf lost mid-walk: the compiled detector sees it at the same tick, the stack goes
+    over to its (Python) three-legged mode from the compiled nominal tick, and the rows
+    agree in every column, the fault columns included."""
+    spec = TrialSpec(planner="raibert", terrain="flat", seed=0, duration=9.0, faults=("calf_loss",))
+    fast = run_trial(spec)
+    monkeypatch.setattr(native, "module", lambda: None)
+    slow = run_trial(spec)
+    assert fast["detection_time_s"] == fast["detection_time_s"]  # detected (not NaN)
+    differ = [k for k in fast if k not in TIMING and not _same(fast[k], slow[k])]
+    assert differ == []
+
+
 def test_a_copied_buffer_is_refused():
     """The front writes into the controller's arrays: one it would only see a copy of (not
     C-contiguous) is an error, not a silent copy."""
