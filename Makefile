@@ -16,7 +16,7 @@ setup: ## Create .venv, install the pinned versions of constraints.txt (torch CP
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c constraints.txt torch==2.13.0
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
-	$(PY) -m sim.native.build
+	$(PY) -m sim.native.build || echo "sim.native not built: the Python paths run instead (the same numbers, slower); make test says so"
 
 lock: ## Rewrite constraints.txt from the current .venv (after a deliberate upgrade)
 	$(PY) -m pip freeze --exclude-editable | grep -v -i '^stepbench' | sed 's/+cpu//' > constraints.txt
