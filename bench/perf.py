@@ -41,7 +41,7 @@ from bench.stability import suite_observers
 from bench.trial import run_trial, terrain_for
 from controllers.mpc import ConvexMPC
 from controllers.stack import LocomotionStack, StackConfig
-from controllers.swing import SwingConfig, swing_apex, swing_reference
+from controllers.swing import SwingConfig, swing_targets
 from controllers.wbc import WBCReference, WholeBodyController
 from episode.loop import Episode
 from planners import make_planner
@@ -270,11 +270,8 @@ class _Recorder:
             if contact.all():
                 pos = vel = acc = np.zeros((4, 3))
             else:
-                s = np.where(phase >= duty, (phase - duty) / (1.0 - duty), 0.0)
-                apex = swing_apex(
-                    liftoff[:, 2], feet[:, 2], SwingConfig(clearance, max_apex), base_z
-                )
-                pos, vel, acc = swing_reference(liftoff, feet, apex, s, swing_time)
+                cfg = SwingConfig(clearance, max_apex)
+                pos, vel, acc = swing_targets(phase, duty, swing_time, liftoff, feet, base_z, cfg)
             ref = WBCReference(
                 com_pos=t_pos, com_vel=t_vel, com_acc=np.zeros(3), R=rpy_to_rot(t_rpy),
                 omega=t_omega, ang_acc=np.zeros(3), stance=contact.copy(), forces=forces,

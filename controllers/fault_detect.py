@@ -141,6 +141,11 @@ class ActuatorFaultDetector:
         )  # fmt: skip
         self._native = front
 
+    @property
+    def attached(self) -> bool:
+        """Whether `attach` bound it to a compiled WBC set-up (then `record_native`)."""
+        return self._native is not None
+
     def record_native(
         self, t: float, v: np.ndarray, tau: np.ndarray, feet_only: bool, q: np.ndarray
     ) -> None:

@@ -32,7 +32,7 @@ from controllers.fault_detect import ActuatorFaultDetector, DetectedFault, Detec
 from controllers.gait import Gait, make_gait
 from controllers.mpc import ConvexMPC, MPCConfig, MPCSolution
 from controllers.reference import BodyReference, BodyTarget, ReferenceConfig
-from controllers.swing import SwingConfig, swing_apex, swing_reference
+from controllers.swing import SwingConfig, swing_targets
 from controllers.three_leg import HeightMap, ThreeLegConfig, ThreeLegStance, flattest_spot
 from controllers.three_leg_gait import ThreeLegGait, TripodGaitConfig
 from controllers.wbc import WBCConfig, WBCReference, WholeBodyController
@@ -214,7 +214,7 @@ class LocomotionStack:
             tau = self._step_three_legs(state, footholds, command)
         else:
             tau = self._step_nominal(state, footholds, command)
-        if self.detector._native is not None:
+        if self.detector.attached:
             self.detector.record_native(state.t, state.v_pin, tau, feet_only, state.q)
         else:
             Mj, hj, Jc = self.wbc.joint_terms(state.v_pin)
@@ -357,10 +357,10 @@ class LocomotionStack:
                 float(state.pos[2]), sw.clearance, sw.max_apex_below_hip,
             )  # fmt: skip
         else:
-            s = gait.swing_progress_of(phase)
-            p0 = self._liftoff
-            apex = swing_apex(p0[:, 2], footholds[:, 2], self.cfg.swing, state.pos[2])
-            pos, vel, acc = swing_reference(p0, footholds, apex, s, gait.swing_time)
+            pos, vel, acc = swing_targets(
+                phase, gait.duty, gait.swing_time, self._liftoff, footholds, state.pos[2],
+                self.cfg.swing,
+            )  # fmt: skip
         return WBCReference(
             com_pos=target.pos,
             com_vel=target.vel,

@@ -29,7 +29,7 @@ class SwingConfig:
 
 
 def swing_apex(
-    z0: np.ndarray, zf: np.ndarray, cfg: SwingConfig, hip_z: np.ndarray | None = None
+    z0: np.ndarray, zf: np.ndarray, cfg: SwingConfig, hip_z: np.ndarray | float | None = None
 ) -> np.ndarray:
     """Apex height of each swing [m]."""
     top = np.maximum(z0, zf)
@@ -67,6 +67,23 @@ def swing_reference(
         acc,
     )
     return pos, vel, acc
+
+
+def swing_targets(
+    phase: np.ndarray,
+    duty: float,
+    swing_time: float,
+    liftoff: np.ndarray,
+    footholds: np.ndarray,
+    base_z: float,
+    cfg: SwingConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The four feet's swing references at gait `phase` (4,) of a gait with `duty` < 1: the
+    swing progress, the apex under the hip at `base_z` and `swing_reference` from the
+    lift-off points to the footholds (what sim.native's tick computes, bit for bit)."""
+    s = np.where(phase >= duty, (phase - duty) / (1.0 - duty), 0.0)
+    apex = swing_apex(liftoff[:, 2], footholds[:, 2], cfg, base_z)
+    return swing_reference(liftoff, footholds, apex, s, swing_time)
 
 
 @njit(cache=True, nogil=True)

@@ -249,10 +249,11 @@ class WholeBodyController:
         )  # fmt: skip
         front.set_pattern_config(self.cfg.fz_min, self.cfg.fz_max, self.cfg.w_swing)
         hot = self._hot
-        self._native_solve = isinstance(hot, DaqpHot) and hot.version() == NATIVE_DAQP
-        if isinstance(hot, DaqpHot) and self._native_solve:
-            stacked, bu, bl, sense = hot.buffers()
-            front.bind_daqp(hot.library(), stacked, bu, bl, sense, hot.settings(), hot.tol)
+        daqp = hot if isinstance(hot, DaqpHot) and hot.version() == NATIVE_DAQP else None
+        self._native_solve = daqp is not None
+        if daqp is not None:
+            stacked, bu, bl, sense = daqp.buffers()
+            front.bind_daqp(daqp.library(), stacked, bu, bl, sense, daqp.settings(), daqp.tol)
         return front
 
     # -- fault mode (never called in a fault-free trial) -------------------------------------
@@ -334,7 +335,6 @@ class WholeBodyController:
         ov = self._override
         if ov is not None:
             wt[6 + 3 * ov.leg : 9 + 3 * ov.leg] = 0.0
-        M, hj = d.M, self._hj
         if front is not None:
             front.assemble(
                 v, q, self._tau_max, ref.R, R, ref.com_acc, ref.com_pos,
@@ -372,7 +372,7 @@ class WholeBodyController:
             problem = problem or self._problem(H, g)
         qdd, f = x[0:nv], x[nv:]
         if status == "solved":
-            tau = M[self._jv] @ qdd + hj - Jt[6:18, self._jv].T @ f
+            tau = d.M[self._jv] @ qdd + self._hj - Jt[6:18, self._jv].T @ f
         else:
             tau = np.full(12, np.nan)
         return WBCOutput(

@@ -243,7 +243,6 @@ void bind_world(py::module_& mod) {
                     std::vector<bool>, std::vector<int>, std::vector<int>, std::vector<int>,
                     std::vector<int>, std::vector<int>, double, py::array>())
       .def("step", &WorldStep::step)
-      .def("read_forces", &WorldStep::read_forces)
       .def("state", &WorldStep::state)
       .def_property_readonly("physics_s", &WorldStep::physics_s);
 }
