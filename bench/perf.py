@@ -52,8 +52,9 @@ from sim.world import World
 MPC_BACKENDS = ("quadprog", "daqp", "proxsuite", "osqp", "casadi", "qpsolvers:daqp")
 WBC_BACKENDS = ("daqp", "proxsuite", "qpsolvers:quadprog", "osqp")
 PYTHON_SETUP = "/python set-up"
-"""Suffix of a WBC backend replayed with the QP set up in Python (WBCConfig.native=False),
-beside the same backend with the compiled set-up (sim.native), in one run."""
+"""Suffix of a WBC (MPC) backend replayed with the QP set up in Python (WBCConfig.native,
+MPCConfig.native False), beside the same backend with the compiled set-up (sim.native), in
+one run."""
 
 LOOP_REPEATS = 3
 """Closed-loop runs timed per variant (plain, suite observers); the median is reported."""
@@ -311,10 +312,15 @@ def _replay(label: str, names, build, inputs, call, unit: str, scale: float):
 
 
 def _time_mpc(stack_cfg: StackConfig, rec: _Recorder, mass: float, inertia: np.ndarray):
+    def build(name: str) -> ConvexMPC:
+        backend, python = name.removesuffix(PYTHON_SETUP), name.endswith(PYTHON_SETUP)
+        cfg = replace(stack_cfg.mpc, backend=backend, native=stack_cfg.mpc.native and not python)
+        return ConvexMPC(cfg, mass, inertia)
+
     return _replay(
         "MPC",
-        MPC_BACKENDS,
-        lambda name: ConvexMPC(replace(stack_cfg.mpc, backend=name), mass, inertia),
+        (*MPC_BACKENDS, stack_cfg.mpc.backend + PYTHON_SETUP),
+        build,
         rec.mpc_inputs,
         lambda mpc, inp: mpc.solve(*inp),
         "ms",
@@ -401,6 +407,7 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
         "mpc": mpc,
         "wbc_default_backend": default_wbc,
         "wbc_engine": stack.wbc.engine,
+        "mpc_engine": stack.mpc.engine,
         "wbc_tick_us_median": wbc[default_wbc]["tick_us"]["median"],
         "wbc": wbc,
         "control_step_us": _stats(rec.step_us),
@@ -422,7 +429,7 @@ def _print_table(res: dict[str, Any]) -> None:
     )
     m = res["mj_step_us"]
     print(f"{'bare mj_step':<34}{m['median']:>10.1f} us {m['p99']:>10.1f} us (p99)")
-    print("MPC tick (build + solve), per backend:")
+    print(f"MPC tick (build + solve), per backend (QP set-up: {res['mpc_engine']}):")
     for name, r in res["mpc"].items():
         star = " *" if name == res["mpc_default_backend"] else ""
         t, s = r["tick_ms"], r["solve_ms"]

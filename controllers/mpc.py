@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from controllers.exceptions import ConfigError, ShapeError
 from controllers.qp import QPBackend, QPProblem, QPStatus, check_backend_name, make_backend
+from sim import native as sim_native
 
 FloatArray = NDArray[np.float64]
 
@@ -79,6 +80,11 @@ class MPCConfig:
     CasADi/qpOASES 1.05 ms on the trot."""
     backend_options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     """Options passed to controllers.qp.make_backend."""
+    native: bool = True
+    """Build, solve and predict in one compiled call (sim.native's `Mpc`, bit for bit this
+    module's arithmetic and the quadprog backend's solve) when the module is built, the
+    backend is quadprog (release NATIVE_QUADPROG) without options and horizon >= 2; else
+    the Python path."""
 
     def __post_init__(self) -> None:
         if self.horizon < 1:
@@ -163,6 +169,15 @@ class _Pattern(NamedTuple):
 
 _PATTERN_CACHE = 64  # contact tables kept; a periodic gait uses a few
 
+NATIVE_QUADPROG = "0.1.14"
+"""The quadprog release whose solve_qp sim/native/mpc.cpp reproduces around its qpgen2_
+(constraints.txt pins it); with another, the MPC solves on the Python path."""
+
+
+def _yaw(x_ref: FloatArray) -> float:
+    """Linearisation yaw: the circular mean of the reference yaw."""
+    return math.atan2(float(np.sin(x_ref[:, 2]).sum()), float(np.cos(x_ref[:, 2]).sum()))
+
 
 def rot_z(yaw: float) -> FloatArray:
     """Rotation matrix about z by ``yaw`` in [rad]."""
@@ -234,6 +249,29 @@ class ConvexMPC:
                 [0.0, 0.0, -1.0],
             ]
         )
+        self._native = self._native_mpc() if cfg.native else None
+
+    @property
+    def engine(self) -> str:
+        """ "native" (the compiled build, solve and prediction) or "python"."""
+        return "python" if self._native is None else "native"
+
+    def _native_mpc(self) -> Any:
+        """sim.native's `Mpc` on this controller's constants, or None where it does not apply."""
+        module = sim_native.module()
+        cfg = self.cfg
+        if module is None or cfg.backend != "quadprog" or cfg.backend_options or cfg.horizon < 2:
+            return None
+        from importlib.metadata import version
+
+        if version("quadprog") != NATIVE_QUADPROG:
+            return None
+        import quadprog
+
+        return module.Mpc(
+            cfg.horizon, cfg.dt, self.mass, self._q, self._L, self._U, self._t,
+            self._half_t2, self._inertia_inv, self.backend.feasibility_tol, quadprog.__file__,
+        )  # fmt: skip
 
     # ----------------------------------------------------------------------------------------
 
@@ -308,8 +346,7 @@ class ConvexMPC:
         N, dt, m = cfg.horizon, cfg.dt, self.mass
         x, xr, feet, con = self._check_inputs(x0, x_ref, feet_world, contact)
 
-        # Linearisation yaw: circular mean of the reference yaw.
-        yaw = math.atan2(float(np.sin(xr[:, 2]).sum()), float(np.cos(xr[:, 2]).sum()))
+        yaw = _yaw(xr)
         Rz = rot_z(yaw)
         I_inv = Rz @ self._inertia_inv @ Rz.T  # I_w⁻¹
 
@@ -374,7 +411,9 @@ class ConvexMPC:
         """Predicted states x_1..x_N, (N, 13), for the QP variables ``u`` (stance forces)."""
         N, dt, m = self.cfg.horizon, self.cfg.dt, self.mass
         f = u.reshape(-1, 3)
-        torque = np.einsum("pcd,pd->pc", cond.lever_map, f)
+        lever = cond.lever_map  # M f, summed over d in order (sim.native's order too)
+        torque = lever[:, :, 0] * f[:, None, 0] + lever[:, :, 1] * f[:, None, 1]
+        torque += lever[:, :, 2] * f[:, None, 2]
         tau = np.zeros((N, 3))
         force = np.zeros((N, 3))
         np.add.at(tau, cond.step_of_foot, torque)
@@ -395,6 +434,8 @@ class ConvexMPC:
         Never raises on a numerical failure: a failed QP gives ``ok`` False, zero forces and
         the QP's status; the caller applies its fallback.
         """
+        if self._native is not None:
+            return self._solve_native(x0, x_ref, feet_world, contact)
         N = self.cfg.horizon
         t0 = time.perf_counter()
         cond = self.condense(x0, x_ref, feet_world, contact)
@@ -428,4 +469,30 @@ class ConvexMPC:
             solve_time_s=result.solve_time_s,
             problem=cond.problem,
             iterations=result.iterations,
+        )
+
+    def _solve_native(
+        self, x0: ArrayLike, x_ref: ArrayLike, feet_world: ArrayLike, contact: ArrayLike
+    ) -> MPCSolution:
+        """:meth:`solve` through sim.native's `Mpc`: the same checks, pattern and yaw here,
+        the condensing, the quadprog solve with its checks and the prediction compiled."""
+        t0 = time.perf_counter()
+        x, xr, feet, con = self._check_inputs(x0, x_ref, feet_world, contact)
+        pat = self._pattern(con)
+        assert self._native is not None
+        status, iterations, H, g, horizon, pred, build_s, solve_s = self._native.solve(
+            x, xr, feet, _yaw(xr), pat.pairs, pat.step, pat.cols, pat.tables, pat.C, pat.u,
+            pat.g_force,
+        )  # fmt: skip
+        ok = status == "solved"
+        return MPCSolution(
+            forces=horizon[0].copy(),
+            forces_horizon=horizon,
+            states_pred=pred,
+            status=status,
+            ok=ok,
+            build_time_s=time.perf_counter() - t0 - solve_s,
+            solve_time_s=solve_s,
+            problem=QPProblem(H=H, g=g, C=pat.C, u=pat.u),
+            iterations=iterations,
         )

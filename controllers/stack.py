@@ -192,12 +192,16 @@ class LocomotionStack:
         return Command(self._walk3.speed, 0.0, 0.0)
 
     def _contact_table(self, t: float, n: int, dt: float) -> np.ndarray:
+        """Scheduled contact (n, 4) at t + k dt, k = 0..n-1: the stand's before stand_time,
+        the gait's after (Gait.contact's arithmetic, element by element)."""
         times = t + dt * np.arange(n)
-        table = np.empty((n, 4), dtype=bool)
-        for k, tk in enumerate(times):
-            gait, tau = self._gait_at(tk)
-            table[k] = gait.contact(tau)
-        return table
+        stand, gait = self.stand, self.gait
+        walking = ~(times < self.cfg.stand_time)
+        tau = np.where(walking, times - self.cfg.stand_time, times)[:, None]
+        period = np.where(walking, gait.period, stand.period)[:, None]
+        offsets = np.where(walking[:, None], gait._offsets, stand._offsets)
+        duty = np.where(walking, gait.duty, stand.duty)[:, None]
+        return np.mod(tau / period + offsets, 1.0) < duty
 
     # -- control -----------------------------------------------------------------------------
     def step(self, state: RobotState, footholds: np.ndarray, command: Command) -> np.ndarray:
@@ -298,13 +302,10 @@ class LocomotionStack:
         contact = self._contact_table(t, n, dt)
         # Lever arms: a foot in stance now keeps its position until it lifts off; after that
         # (and for a foot in swing now) it stands on its planned foothold.
-        feet = np.empty((n, 4, 3))
-        lifted = np.zeros(4, dtype=bool)
-        for k in range(n):
-            if k > 0:
-                lifted |= contact[k - 1] & ~contact[k]
-            lifted_or_swing = lifted | ~contact[0]
-            feet[k] = np.where(lifted_or_swing[:, None], footholds, state.foot_pos)
+        lifts = np.zeros((n, 4), dtype=bool)
+        lifts[1:] = contact[:-1] & ~contact[1:]
+        planned = np.logical_or.accumulate(lifts, axis=0) | ~contact[0]
+        feet = np.where(planned[:, :, None], footholds, state.foot_pos)
         self._solve_mpc(x0, x_ref, feet, contact)
 
     def _solve_mpc(

@@ -24,7 +24,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 SOURCES = {
-    "_native": tuple(HERE / f for f in ("module.cpp", "wbc_front.cpp", "world.cpp", "stack.cpp"))
+    "_native": tuple(
+        HERE / f for f in ("module.cpp", "wbc_front.cpp", "world.cpp", "stack.cpp", "mpc.cpp")
+    )
 }
 """Module name -> its C++ sources."""
 HEADERS = (HERE / "native.hpp",)
@@ -39,7 +41,9 @@ DEFINES = (
 FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 
 
-STAMPED = ("pin", "mujoco", "numpy", "daqp", "cmeel-boost", "cmeel-eigen", "pybind11")
+STAMPED = (
+    "pin", "mujoco", "numpy", "daqp", "quadprog", "cmeel-boost", "cmeel-eigen", "pybind11",
+)  # fmt: skip
 """Packages whose headers or libraries the module is built against (or whose ABI it calls):
 their versions are stamped beside it, and a module built against others is not loaded."""
 

@@ -38,4 +38,5 @@ PYBIND11_MODULE(_native, mod) {
   native::bind_wbc_front(mod);
   native::bind_world(mod);
   native::bind_stack(mod);
+  native::bind_mpc(mod);
 }

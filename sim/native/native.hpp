@@ -63,5 +63,6 @@ void rot_from_rpy(const double* rpy, double* R);
 void bind_wbc_front(py::module_& mod);
 void bind_world(py::module_& mod);
 void bind_stack(py::module_& mod);
+void bind_mpc(py::module_& mod);
 
 }  // namespace native

@@ -3,6 +3,7 @@
 import numpy as np
 
 from controllers.fault_detect import DetectorConfig
+from controllers.mpc import MPCConfig
 from controllers.qp import QPResult
 from controllers.stack import LocomotionStack, StackConfig
 from controllers.wbc import WBCConfig
@@ -70,7 +71,10 @@ def test_nan_wbc_solution_is_caught_and_last_torques_held(monkeypatch):
 
 
 def test_failed_mpc_keeps_last_plan_then_static_split(monkeypatch):
-    world, state, stack, feet = _setup(StackConfig(mpc_hold=1, mpc_every=1))
+    # the Python path: its QP backend is what fails here (the compiled one fails the same
+    # way on a NaN state: tests/sim/test_native.py)
+    cfg = StackConfig(mpc_hold=1, mpc_every=1, mpc=MPCConfig(native=False))
+    world, state, stack, feet = _setup(cfg)
     stack.step(state, feet, Command())
     good = stack._plan
     assert good is not None and stack.counters.mpc_fail == 0
