@@ -27,6 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim import native as sim_native
+
+_CAPACITY = 256
+"""Vertices the polyline's arrays hold before they grow (doubling)."""
+
 
 def wrap_angle(a: float) -> float:
     """`a` wrapped to (-pi, pi] [rad]."""
@@ -64,8 +69,14 @@ class CommandCourse:
         self.start_time = float(start_time)
         self._x, self._y = float(start_xy[0]), float(start_xy[1])
         self._yaw = float(start_yaw)
-        self._pts: list[tuple[float, float]] = [(self._x, self._y)]
-        self._cum: list[float] = [0.0]
+        # The polyline's vertices, their arc lengths and the lengths of the segments between
+        # them (math.hypot's, measured once), the first `_n` entries of each array.
+        self._px, self._py = np.empty(_CAPACITY), np.empty(_CAPACITY)
+        self._cum, self._seg = np.empty(_CAPACITY), np.empty(_CAPACITY)
+        self._px[0], self._py[0], self._cum[0] = self._x, self._y, 0.0
+        self._n = 1
+        module = sim_native.module()
+        self._native = None if module is None else module.Course()
         self._arc = 0.0
         self._since_vertex = 0.0
         self._nearest = 0
@@ -90,13 +101,36 @@ class CommandCourse:
         self._since_vertex += step
         self.expected_m = self._arc
         if self._since_vertex >= self.cfg.vertex_spacing:
-            self._pts.append((self._x, self._y))
-            self._cum.append(self._arc)
+            self._add_vertex()
             self._since_vertex = 0.0
 
+    def _add_vertex(self) -> None:
+        """Append the reference point as a vertex (and the segment to it)."""
+        n = self._n
+        if n == self._px.size:
+            self._px, self._py, self._cum, self._seg = (
+                np.concatenate([a, np.empty(a.size)])
+                for a in (self._px, self._py, self._cum, self._seg)
+            )
+        self._px[n], self._py[n], self._cum[n] = self._x, self._y, self._arc
+        ax, ay = float(self._px[n - 1]), float(self._py[n - 1])
+        self._seg[n - 1] = math.hypot(self._x - ax, self._y - ay)
+        self._n = n + 1
+
     def measure(self, x: float, y: float) -> tuple[float, float]:
-        """Update and return (along_m, cross_m) of the robot at (x, y)."""
-        pts, cum = self._pts, self._cum
+        """Update and return (along_m, cross_m) of the robot at (x, y) (in one compiled call,
+        sim.native's `Course.measure`, bit for bit the loop below, when it is built)."""
+        cfg = self.cfg
+        if self._native is not None:
+            self.along_m, self.cross_m, self._nearest = self._native.measure(
+                x, y, self._px, self._py, self._cum, self._seg, self._n, self._x, self._y,
+                self._arc, self._nearest, cfg.search_back, cfg.search_ahead, self.start_yaw,
+                self._dir,
+            )  # fmt: skip
+            return self.along_m, self.cross_m
+        n = self._n
+        pts = list(zip(self._px[:n].tolist(), self._py[:n].tolist(), strict=True))
+        cum = self._cum[:n].tolist()
         if len(pts) == 1 or (pts[-1] != (self._x, self._y)):
             pts = [*pts, (self._x, self._y)]
             cum = [*cum, self._arc]

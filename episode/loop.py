@@ -172,6 +172,8 @@ class Episode:
         self.plan: FootholdPlan | None = None
         self.reason = ""
         """Why the episode ended ("" while it runs)."""
+        self._field: tuple[tuple[Heightfield, Limits], float, float, float, float] | None = None
+        """The terrain and the field's inner bounds (its extent less course_edge)."""
 
     # -- the loop ------------------------------------------------------------------------------
     def context(self) -> PlanContext:
@@ -258,10 +260,14 @@ class Episode:
 
     def inside_field(self, state: RobotState) -> bool:
         """Farther than ``course_edge`` from every edge of the field."""
-        xmin, xmax, ymin, ymax = self.terrain.extent
-        edge = self.limits.course_edge
+        key = (self.terrain, self.limits)
+        if self._field is None or self._field[0] != key:
+            xmin, xmax, ymin, ymax = self.terrain.extent
+            edge = self.limits.course_edge
+            self._field = (key, xmin + edge, xmax - edge, ymin + edge, ymax - edge)
+        _, x_lo, x_hi, y_lo, y_hi = self._field
         px, py = state.pos[0], state.pos[1]
-        return bool(xmin + edge < px < xmax - edge and ymin + edge < py < ymax - edge)
+        return bool(x_lo < px < x_hi and y_lo < py < y_hi)
 
     def off_course(self, state: RobotState | None = None) -> bool:
         """Farther than ``max_cross_track`` from the commanded course, sideways or behind the

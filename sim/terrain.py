@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from sim import native as sim_native
 from sim.exceptions import ConfigError
 
 FloatArray = NDArray[np.float64]
@@ -181,8 +182,14 @@ class Heightfield:
         )
 
     def height_at(self, x: float, y: float) -> float:
-        """:meth:`height` at one point (x, y floats) [m]: pure Python, a few µs instead of
-        tens, the same arithmetic."""
+        """:meth:`height` at one point (x, y floats) [m]: one compiled call (sim.native's
+        `height_at`, bit for bit the Python below) when it is built, else pure Python, a few
+        µs instead of tens, the same arithmetic."""
+        module = sim_native.module()
+        if module is not None:
+            return module.height_at(
+                self.heights, self.origin[0], self.origin[1], self.resolution, x, y
+            )
         ny, nx = self.heights.shape
         u = min(max((x - self.origin[0]) / self.resolution, 0.0), nx - 1.0)
         v = min(max((y - self.origin[1]) / self.resolution, 0.0), ny - 1.0)

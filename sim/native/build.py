@@ -25,7 +25,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SOURCES = {
     "_native": tuple(
-        HERE / f for f in ("module.cpp", "wbc_front.cpp", "world.cpp", "stack.cpp", "mpc.cpp")
+        HERE / f
+        for f in ("module.cpp", "wbc_front.cpp", "world.cpp", "stack.cpp", "mpc.cpp", "course.cpp")
     )
 }
 """Module name -> its C++ sources."""

@@ -39,4 +39,5 @@ PYBIND11_MODULE(_native, mod) {
   native::bind_world(mod);
   native::bind_stack(mod);
   native::bind_mpc(mod);
+  native::bind_course(mod);
 }

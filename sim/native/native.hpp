@@ -64,5 +64,6 @@ void bind_wbc_front(py::module_& mod);
 void bind_world(py::module_& mod);
 void bind_stack(py::module_& mod);
 void bind_mpc(py::module_& mod);
+void bind_course(py::module_& mod);
 
 }  // namespace native
