@@ -57,7 +57,8 @@ def test_height_at_is_the_python_paths(family, monkeypatch):
     ter = make_terrain(family, 0.7, np.random.default_rng(3))
     rng = np.random.default_rng(4)
     xmin, xmax, ymin, ymax = ter.extent
-    pts = list(zip(rng.uniform(xmin - 1, xmax + 1, 3000), rng.uniform(ymin - 1, ymax + 1, 3000)))
+    xs, ys = rng.uniform(xmin - 1, xmax + 1, 3000), rng.uniform(ymin - 1, ymax + 1, 3000)
+    pts = list(zip(xs, ys, strict=True))
     pts += [(x, y) for x in ter.xs()[::9] for y in ter.ys()[::9]]  # on the vertices
     compiled = [ter.height_at(float(x), float(y)) for x, y in pts]
     monkeypatch.setattr(native, "module", lambda: None)
