@@ -28,15 +28,14 @@ class Course {
   // CommandCourse.measure on the polyline's n stored vertices (px, py, their arc lengths
   // cum, the lengths seg of the n − 1 segments between them), the moving reference point
   // (cur_x, cur_y) at arc length arc, and the last nearest segment: (along, cross, nearest).
-  py::tuple measure(double x, double y, const Arr& px_a, const Arr& py_a, const Arr& cum_a,
-                    const Arr& seg_a, int n, double cur_x, double cur_y, double arc,
+  py::tuple measure(double x, double y, const DIn& px_a, const DIn& py_a, const DIn& cum_a,
+                    const DIn& seg_a, int n, double cur_x, double cur_y, double arc,
                     int nearest, int back, int ahead, double start_yaw, double dir) {
-    if (n < 1 || px_a.size() < n || py_a.size() < n || cum_a.size() < n ||
-        seg_a.size() < n - 1) {
+    if (n < 1 || px_a.size < n || py_a.size < n || cum_a.size < n || seg_a.size < n - 1) {
       throw std::invalid_argument("measure: fewer stored vertices than n");
     }
-    const double *px = px_a.data(), *py = py_a.data(), *cum = cum_a.data();
-    const double* seg = seg_a.data();
+    const double *px = px_a.data, *py = py_a.data, *cum = cum_a.data;
+    const double* seg = seg_a.data;
     const bool extra = n == 1 || px[n - 1] != cur_x || py[n - 1] != cur_y;
     const int total = n + (extra ? 1 : 0);
     auto X = [&](int i) { return i < n ? px[i] : cur_x; };
@@ -97,10 +96,11 @@ class Course {
 };
 
 // Heightfield.height_at: the height of the terrain's triangle under (x, y).
-double height_at(const py::array_t<double, py::array::c_style>& H_a, double ox, double oy,
-                 double res, double x, double y) {
-  if (H_a.ndim() != 2) throw std::invalid_argument("height_at: a 2-D heights array expected");
-  const auto ny = static_cast<long>(H_a.shape(0)), nx = static_cast<long>(H_a.shape(1));
+double height_at(const DIn& H_a, double ox, double oy, double res, double x, double y) {
+  if (H_a.nd != 2 || H_a.dim0 < 2 || H_a.dim1 < 2) {
+    throw std::invalid_argument("height_at: a 2-D heights array of at least 2 x 2 expected");
+  }
+  const auto ny = static_cast<long>(H_a.dim0), nx = static_cast<long>(H_a.dim1);
   const double u = py_min(py_max((x - ox) / res, 0.0), nx - 1.0);
   const double v = py_min(py_max((y - oy) / res, 0.0), ny - 1.0);
   if (std::isnan(u) || std::isnan(v)) {
@@ -110,7 +110,7 @@ double height_at(const py::array_t<double, py::array::c_style>& H_a, double ox, 
   const long i = iu < nx - 2 ? iu : nx - 2;
   const long j = iv < ny - 2 ? iv : ny - 2;
   const double fu = u - static_cast<double>(i), fv = v - static_cast<double>(j);
-  const double* H = H_a.data();
+  const double* H = H_a.data;
   const double h00 = H[j * nx + i], h11 = H[(j + 1) * nx + i + 1];
   if (fu >= fv) {
     const double h01 = H[j * nx + i + 1];

@@ -4,6 +4,8 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
+#include <utility>
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -42,6 +44,29 @@ inline const double* in(const Arr& a, py::ssize_t size, const char* name) {
   return a.data();
 }
 
+// A per-call input read in place without numpy's conversion: a C-contiguous, aligned,
+// native-order ndarray of T is taken as it is (pybind11's array_t caster sends every argument
+// through numpy's PyArray_FromAny, about 0.4 us each, the largest part of a call's cost);
+// anything else is converted as array_t<T, c_style | forcecast> converts it.
+template <typename T>
+struct In {
+  py::object keep;  // the array (or its converted copy), alive for the call
+  const T* data = nullptr;
+  py::ssize_t size = 0;
+  int nd = 0;
+  py::ssize_t dim0 = 0, dim1 = 0;  // the first two dimensions (0 where there are fewer)
+};
+using DIn = In<double>;
+using BIn = In<bool>;
+
+template <typename T>
+inline const T* in(const In<T>& a, py::ssize_t size, const char* name) {
+  if (a.size != size) {
+    throw std::invalid_argument(std::string(name) + ": wrong size");
+  }
+  return a.data;
+}
+
 // A buffer of the Python side that is written into (or read every call): never a copy.
 inline double* bound(const py::array& a, py::ssize_t size, const char* name) {
   const bool ok = a.dtype().is(py::dtype::of<double>()) &&
@@ -67,3 +92,45 @@ void bind_mpc(py::module_& mod);
 void bind_course(py::module_& mod);
 
 }  // namespace native
+
+namespace pybind11::detail {
+
+template <typename T>
+struct type_caster<native::In<T>> {
+  PYBIND11_TYPE_CASTER(native::In<T>, const_name("numpy.ndarray"));
+
+  bool load(handle src, bool convert) {
+    constexpr int kType = std::is_same_v<T, bool> ? npy_api::NPY_BOOL_ : npy_api::NPY_DOUBLE_;
+    constexpr int kFlags = npy_api::NPY_ARRAY_C_CONTIGUOUS_ | npy_api::NPY_ARRAY_ALIGNED_;
+    if (npy_api::get().PyArray_Check_(src.ptr())) {
+      const PyArray_Proxy* p = array_proxy(src.ptr());
+      const PyArrayDescr_Proxy* d = array_descriptor_proxy(p->descr);
+      if (d->type_num == kType && d->byteorder != '>' && (p->flags & kFlags) == kFlags) {
+        ssize_t n = 1;
+        for (int i = 0; i < p->nd; ++i) n *= p->dimensions[i];
+        value.keep = reinterpret_borrow<object>(src);
+        value.data = reinterpret_cast<const T*>(p->data);
+        value.size = n;
+        value.nd = p->nd;
+        value.dim0 = p->nd > 0 ? p->dimensions[0] : 0;
+        value.dim1 = p->nd > 1 ? p->dimensions[1] : 0;
+        return true;
+      }
+    }
+    if (!convert) return false;
+    auto arr = array_t<T, array::c_style | array::forcecast>::ensure(src);
+    if (!arr) {
+      PyErr_Clear();
+      return false;
+    }
+    value.data = arr.data();
+    value.size = arr.size();
+    value.nd = static_cast<int>(arr.ndim());
+    value.dim0 = arr.ndim() > 0 ? arr.shape(0) : 0;
+    value.dim1 = arr.ndim() > 1 ? arr.shape(1) : 0;
+    value.keep = std::move(arr);
+    return true;
+  }
+};
+
+}  // namespace pybind11::detail

@@ -58,8 +58,8 @@ class Reference {
   }
 
   // BodyReference.update: (pos, vel, rpy, omega) of the target.
-  py::tuple update(double dt, const Arr& com_a, double yaw, double cmd_vx, double cmd_vy,
-                   double cmd_yaw_rate, const Arr& footholds_a, double foot_radius) {
+  py::tuple update(double dt, const DIn& com_a, double yaw, double cmd_vx, double cmd_vy,
+                   double cmd_yaw_rate, const DIn& footholds_a, double foot_radius) {
     const double* com = in(com_a, 3, "com");
     const double* fh = in(footholds_a, 12, "footholds");
     if (!started_) {  // reset(com, yaw, float(np.mean(footholds[:, 2]) - foot_radius))
@@ -134,8 +134,8 @@ class Reference {
 
 // The swing part of LocomotionStack._wbc_reference for a gait with duty < 1 and a swing foot:
 // Gait.swing_progress_of, swing_apex (with the hip height) and swing_reference's _swing.
-py::tuple swing(const Arr& phase_a, double duty, double swing_time, const Arr& liftoff_a,
-                const Arr& footholds_a, double base_z, double clearance,
+py::tuple swing(const DIn& phase_a, double duty, double swing_time, const DIn& liftoff_a,
+                const DIn& footholds_a, double base_z, double clearance,
                 double max_apex_below_hip) {
   py::array_t<double> pos_a({4, 3}), vel_a({4, 3}), acc_a({4, 3});
   swing_refs(in(phase_a, 4, "phase"), duty, swing_time, in(liftoff_a, 12, "liftoff"),
@@ -144,7 +144,7 @@ py::tuple swing(const Arr& phase_a, double duty, double swing_time, const Arr& l
   return py::make_tuple(pos_a, vel_a, acc_a);
 }
 
-py::array_t<double> rpy_to_rot(const Arr& rpy_a) {
+py::array_t<double> rpy_to_rot(const DIn& rpy_a) {
   py::array_t<double> R({3, 3});
   rot_from_rpy(in(rpy_a, 3, "rpy"), R.mutable_data());
   return R;

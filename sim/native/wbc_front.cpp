@@ -396,15 +396,14 @@ class Front {
   // on): the swing references when a foot swings, the target's rotation, `compute` and the
   // torques clamped to ±tau_clamp; (status, torques or None, seconds of compute, of which
   // the solve's).
-  py::tuple tick(const Arr& q_a, const Arr& v_a, const Arr& R_a, const Arr& foot_pos_a,
-                 const py::array_t<bool, py::array::c_style | py::array::forcecast>& stance_a,
-                 const Arr& forces_a, const Arr& t_pos_a, const Arr& t_vel_a,
-                 const Arr& t_rpy_a, const Arr& t_omega_a, const Arr& phase_a, double duty,
-                 double swing_time, const Arr& liftoff_a, const Arr& footholds_a,
+  py::tuple tick(const DIn& q_a, const DIn& v_a, const DIn& R_a, const DIn& foot_pos_a,
+                 const BIn& stance_a,
+                 const DIn& forces_a, const DIn& t_pos_a, const DIn& t_vel_a,
+                 const DIn& t_rpy_a, const DIn& t_omega_a, const DIn& phase_a, double duty,
+                 double swing_time, const DIn& liftoff_a, const DIn& footholds_a,
                  double base_z, double clearance, double max_apex_below_hip,
-                 const Arr& tau_max_a, const Arr& tau_clamp_a) {
-    if (stance_a.size() != 4) throw std::invalid_argument("stance: 4 flags");
-    const bool* stance = stance_a.data();
+                 const DIn& tau_max_a, const DIn& tau_clamp_a) {
+    const bool* stance = in(stance_a, 4, "stance");
     const double* q = in(q_a, NV + 1, "q");
     const double* v = in(v_a, NV, "v");
     const double* tau_clamp = in(tau_clamp_a, 12, "tau_clamp");
@@ -475,7 +474,7 @@ class Front {
 
   // fault_detect._record with this tick's model terms (those of the last `compute`: M's
   // joint rows, the joint bias + damping, the feet's joint-column Jacobian transposed).
-  void record(const Arr& v_a, const Arr& tau_a, const Arr& q_a) {
+  void record(const DIn& v_a, const DIn& tau_a, const DIn& q_a) {
     if (det_v_ == nullptr) throw std::runtime_error("bind_detector was not called");
     const double* v = in(v_a, NV, "v");
     const double* tau = in(tau_a, 12, "tau");
@@ -492,7 +491,7 @@ class Front {
 
   // ActuatorFaultDetector.observe's residual of the recorded tick from the velocity that
   // followed it: (r, any |r| > r_min), the running max of |r| updated in place.
-  py::tuple residual(const Arr& v_a, const Arr& foot_force_a) {
+  py::tuple residual(const DIn& v_a, const DIn& foot_force_a) {
     if (det_v_ == nullptr) throw std::runtime_error("bind_detector was not called");
     const double* v = in(v_a, NV, "v");
     const double* ff = in(foot_force_a, 12, "foot_force");

@@ -46,7 +46,7 @@ class WorldStep {
   }
 
   // World.step without a friction patch: returns (bad_tau, diverged, load or None).
-  py::tuple step(const Arr& tau_a, bool track_load, bool diverged) {
+  py::tuple step(const DIn& tau_a, bool track_load, bool diverged) {
     const double* tau = in(tau_a, 12, "tau");
     bool bad_tau = false;
     for (int k = 0; k < 12; ++k) {
