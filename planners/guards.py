@@ -97,6 +97,9 @@ class GuardResult:
 
 
 _LEG_IDX = np.arange(4)
+_UPPER = np.triu(np.ones((4, 4), dtype=bool), 1)
+"""The pairs (i, j), i < j, of the four legs."""
+_UPPER.setflags(write=False)
 _ALL_LEGS = np.ones(4, dtype=bool)
 _SIDE_SIGN = np.where(LEFT, 1.0, -1.0)
 
@@ -279,9 +282,10 @@ class SafetyGuards:
         diff = xy[:, None, :] - xy[None, :, :]
         dist = np.hypot(diff[..., 0], diff[..., 1])
         moved = np.zeros(4, dtype=bool)
-        close = np.argwhere(np.triu(dist < d_min, 1) & (guarded[:, None] | guarded[None, :]))
-        if close.size == 0:
+        near = (dist < d_min) & _UPPER & (guarded[:, None] | guarded[None, :])
+        if not near.any():
             return 0, moved
+        close = np.argwhere(near)
         yaw = ctx.state.rpy[2]
         lateral = np.array([-math.sin(yaw), math.cos(yaw)])  # body +y in the world
         for i, j in close:

@@ -23,6 +23,7 @@ trials in one process is processed once.
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -141,8 +142,13 @@ class TraversabilityMap:
 
     def inpainted_height(self, x, y) -> np.ndarray:
         """z_inp at the nearest vertex of world (x, y) (edge value outside the grid) [m]."""
-        i, j = self.index(x, y)
         ny, nx = self.shape
+        if isinstance(x, float) and isinstance(y, float):  # one point (also np.float64)
+            u, v = (x - self.origin[0]) / self.resolution, (y - self.origin[1]) / self.resolution
+            if math.isfinite(u) and math.isfinite(v):  # round: rint's half-to-even, as an int
+                i, j = round(u), round(v)
+                return self.z_inp[min(max(j, 0), ny - 1), min(max(i, 0), nx - 1)]
+        i, j = self.index(x, y)
         return self.z_inp[np.clip(j, 0, ny - 1), np.clip(i, 0, nx - 1)]
 
     def padded_trav(self, pad: int) -> FloatArray:
