@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext, late_swing
 from planners.guards import GuardConfig, SafetyGuards, guards_for
 from planners.traversability import TraversabilityConfig, TraversabilityMap, traversability_map
+from sim import native as sim_native
 from sim.exceptions import ConfigError
 
 GUARD_SEARCH_SCOPES = ("all", "invalid_nominal")
@@ -206,6 +208,10 @@ def hips_under_twist(
     return np.stack([pos_xy[0] + c * lx - s * ly, pos_xy[1] + s * lx + c * ly], axis=-1)
 
 
+_FOUR = np.ones(4, dtype=bool)
+_FOUR.setflags(write=False)
+
+
 class QuadSDKPlanner(FootstepPlanner):
     """Quad-SDK's local footstep planner on a traversability map of the terrain."""
 
@@ -217,6 +223,8 @@ class QuadSDKPlanner(FootstepPlanner):
         """The guards of the robot of the last plan (from PlanContext.robot)."""
         self._terrain: object | None = None
         self._map: TraversabilityMap | None = None
+        self._spiral: tuple[np.ndarray, Any] | None = None
+        """The padded layer and sim.native's `Spiral` on it (`_native_spiral`)."""
         self.totals: dict[str, int] = {}
         """Counters summed over the trial."""
         self.reset()
@@ -252,6 +260,23 @@ class QuadSDKPlanner(FootstepPlanner):
             self._trav_pad = self._map.padded_trav(self._pad)
             self._z_pad = np.pad(self._map.z_inp, self._pad, mode="edge")
         return self._map
+
+    def _native_spiral(self) -> Any:
+        """sim.native's `Spiral` on the current padded layer (rebuilt when a subclass or a new
+        map replaces the layer), or None when the module is not built."""
+        if self._spiral is not None and self._spiral[0] is self._trav_pad:
+            return self._spiral[1]
+        module = sim_native.module()
+        tmap = self._map
+        if module is None or tmap is None:
+            return None
+        ny, nx = tmap.shape
+        spiral = module.Spiral(
+            self._trav_pad, tmap.origin[0], tmap.origin[1], tmap.resolution, nx, ny, self._rc,
+            self._pad, self._di, self._dj, self._off, self._off_norm,
+        )  # fmt: skip
+        self._spiral = (self._trav_pad, spiral)
+        return spiral
 
     # -- planning ----------------------------------------------------------------------------
     def nominal(self, ctx: PlanContext) -> np.ndarray:
@@ -303,8 +328,17 @@ class QuadSDKPlanner(FootstepPlanner):
         the guard mask changed the choice (4,).
 
         With ``ctx`` and guard_search, cells the side / workspace guards would move are skipped.
-        Needs :meth:`traversability` to have been called for the terrain.
+        Needs :meth:`traversability` to have been called for the terrain. Where no guard test
+        is due, one compiled call (sim.native's `Spiral.search`, bit for bit the numpy below).
         """
+        cfg = self.cfg
+        spiral = self._native_spiral() if p_nom.shape == (4, 2) else None
+        if spiral is not None:
+            k, found, nominal_ok = spiral.search(p_nom, p_prev, cfg.trav_threshold, cfg.prev_weight)
+            scoped = ~nominal_ok if cfg.guard_search_scope == "invalid_nominal" else _FOUR
+            if ctx is None or self.guards is None or not cfg.guard_search or not scoped.any():
+                best = np.where(found[:, None], p_nom + self._off[k], p_nom)
+                return best, found, np.zeros(4, dtype=bool)
         jj, ii = self._disk(p_nom)
         valid = self._trav_pad[jj, ii] > self.cfg.trav_threshold
         rel = self._off[None, :, :] + (p_nom - p_prev)[:, None, :]  # c - p_prev
@@ -351,7 +385,10 @@ class QuadSDKPlanner(FootstepPlanner):
 
     def hazard_near(self, p_nom: np.ndarray) -> np.ndarray:
         """Whether the search disk of each foothold of ``p_nom`` (4, 2) holds a cell the map
-        rejects (4,): a hole, a step edge, too steep or too rough."""
+        rejects (4,): a hole, a step edge, too steep or too rough (compiled: sim.native)."""
+        spiral = self._native_spiral() if p_nom.shape == (4, 2) else None
+        if spiral is not None:
+            return spiral.hazard_near(p_nom, self.cfg.trav_threshold)
         jj, ii = self._disk(p_nom)
         return np.any(self._trav_pad[jj, ii] <= self.cfg.trav_threshold, axis=1)
 

@@ -26,7 +26,15 @@ HERE = Path(__file__).resolve().parent
 SOURCES = {
     "_native": tuple(
         HERE / f
-        for f in ("module.cpp", "wbc_front.cpp", "world.cpp", "stack.cpp", "mpc.cpp", "course.cpp")
+        for f in (
+            "module.cpp",
+            "wbc_front.cpp",
+            "world.cpp",
+            "stack.cpp",
+            "mpc.cpp",
+            "course.cpp",
+            "search.cpp",
+        )
     )
 }
 """Module name -> its C++ sources."""

@@ -40,4 +40,5 @@ PYBIND11_MODULE(_native, mod) {
   native::bind_stack(mod);
   native::bind_mpc(mod);
   native::bind_course(mod);
+  native::bind_search(mod);
 }

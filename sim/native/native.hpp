@@ -90,6 +90,7 @@ void bind_world(py::module_& mod);
 void bind_stack(py::module_& mod);
 void bind_mpc(py::module_& mod);
 void bind_course(py::module_& mod);
+void bind_search(py::module_& mod);
 
 }  // namespace native
 
