@@ -480,7 +480,7 @@ class ConvexMPC:
         x, xr, feet, con = self._check_inputs(x0, x_ref, feet_world, contact)
         pat = self._pattern(con)
         assert self._native is not None
-        status, iterations, H, g, horizon, pred, build_s, solve_s = self._native.solve(
+        status, iterations, H, g, horizon, pred, _, solve_s = self._native.solve(
             x, xr, feet, _yaw(xr), pat.pairs, pat.step, pat.cols, pat.tables, pat.C, pat.u,
             pat.g_force,
         )  # fmt: skip

@@ -3,10 +3,10 @@
 `python -m sim.native.build` (run by `make setup`) compiles them into one module,
 `_native`: the set-up of the whole-body QP (`wbc_front.cpp`, for controllers.wbc), the
 world's step and state readout (`world.cpp`, for sim.world), the references (`stack.cpp`),
-the MPC's build, solve and prediction (`mpc.cpp`, for controllers.mpc) and the trial loop's
-geometry (`course.cpp`, for episode.course and sim.terrain). `module()` gives it when it is
-built, else None, and the Python paths run instead with the same results, only slower
-(bench.perf prints which).
+the MPC's build, solve and prediction (`mpc.cpp`, for controllers.mpc), the trial loop's
+geometry (`course.cpp`, for episode.course and sim.terrain) and Quad-SDK's spiral search
+(`search.cpp`, for planners.quadsdk). `module()` gives it when it is built, else None, and
+the Python paths run instead with the same results, only slower (bench.perf prints which).
 """
 
 from __future__ import annotations
