@@ -146,8 +146,8 @@ class TraversabilityMap:
         if isinstance(x, float) and isinstance(y, float):  # one point (also np.float64)
             u, v = (x - self.origin[0]) / self.resolution, (y - self.origin[1]) / self.resolution
             if math.isfinite(u) and math.isfinite(v):  # round: rint's half-to-even, as an int
-                i, j = round(u), round(v)
-                return self.z_inp[min(max(j, 0), ny - 1), min(max(i, 0), nx - 1)]
+                iu, jv = round(u), round(v)
+                return self.z_inp[min(max(jv, 0), ny - 1), min(max(iu, 0), nx - 1)]
         i, j = self.index(x, y)
         return self.z_inp[np.clip(j, 0, ny - 1), np.clip(i, 0, nx - 1)]
 
