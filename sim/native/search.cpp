@@ -5,7 +5,9 @@
 // truncating conversion, np.minimum / np.maximum of integers), the cost off_norm + w ·
 // hypot(offset + p_nom − p_prev) (np.hypot is libm's hypot), +inf on invalid cells, and
 // np.argmin's first least cost (its first NaN, if any).
+#if defined(__SSE2__)
 #include <emmintrin.h>
+#endif
 
 #include <cmath>
 #include <limits>
@@ -15,8 +17,18 @@
 namespace native {
 namespace {
 
-// numpy's float64 -> intp cast on x86-64 (cvttsd2si: INT64_MIN for NaN and out of range)
-int64_t to_index(double x) { return _mm_cvttsd_si64(_mm_set_sd(x)); }
+// numpy's float64 -> intp cast: on x86-64 the truncating cvttsd2si, INT64_MIN for NaN and out
+// of range (elsewhere the same rule spelled out; a cast there is the platform's own)
+int64_t to_index(double x) {
+#if defined(__SSE2__)
+  return _mm_cvttsd_si64(_mm_set_sd(x));
+#else
+  if (!(x > -9.2233720368547758e18 && x < 9.2233720368547758e18)) {
+    return std::numeric_limits<int64_t>::min();
+  }
+  return static_cast<int64_t>(x);
+#endif
+}
 
 class Spiral {
  public:
