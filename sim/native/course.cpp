@@ -18,9 +18,6 @@
 namespace native {
 namespace {
 
-double py_min(double a, double b) { return b < a ? b : a; }
-double py_max(double a, double b) { return b > a ? b : a; }
-
 class Course {
  public:
   Course() { hypot_ = py::module_::import("math").attr("hypot"); }

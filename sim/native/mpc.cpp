@@ -23,10 +23,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 using qpgen2_t = int (*)(double*, double*, int, double*, double*, double*, double*, double*, int,
                          int, int*, int*, int*, double*, int);
 
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
 class Mpc {
  public:
   // The constants of ConvexMPC (its _q, _L, _U, _t, _half_t2, _inertia_inv) and of the

@@ -1,6 +1,7 @@
 // What the compiled parts of sim.native share: array conversions and numpy's BLAS.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -76,6 +77,15 @@ inline double* bound(const py::array& a, py::ssize_t size, const char* name) {
                                 ": not a writeable C-contiguous float64 array of its size");
   }
   return static_cast<double*>(a.request().ptr);
+}
+
+// Python's min and max of two floats (the first argument unless the second compares better).
+inline double py_min(double a, double b) { return b < a ? b : a; }
+inline double py_max(double a, double b) { return b > a ? b : a; }
+
+// Wall time since t0 [s].
+inline double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 // stack.cpp's kernels, for wbc_front.cpp's tick: the swing references (4 feet, (4, 3)

@@ -14,9 +14,6 @@
 namespace native {
 namespace {
 
-double py_min(double a, double b) { return b < a ? b : a; }
-double py_max(double a, double b) { return b > a ? b : a; }
-
 // Python's float %: fmod, then moved into the divisor's sign.
 double py_mod(double x, double y) {
   double mod = std::fmod(x, y);

@@ -344,7 +344,7 @@ class Front {
         status = check(x);
       }
     }
-    *seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    *seconds = seconds_since(t0);
     *have_tau = status[0] == 's';  // "solved"
     if (*have_tau) {
       // tau = M[jv] @ qdd + hj - Jt[6:18, jv].T @ f
@@ -431,8 +431,7 @@ class Front {
     bool have_tau = false;
     double solve_s = 0.0;
     const char* status = solve_raw(x, tau, &have_tau, &solve_s);
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double seconds = seconds_since(t0);
     py::object out = py::none();
     // LocomotionStack: out.ok and math.isfinite(out.tau.sum()), then
     // np.minimum(np.maximum(tau, -tau_max), tau_max)
@@ -587,18 +586,17 @@ class Front {
     for (int r = 0; r < NE; ++r) {
       double s = 0.0;
       for (int c = 0; c < NX; ++c) s += A_[r * NX + c] * x[c];
-      worst = max_(worst, std::fabs(s - b_[r]));
-      bmax = max_(bmax, std::fabs(b_[r]));
+      worst = py_max(worst, std::fabs(s - b_[r]));
+      bmax = py_max(bmax, std::fabs(b_[r]));
     }
     for (int r = 0; r < NI; ++r) {
       double s = 0.0;
       for (int c = 0; c < NX; ++c) s += C_[r * NX + c] * x[c];
-      worst = max_(max_(worst, s - up_[r]), lo_[r] - s);
+      worst = py_max(py_max(worst, s - up_[r]), lo_[r] - s);
     }
     if (worst != worst) return "nan";
     return worst > tol_ * (1.0 + bmax) ? "infeasible" : "solved";
   }
-  static double max_(double a, double b) { return b > a ? b : a; }  // Python's max
 };
 
 }  // namespace

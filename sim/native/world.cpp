@@ -147,10 +147,6 @@ class WorldStep {
  double physics_s() const { return physics_s_; }
 
  private:
-  static double seconds_since(std::chrono::steady_clock::time_point t0) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  }
-
   static void check_index(int i, int n, const char* name) {
     if (i < 0 || i >= n) throw std::invalid_argument(std::string(name) + ": index out of range");
   }
