@@ -34,6 +34,8 @@ SOURCES = {
             "mpc.cpp",
             "course.cpp",
             "search.cpp",
+            "stability.cpp",
+            "feasible.cpp",
         )
     )
 }

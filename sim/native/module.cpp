@@ -41,4 +41,6 @@ PYBIND11_MODULE(_native, mod) {
   native::bind_mpc(mod);
   native::bind_course(mod);
   native::bind_search(mod);
+  native::bind_stability(mod);
+  native::bind_feasible(mod);
 }

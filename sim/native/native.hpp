@@ -101,6 +101,8 @@ void bind_stack(py::module_& mod);
 void bind_mpc(py::module_& mod);
 void bind_course(py::module_& mod);
 void bind_search(py::module_& mod);
+void bind_stability(py::module_& mod);
+void bind_feasible(py::module_& mod);
 
 }  // namespace native
 
