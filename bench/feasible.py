@@ -266,10 +266,58 @@ class FeasibleConfig:
     """Vertices of the polygonal norm of the margin."""
     project_swing: bool = True
     """Project feet out of contact onto the ground (FT-Net); False: stance feet only."""
+    native: bool = True
+    """Check in one compiled call (sim.native's `Feasible`, bit for bit the Python path) where
+    it applies: the module built, a heightfield, swing feet projected, quadprog and daqp the
+    releases it calls; anything it does not decide goes to the Python path."""
 
 
 _ALL_LEGS = np.ones(4, dtype=bool)
 _ALL_LEGS.setflags(write=False)
+
+_NATIVE_DONE, _NATIVE_FAILED, _NATIVE_PYTHON = 0, 1, 2
+"""sim.native's `Feasible.check` codes: its result, an LP failed, the Python path decides."""
+
+
+def native_checker(builder: ProblemBuilder, n_dirs: int) -> Any | None:
+    """sim.native's `Feasible` on `builder`'s model, data and terrain, or None where it does
+    not apply (not built, not a heightfield, other quadprog / daqp releases)."""
+    from importlib.metadata import version
+
+    from controllers.hotqp import NATIVE_DAQP, daqp_defaults
+    from controllers.mpc import NATIVE_QUADPROG
+    from sim import native
+
+    module = native.module()
+    terrain = builder.terrain
+    if module is None or not isinstance(terrain, Heightfield):
+        return None
+    if version("quadprog") != NATIVE_QUADPROG or version("daqp") != NATIVE_DAQP:
+        return None
+    import daqp
+    import quadprog
+
+    settings = daqp_defaults()
+    settings["eps_prox"] = lp.EPS_PROX
+    return module.Feasible(
+        builder.model,
+        builder.data,
+        builder.frames,
+        [int(c) for c in builder.cols.ravel()],
+        builder.radius,
+        builder.weight,
+        np.ascontiguousarray(builder.limits, dtype=float).ravel(),
+        np.ascontiguousarray(terrain.heights, dtype=float),
+        float(terrain.resolution),
+        float(terrain.origin[0]),
+        float(terrain.origin[1]),
+        _directions(n_dirs),
+        lp.TOL,
+        R_MAX,
+        quadprog.__file__,
+        daqp.__file__,
+        settings,
+    )
 
 
 class FeasibleRegionObserver:
@@ -282,6 +330,8 @@ class FeasibleRegionObserver:
         world = ctx.world
         mass = float(world.model.body_subtreemass[world.index.base_body])
         self._builder = ProblemBuilder(world.robot, world.terrain, ctx.stack.foot_radius, mass)
+        use_native = self.cfg.native and self.cfg.project_swing and self.cfg.every > 0
+        self._native = native_checker(self._builder, self.cfg.directions) if use_native else None
         self._faults = ctx.extras.get("faults")
         self._mu0 = float(world.cfg.contact.friction[0])
         self._stand_time = float(ctx.stack.cfg.stand_time)
@@ -319,15 +369,9 @@ class FeasibleRegionObserver:
             capacity = self._faults.capacity()
         else:
             mu, capacity = np.full(4, self._mu0), np.ones(12)
-        problem = self._builder.build(state, _ALL_LEGS, mu, capacity, self.cfg.project_swing)
         with_margin = self._checks % max(1, self.cfg.margin_every) == 0
         self._checks += 1
-        if with_margin:
-            check = feasible_margin(problem, state.com[0:2], self.cfg.directions)
-            ok, feasible = check.ok, check.feasible
-        else:
-            result = is_feasible(problem, state.com[0:2])
-            ok, feasible = result is not None, bool(result)
+        ok, feasible, margin = self._check(state, mu, capacity, with_margin)
         if not ok:
             self.failures += 1
             return
@@ -337,7 +381,25 @@ class FeasibleRegionObserver:
             self.first_infeasible = float(state.t)
         if with_margin:
             self.margin_times.append(state.t)
-            self.margins.append(check.margin)
+            self.margins.append(margin)
+
+    def _check(
+        self, state: RobotState, mu: np.ndarray, capacity: np.ndarray, with_margin: bool
+    ) -> tuple[bool, bool, float]:
+        """(ok, feasible, margin: NaN without `with_margin`) of the state's COM."""
+        if self._native is not None:
+            code, feasible, margin = self._native.check(
+                state.q_pin, state.foot_pos, state.foot_contact, state.com, mu, capacity,
+                with_margin,
+            )  # fmt: skip
+            if code != _NATIVE_PYTHON:
+                return code == _NATIVE_DONE, feasible, margin
+        problem = self._builder.build(state, _ALL_LEGS, mu, capacity, self.cfg.project_swing)
+        if with_margin:
+            check = feasible_margin(problem, state.com[0:2], self.cfg.directions)
+            return check.ok, check.feasible, check.margin
+        result = is_feasible(problem, state.com[0:2])
+        return result is not None, bool(result), float("nan")
 
     def summary(self, ctx: TrialContext, state: RobotState) -> dict[str, Any]:
         n, nm = len(self.feasible), len(self.margins)
@@ -368,6 +430,7 @@ __all__ = [
     "feasible_margin_lp",
     "is_feasible",
     "is_feasible_lp",
+    "native_checker",
     "region_extent",
     "region_extent_lp",
 ]

@@ -72,6 +72,17 @@ DAQP_SETTINGS = (
 """The fields of DAQP's settings struct, in its order (daqp.solve's keyword names)."""
 
 
+def daqp_defaults() -> dict[str, float]:
+    """The settings `daqp.solve` passes to DAQP when none are given (its signature's
+    defaults), by DAQP_SETTINGS name."""
+    import inspect
+
+    import daqp
+
+    params = inspect.signature(daqp.solve).parameters
+    return {k: params[k].default for k in DAQP_SETTINGS}
+
+
 NATIVE_DAQP = "0.11.0"
 """The daqp release whose C structs sim/native/wbc_front.cpp declares (constraints.txt pins
 it); with another, the WBC solves through `daqp.solve`."""
@@ -196,10 +207,7 @@ class DaqpHot(HotQP):
 
     def settings(self) -> dict[str, float]:
         """The settings `daqp.solve` passes to DAQP when none are given: its defaults."""
-        import inspect
-
-        params = inspect.signature(self._daqp.solve).parameters
-        return {k: params[k].default for k in DAQP_SETTINGS}
+        return daqp_defaults()
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray]:
         """Views (A, C) of the solver's own stacked constraint matrix: a caller that fills

@@ -40,7 +40,7 @@ SOURCES = {
     )
 }
 """Module name -> its C++ sources."""
-HEADERS = (HERE / "native.hpp",)
+HEADERS = (HERE / "native.hpp", HERE / "libs.hpp")
 DEFINES = (
     "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
     "BOOST_MPL_LIMIT_LIST_SIZE=30",

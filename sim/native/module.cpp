@@ -1,7 +1,7 @@
 // The sim.native extension module: numpy's BLAS, the WBC set-up, the world step.
 #include <dlfcn.h>
 
-#include "native.hpp"
+#include "libs.hpp"
 
 namespace native {
 
@@ -28,6 +28,14 @@ void init_blas(const std::string& path) {
     throw std::runtime_error("scipy_cblas_dgemm64_ / dgemv64_ / ddot64_ not found in " + path);
   }
   g_blas = Blas{gemm, gemv, ddot};
+}
+
+void* loaded_symbol(const std::string& library, const char* name) {
+  void* lib = dlopen(library.c_str(), RTLD_NOW | RTLD_NOLOAD);
+  if (lib == nullptr) throw std::runtime_error("not loaded: " + library);
+  void* sym = dlsym(lib, name);
+  if (sym == nullptr) throw std::runtime_error(std::string(name) + " not found in " + library);
+  return sym;
 }
 
 }  // namespace native

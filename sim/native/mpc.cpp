@@ -3,7 +3,6 @@
 // arguments numpy's matmul passes it for each product, the element-wise operations in
 // numpy's order, quadprog's own qpgen2_ (in the quadprog module's library) on the arrays its
 // solve_qp hands it, and controllers.qp.QPBackend.solve's checks of the data and the result.
-#include <dlfcn.h>
 
 #include <chrono>
 #include <cmath>
@@ -11,17 +10,13 @@
 #include <string>
 #include <vector>
 
-#include "native.hpp"
+#include "libs.hpp"
 
 namespace native {
 namespace {
 
 constexpr int kColMajor = 102;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-// quadprog's solver (0.1.14: solve.QP.c's C signature; the return value is its error code)
-using qpgen2_t = int (*)(double*, double*, int, double*, double*, double*, double*, double*, int,
-                         int, int*, int*, int*, double*, int);
 
 class Mpc {
  public:
@@ -38,10 +33,7 @@ class Mpc {
     copy(t, N_ + 1, t_, "t");
     copy(half_t2, N_, half_t2_, "half_t2");
     copy(inertia_inv, 9, Iinv_, "inertia_inv");
-    void* lib = dlopen(quadprog_library.c_str(), RTLD_NOW | RTLD_NOLOAD);
-    if (lib == nullptr) throw std::runtime_error("quadprog is not loaded: " + quadprog_library);
-    qpgen2_ = reinterpret_cast<qpgen2_t>(dlsym(lib, "qpgen2_"));
-    if (qpgen2_ == nullptr) throw std::runtime_error("qpgen2_ not found in " + quadprog_library);
+    qpgen2_ = reinterpret_cast<qpgen2_t>(loaded_symbol(quadprog_library, "qpgen2_"));
     gemm_ = blas().gemm;
     gemv_ = blas().gemv;
   }

@@ -11,7 +11,6 @@
 //   called with the arguments numpy's dot passes, so that the sums are numpy's.
 // - Elementwise steps: the operations of controllers.wbc_kernel in the same order, compiled
 //   without contraction into fused multiply-adds (-ffp-contract=off), as numba compiles them.
-#include <dlfcn.h>
 
 #include <algorithm>
 #include <array>
@@ -19,7 +18,6 @@
 #include <cmath>
 #include <string>
 
-#include <boost/python.hpp>
 #include <pybind11/eigen.h>
 
 #include <pinocchio/multibody.hpp>
@@ -27,11 +25,10 @@
 #include <pinocchio/algorithm/compute-all-terms.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 
-#include "native.hpp"
+#include "libs.hpp"
 
 namespace native {
 
-namespace bp = boost::python;
 namespace pin = pinocchio;
 
 namespace {
@@ -40,42 +37,6 @@ constexpr int NV = 18;  // velocity dimension (6 + 12); controllers.wbc_kernel.N
 constexpr int J0 = 6;   // first joint column; controllers.wbc_kernel.J0
 constexpr int NX = NV + 12;
 constexpr int NE = 18, NI = 32;  // equality and inequality rows of the QP
-
-// DAQP 0.11's C interface (api.h / types.h), called in the library the daqp package built
-// (constraints.txt pins the version): the problem, settings and result of daqp_quadprog,
-// field for field.
-struct DaqpProblem {
-  int n, m, ms;
-  double *H, *f, *A, *bupper, *blower;
-  int* sense;
-  int* break_points;
-  int nh;
-  int problem_type;
-};
-struct DaqpSettings {
-  double primal_tol, dual_tol, zero_tol, pivot_tol, progress_tol;
-  int cycle_tol, iter_limit;
-  double fval_bound, eps_prox, eta_prox, rho_soft, rel_subopt, abs_subopt, sing_tol,
-      refactor_tol, time_limit, w_soft;
-  int eq_reduction, presolve;
-};
-struct DaqpResult {
-  double *x, *lam;
-  double fval, soft_slack;
-  int exitflag, iter, nodes;
-  double solve_time, setup_time;
-};
-using quadprog_t = void (*)(DaqpResult*, DaqpProblem*, DaqpSettings*);
-
-template <class T>
-T& unwrap(const py::object& h, const char* what) {
-  bp::object o(bp::handle<>(bp::borrowed(h.ptr())));
-  bp::extract<T&> e(o);
-  if (!e.check()) {
-    throw std::invalid_argument(std::string("not a Pinocchio ") + what);
-  }
-  return e();
-}
 
 class Front {
  public:
@@ -268,10 +229,7 @@ class Front {
   // settings (read off its signature by the caller) and HotQP.tol.
   void bind_daqp(const std::string& library, py::array stacked, py::array bu, py::array bl,
                  py::array sense, py::dict settings, double tol) {
-    void* lib = dlopen(library.c_str(), RTLD_NOW | RTLD_NOLOAD);
-    if (lib == nullptr) throw std::runtime_error("the daqp module is not loaded: " + library);
-    quadprog_ = reinterpret_cast<quadprog_t>(dlsym(lib, "daqp_quadprog"));
-    if (quadprog_ == nullptr) throw std::runtime_error("daqp_quadprog not found in " + library);
+    quadprog_ = reinterpret_cast<daqp_quadprog_t>(loaded_symbol(library, "daqp_quadprog"));
     if (bound(stacked, (NE + NI) * NX, "stacked") != A_ || C_ != A_ + NE * NX) {
       throw std::invalid_argument("stacked: A and C must be its two views");
     }
@@ -283,13 +241,7 @@ class Front {
     }
     sense_ = static_cast<int*>(sense.request().ptr);
     keep_daqp_ = {stacked, bu, bl, sense};
-    auto f = [&](const char* k) { return settings[k].cast<double>(); };
-    auto i = [&](const char* k) { return settings[k].cast<int>(); };
-    st_ = DaqpSettings{f("primal_tol"), f("dual_tol"), f("zero_tol"), f("pivot_tol"),
-                       f("progress_tol"), i("cycle_tol"), i("iter_limit"), f("fval_bound"),
-                       f("eps_prox"), f("eta_prox"), f("rho_soft"), f("rel_subopt"),
-                       f("abs_subopt"), f("sing_tol"), f("refactor_tol"), f("time_limit"),
-                       f("w_soft"), i("eq_reduction"), i("presolve")};
+    st_ = daqp_settings(settings);
     tol_ = tol;
   }
 
@@ -549,7 +501,7 @@ class Front {
       *wt_, *damping_, *gains_, *q_nom_;
   Eigen::VectorXd a0_;
   pin::Data::Matrix6x J6_;
-  quadprog_t quadprog_ = nullptr;
+  daqp_quadprog_t quadprog_ = nullptr;
   double *bu_ = nullptr, *bl_ = nullptr;
   int* sense_ = nullptr;
   std::array<py::array, 4> keep_daqp_;
