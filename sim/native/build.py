@@ -13,6 +13,7 @@ Exit 0 when the module is built (or up to date), 2 with a one-line error when it
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import shutil
@@ -20,6 +21,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -110,8 +112,9 @@ def _mujoco() -> Path:
     return found[0]
 
 
-def command(name: str) -> list[str]:
-    """The g++ command line that builds module `name`."""
+def _flags() -> tuple[list[str], list[str]]:
+    """(compile, link) arguments of the module: g++ and its flags, defines and include
+    directories; the libraries it links."""
     import pybind11
 
     prefix = _prefix()
@@ -122,7 +125,7 @@ def command(name: str) -> list[str]:
         raise BuildError(f"no C++ compiler {compiler!r} on PATH")
     lib = prefix / "lib"
     mj = _mujoco()
-    return [
+    compile_args = [
         compiler,
         *FLAGS,
         *(f"-D{d}" for d in DEFINES),
@@ -131,7 +134,8 @@ def command(name: str) -> list[str]:
         f"-I{pybind11.get_include()}",
         f"-I{sysconfig.get_paths()['include']}",
         f"-I{mj.parent / 'include'}",
-        *map(str, SOURCES[name]),
+    ]
+    link_args = [
         f"-L{lib}",
         "-lpinocchio_default",
         f"-lboost_python{sys.version_info.major}{sys.version_info.minor}",
@@ -141,10 +145,50 @@ def command(name: str) -> list[str]:
         f"-Wl,-rpath,{mj.parent}",
         "-ldl",
     ]
+    return compile_args, link_args
+
+
+def command(name: str) -> list[str]:
+    """The one g++ command line that builds module `name` (what `build` runs in parts)."""
+    compile_args, link_args = _flags()
+    return [*compile_args, *map(str, SOURCES[name]), *link_args]
+
+
+OBJECTS = HERE / ".obj"
+"""Compiled sources, by a digest of everything that goes into them (git-ignored)."""
+
+
+def _object(source: Path, compile_args: list[str], versions_json: str) -> Path:
+    """Where `source`'s object is kept: named by the digest of its text, the headers', the
+    compile arguments and the packages' versions (an unchanged source is not compiled again)."""
+    h = hashlib.sha256()
+    for part in (" ".join(compile_args), versions_json):
+        h.update(part.encode())
+    for f in (source, *HEADERS):
+        h.update(f.read_bytes())
+    return OBJECTS / f"{source.stem}-{h.hexdigest()[:16]}.o"
+
+
+def _compile(source: Path, obj: Path, compile_args: list[str]) -> str:
+    """Compile `source` into `obj` (atomically); "" or g++'s first error line."""
+    fd, tmp = tempfile.mkstemp(suffix=".o", dir=OBJECTS)
+    os.close(fd)
+    try:
+        cmd = [*(a for a in compile_args if a != "-shared"), "-c", str(source), "-o", tmp]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr)
+            return f"g++ failed on {source.name}: {first.strip()[:300]}"
+        os.replace(tmp, obj)
+        return ""
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def build(name: str, force: bool = False) -> Path:
-    """Build module `name` (unless newer than its source); its path."""
+    """Build module `name` (unless newer than its source); its path. Each source is compiled
+    on its own, in parallel, and its object kept: a change recompiles only what it touches."""
     out = module_path(name)
     newest = max(f.stat().st_mtime for f in (*SOURCES[name], *HEADERS))
     stamp = stamp_path(name)
@@ -152,14 +196,26 @@ def build(name: str, force: bool = False) -> Path:
     fresh = out.is_file() and out.stat().st_mtime >= newest
     if not force and fresh and stamp.is_file() and stamp.read_text() == current:
         return out
+    compile_args, link_args = _flags()
+    OBJECTS.mkdir(exist_ok=True)
+    objects = [_object(src, compile_args, current) for src in SOURCES[name]]
+    todo = [(s, o) for s, o in zip(SOURCES[name], objects, strict=True) if force or not o.is_file()]
+    with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
+        errors = [e for e in pool.map(lambda so: _compile(*so, compile_args), todo) if e]
+    if errors:
+        raise BuildError(errors[0])
+    keep = set(objects)
+    for old in OBJECTS.glob("*.o"):  # objects of earlier versions of the sources
+        if old not in keep and old.stem.rsplit("-", 1)[0] in {s.stem for s in SOURCES[name]}:
+            old.unlink(missing_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=out.suffix, dir=HERE)
     os.close(fd)
-    cmd = command(name) + ["-o", tmp]
     try:
+        cmd = [compile_args[0], "-shared", *map(str, objects), *link_args, "-o", tmp]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             first = next((ln for ln in proc.stderr.splitlines() if "error" in ln), proc.stderr)
-            raise BuildError(f"g++ failed on {name}: {first.strip()[:300]}")
+            raise BuildError(f"linking {name} failed: {first.strip()[:300]}")
         os.replace(tmp, out)
         stamp.write_text(current)
     finally:
