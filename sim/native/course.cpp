@@ -97,24 +97,8 @@ double height_at(const DIn& H_a, double ox, double oy, double res, double x, dou
   if (H_a.nd != 2 || H_a.dim0 < 2 || H_a.dim1 < 2) {
     throw std::invalid_argument("height_at: a 2-D heights array of at least 2 x 2 expected");
   }
-  const auto ny = static_cast<long>(H_a.dim0), nx = static_cast<long>(H_a.dim1);
-  const double u = py_min(py_max((x - ox) / res, 0.0), nx - 1.0);
-  const double v = py_min(py_max((y - oy) / res, 0.0), ny - 1.0);
-  if (std::isnan(u) || std::isnan(v)) {
-    throw std::invalid_argument("cannot convert float NaN to integer");
-  }
-  const long iu = static_cast<long>(u), iv = static_cast<long>(v);
-  const long i = iu < nx - 2 ? iu : nx - 2;
-  const long j = iv < ny - 2 ? iv : ny - 2;
-  const double fu = u - static_cast<double>(i), fv = v - static_cast<double>(j);
-  const double* H = H_a.data;
-  const double h00 = H[j * nx + i], h11 = H[(j + 1) * nx + i + 1];
-  if (fu >= fv) {
-    const double h01 = H[j * nx + i + 1];
-    return h00 + (h01 - h00) * fu + (h11 - h01) * fv;
-  }
-  const double h10 = H[(j + 1) * nx + i];
-  return h00 + (h10 - h00) * fv + (h11 - h10) * fu;
+  const Field f{H_a.data, static_cast<long>(H_a.dim0), static_cast<long>(H_a.dim1), ox, oy, res};
+  return f.height(x, y);
 }
 
 }  // namespace

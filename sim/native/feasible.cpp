@@ -58,19 +58,12 @@ class Feasible {
            double tol, double r_max, const std::string& quadprog_library,
            const std::string& daqp_library, const py::dict& settings)
       : model_obj_(model), data_obj_(data), frames_(frames), cols_(cols), radius_(radius),
-        weight_(weight), res_(resolution), ox_(ox), oy_(oy), tol_(tol), r_max_(r_max),
-        heights_obj_(heights) {
+        weight_(weight), tol_(tol), r_max_(r_max), heights_obj_(heights),
+        field_(field_of(heights, ox, oy, resolution)) {
     m_ = &unwrap<pin::Model>(model, "Model");
     d_ = &unwrap<pin::Data>(data, "Data");
     const double* lim = in(limits, NF, "limits");
     std::copy(lim, lim + NF, limits_.begin());
-    const bool ok = heights.dtype().is(py::dtype::of<double>()) && heights.ndim() == 2 &&
-                    (heights.flags() & py::array::c_style) && heights.shape(0) >= 2 &&
-                    heights.shape(1) >= 2;
-    if (!ok) throw std::invalid_argument("heights: a C-contiguous float64 (ny, nx) array");
-    ny_ = heights.shape(0);
-    nx_ = heights.shape(1);
-    h_ = static_cast<const double*>(heights.data());
     if (dirs.nd != 2 || dirs.dim1 != 2 || dirs.dim0 < 1) {
       throw std::invalid_argument("dirs: (n, 2) expected");
     }
@@ -116,36 +109,6 @@ class Feasible {
     return py::make_tuple(code, feasible, margin);
   }
 
-  // Heightfield.ground_at: (normal, height) below (x, y), in Python's float arithmetic.
-  void ground_at(double x, double y, double* out) const {
-    const double u = (x - ox_) / res_, v = (y - oy_) / res_;
-    const double uc = py_min(py_max(u, 0.0), static_cast<double>(nx_) - 1.0);
-    const double vc = py_min(py_max(v, 0.0), static_cast<double>(ny_) - 1.0);
-    const py::ssize_t i = std::min(static_cast<py::ssize_t>(uc), nx_ - 2);
-    const py::ssize_t j = std::min(static_cast<py::ssize_t>(vc), ny_ - 2);
-    const double fu = uc - static_cast<double>(i), fv = vc - static_cast<double>(j);
-    const double h00 = h_[j * nx_ + i], h11 = h_[(j + 1) * nx_ + i + 1];
-    double gx, gy, z;
-    if (fu >= fv) {
-      const double h01 = h_[j * nx_ + i + 1];
-      gx = h01 - h00;
-      gy = h11 - h01;
-      z = h00 + (h01 - h00) * fu + (h11 - h01) * fv;
-    } else {
-      const double h10 = h_[(j + 1) * nx_ + i];
-      gx = h11 - h10;
-      gy = h10 - h00;
-      z = h00 + (h10 - h00) * fv + (h11 - h10) * fu;
-    }
-    gx = gx * (u == uc ? 1.0 : 0.0) / res_;
-    gy = gy * (v == vc ? 1.0 : 0.0) / res_;
-    const double norm = std::sqrt(gx * gx + gy * gy + 1.0);
-    out[0] = -gx / norm;
-    out[1] = -gy / norm;
-    out[2] = 1.0 / norm;
-    out[3] = z;
-  }
-
   // lp.skew of r (K, 3) into s (K, 3, 3): r @ _SKEW_FLAT as numpy's matmul calls dgemm.
   void skew(const double* r, double* s) const {
     gemm_(kRowMajor, kNoTrans, kNoTrans, K, 9, 3, 1.0, r, 3, kSkew, 9, 0.0, s, 9);
@@ -162,7 +125,7 @@ class Feasible {
     alignas(64) double j6[K * 2 * 9];  // (K, 2, 3, 3): linear rows, then angular rows
     for (int i = 0; i < K; ++i) {
       double g[4];
-      ground_at(feet[3 * i], feet[3 * i + 1], g);
+      field_.ground(feet[3 * i], feet[3 * i + 1], g);
       for (int c = 0; c < 3; ++c) normals_[3 * i + c] = g[c];
       if (contact[i]) {
         const auto& o = d.oMf[frames_[i]].translation();
@@ -374,10 +337,9 @@ class Feasible {
   std::array<int, K> frames_;
   std::array<int, NF> cols_;
   std::array<double, NF> limits_{};
-  double radius_, weight_, res_, ox_, oy_, tol_, r_max_;
+  double radius_, weight_, tol_, r_max_;
   py::array heights_obj_;
-  const double* h_ = nullptr;
-  py::ssize_t ny_ = 0, nx_ = 0;
+  Field field_;
   std::vector<double> dirs_;
   qpgen2_t qpgen2_ = nullptr;
   daqp_quadprog_t daqp_ = nullptr;

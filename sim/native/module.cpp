@@ -30,6 +30,15 @@ void init_blas(const std::string& path) {
   g_blas = Blas{gemm, gemv, ddot};
 }
 
+Field field_of(const py::array& heights, double ox, double oy, double res) {
+  const bool ok = heights.dtype().is(py::dtype::of<double>()) && heights.ndim() == 2 &&
+                  (heights.flags() & py::array::c_style) && heights.shape(0) >= 2 &&
+                  heights.shape(1) >= 2;
+  if (!ok) throw std::invalid_argument("heights: a C-contiguous float64 (ny, nx) array");
+  return Field{static_cast<const double*>(heights.data()), static_cast<long>(heights.shape(0)),
+               static_cast<long>(heights.shape(1)), ox, oy, res};
+}
+
 void* loaded_symbol(const std::string& library, const char* name) {
   void* lib = dlopen(library.c_str(), RTLD_NOW | RTLD_NOLOAD);
   if (lib == nullptr) throw std::runtime_error("not loaded: " + library);

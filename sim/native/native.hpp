@@ -2,6 +2,7 @@
 #pragma once
 
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -82,6 +83,67 @@ inline double* bound(const py::array& a, py::ssize_t size, const char* name) {
 // Python's min and max of two floats (the first argument unless the second compares better).
 inline double py_min(double a, double b) { return b < a ? b : a; }
 inline double py_max(double a, double b) { return b > a ? b : a; }
+
+// A Heightfield's grid (sim.terrain): heights (ny, nx) row-major, origin and resolution, and
+// its queries in the Python code's float arithmetic.
+struct Field {
+  const double* H = nullptr;
+  long ny = 0, nx = 0;
+  double ox = 0.0, oy = 0.0, res = 1.0;
+
+  // Heightfield.height_at (and its numba twin for arrays): the height of the triangle under
+  // (x, y), the point clamped onto the grid; throws on a NaN as Python's int() does.
+  double height(double x, double y) const {
+    Cell c = cell(x, y);
+    return c.z;
+  }
+  // Heightfield.ground_at: (normal x, y, z, height) under (x, y).
+  void ground(double x, double y, double* out) const {
+    Cell c = cell(x, y);
+    const double gx = c.gx * (c.u == c.uc ? 1.0 : 0.0) / res;
+    const double gy = c.gy * (c.v == c.vc ? 1.0 : 0.0) / res;
+    const double norm = std::sqrt(gx * gx + gy * gy + 1.0);
+    out[0] = -gx / norm;
+    out[1] = -gy / norm;
+    out[2] = 1.0 / norm;
+    out[3] = c.z;
+  }
+
+ private:
+  struct Cell {
+    double u, v, uc, vc, gx, gy, z;
+  };
+  Cell cell(double x, double y) const {
+    Cell c;
+    c.u = (x - ox) / res;
+    c.v = (y - oy) / res;
+    c.uc = py_min(py_max(c.u, 0.0), nx - 1.0);
+    c.vc = py_min(py_max(c.v, 0.0), ny - 1.0);
+    if (std::isnan(c.uc) || std::isnan(c.vc)) {
+      throw std::invalid_argument("cannot convert float NaN to integer");
+    }
+    const long iu = static_cast<long>(c.uc), iv = static_cast<long>(c.vc);
+    const long i = iu < nx - 2 ? iu : nx - 2;
+    const long j = iv < ny - 2 ? iv : ny - 2;
+    const double fu = c.uc - static_cast<double>(i), fv = c.vc - static_cast<double>(j);
+    const double h00 = H[j * nx + i], h11 = H[(j + 1) * nx + i + 1];
+    if (fu >= fv) {
+      const double h01 = H[j * nx + i + 1];
+      c.gx = h01 - h00;
+      c.gy = h11 - h01;
+      c.z = h00 + (h01 - h00) * fu + (h11 - h01) * fv;
+    } else {
+      const double h10 = H[(j + 1) * nx + i];
+      c.gx = h11 - h10;
+      c.gy = h10 - h00;
+      c.z = h00 + (h10 - h00) * fv + (h11 - h10) * fu;
+    }
+    return c;
+  }
+};
+
+// The Field of a heights array (C-contiguous float64, at least 2 x 2), kept alive by `keep`.
+Field field_of(const py::array& heights, double ox, double oy, double res);
 
 // Wall time since t0 [s].
 inline double seconds_since(std::chrono::steady_clock::time_point t0) {
