@@ -37,7 +37,9 @@ Definitions (seed 002, FT-Net; REFERENCE.md §5), in the horizontal (xy) plane u
   `VIOLATION` (the report's "what predicts a fall" table measures their lead time).
 
 Everything is sampled every `MetricsConfig.every` ticks once the robot has landed from its
-spawn pose (all four feet in contact, or the end of the stand phase).
+spawn pose (all four feet in contact, or the end of the stand phase). A sample is one compiled
+call (sim.native's StabilitySampler, `MetricsConfig.native`) that records into the observer's
+own lists, bit for bit the Python path here, which runs where the module is not built.
 
 Traces: every `MetricsConfig.trace_every` ticks the observer also keeps the time, the three
 margins and the COM / COP / ZMP ground points (NaN where undefined); with `trace_dir` set,
@@ -57,6 +59,7 @@ from typing import TYPE_CHECKING, Any
 import mujoco
 import numpy as np
 
+from sim import native
 from sim.geometry import (
     GRAVITY,
     _area,
@@ -113,6 +116,9 @@ class MetricsConfig:
     """Directory to write each trial's traces to (<trial_id>.npz); None: keep none."""
     fault_window: float = 1.0
     """Window after the fault onset of the *_after_fault columns [s]."""
+    native: bool = True
+    """Take each sample in one compiled call (sim.native's StabilitySampler, bit for bit the
+    Python path's numbers, into the same lists); the Python path where it is not built."""
 
 
 def _stat(values: list[float], how: str) -> float:
@@ -188,6 +194,26 @@ class StabilityObserver:
         self._samples = 0
         self.trace: list[tuple[float, ...]] = []
         """(t, margin, cop margin, zmp margin, com x, y, cop x, y, zmp x, y) per trace point."""
+        self._sampler = self._native_sampler() if self.cfg.native else None
+
+    def _native_sampler(self) -> Any:
+        """The compiled sample of this trial, recording into this observer's lists and dicts
+        (None: not built)."""
+        module = native.module()
+        if module is None:
+            return None
+        m, d, cfg = self._model, self._data, self.cfg
+        return module.StabilitySampler(
+            m._address, d._address, m, d, int(self._body), self._foot_body, self._mass,
+            self._radius, self._dt, self._nominal_area, GRAVITY, cfg.min_force, cfg.load_gate,
+            cfg.fault_window, cfg.zmp_window, self._stride, self._values, self._after,
+            self._first, VIOLATION, self.trace, self._faults,
+        )  # fmt: skip
+
+    @property
+    def engine(self) -> str:
+        """ "native" (the compiled sample) or "python"."""
+        return "python" if getattr(self, "_sampler", None) is None else "native"
 
     # -- measurements ------------------------------------------------------------------------
     def _momentum(self) -> tuple[list[float], list[float]]:
@@ -238,11 +264,17 @@ class StabilityObserver:
         self._k = k + 1
         if k % self.cfg.every:
             return
-        contact = state.foot_contact.tolist()
         if not self._settled:
-            if not (all(contact) or state.t >= self._stand_time):
+            if not (all(state.foot_contact.tolist()) or state.t >= self._stand_time):
                 return
             self._settled = True
+        if self._sampler is not None:
+            self._sampler.sample(
+                float(state.t), state.foot_contact, state.foot_pos, state.com,
+                self._world.terrain_impulse,
+            )  # fmt: skip
+            return
+        contact = state.foot_contact.tolist()
         t = float(state.t)
         feet = state.foot_pos.tolist()
         for i in range(4):
@@ -329,7 +361,7 @@ class StabilityObserver:
             "zmp_cop_dist_max_after_fault": self._after_fault("zmp_cop_dist"),
             "stability_samples": len(v["margin"]),
             "zmp_samples": len(v["zmp_margin"]),
-            "foot_slip_m": self._slip,
+            "foot_slip_m": self._slip if self._sampler is None else self._sampler.slip,
             "stability_violations": json.dumps(
                 {k: round(t, 3) for k, t in sorted(self._first.items())}, separators=(",", ":")
             ),
