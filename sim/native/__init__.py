@@ -4,8 +4,9 @@
 `_native`: the set-up of the whole-body QP (`wbc_front.cpp`, for controllers.wbc), the
 world's step and state readout (`world.cpp`, for sim.world), the references (`stack.cpp`),
 the MPC's build, solve and prediction (`mpc.cpp`, for controllers.mpc), the trial loop's
-geometry (`course.cpp`, for episode.course and sim.terrain) and Quad-SDK's spiral search
-(`search.cpp`, for planners.quadsdk). `module()` gives it when it is built, else None, and
+geometry (`course.cpp`, for episode.course and sim.terrain), Quad-SDK's spiral search
+(`search.cpp`, for planners.quadsdk) and the stability observer's sample (`stability.cpp`,
+for bench.stability). `module()` gives it when it is built, else None, and
 the Python paths run instead with the same results, only slower (bench.perf prints which).
 """
 
