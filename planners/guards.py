@@ -14,15 +14,19 @@ the workspace and side guards is the one predicted at each leg's touchdown from 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from planners.base import PlanContext
 from planners.workspace import LEFT, LegWorkspace, leg_workspace
+from sim import native as sim_native
 from sim.exceptions import ConfigError
 from sim.geometry import SupportGeometry, convex_hull, support_geometry, support_margin
+from sim.terrain import Heightfield
 
 
 # --------------------------------------------------------------------------- guards
@@ -56,6 +60,9 @@ class GuardConfig:
     """FK samples per joint (hip, thigh, calf) for the workspace."""
     z_bin: float = 0.01
     """Height bin of the workspace boxes [m]."""
+    native: bool = True
+    """Apply the foothold guards in one compiled call (sim.native's `Guards`, bit for bit the
+    Python path) where the module is built and the terrain a heightfield."""
 
     def __post_init__(self) -> None:
         if not self.support_zero < self.support_start:
@@ -104,6 +111,24 @@ _ALL_LEGS = np.ones(4, dtype=bool)
 _SIDE_SIGN = np.where(LEFT, 1.0, -1.0)
 
 
+@functools.cache
+def _libm_is_numpys() -> bool:
+    """Whether numpy's cos, sin and hypot are libm's on this CPU (the compiled guards call
+    libm; numpy may vectorise them, e.g. with AVX-512): on 4096 random arguments each."""
+    module = sim_native.module()
+    if module is None:
+        return False
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-10.0, 10.0, 4096)
+    b = rng.normal(0.0, 1.0, 4096) * 10.0 ** rng.integers(-6, 2, 4096)
+    c, s, h = module.libm(a, b)
+    return bool(
+        np.array_equal(np.cos(a), c)
+        and np.array_equal(np.sin(a), s)
+        and np.array_equal(np.hypot(a, b), h)
+    )
+
+
 def guards_for(
     current: SafetyGuards | None, robot: str, cfg: GuardConfig = GuardConfig()
 ) -> SafetyGuards:
@@ -124,6 +149,38 @@ class SafetyGuards:
         self._shrunk_cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._frames_ctx: PlanContext | None = None
         self._frames: tuple[np.ndarray, np.ndarray] = (np.zeros((4, 3)), np.zeros((4, 3, 3)))
+        self._native: tuple[object, Any] | None = None
+        """(terrain, sim.native's `Guards` on it), built at the first apply on a terrain."""
+
+    def _native_for(self, terrain: object) -> Any | None:
+        """sim.native's `Guards` on `terrain` (None where it does not apply: the module not
+        built, not a heightfield, or numpy's cos / sin / hypot not libm's on this CPU)."""
+        if self._native is not None and self._native[0] is terrain:
+            return self._native[1]
+        module = sim_native.module()
+        guards = None
+        if module is not None and isinstance(terrain, Heightfield) and _libm_is_numpys():
+            ws, cfg = self.workspace, self.cfg
+            guards = module.Guards(
+                np.ascontiguousarray(ws.hip, dtype=float).ravel(),
+                np.ascontiguousarray(ws.r_min, dtype=float),
+                np.ascontiguousarray(ws.r_max, dtype=float),
+                np.ascontiguousarray(ws.z_edges, dtype=float),
+                np.ascontiguousarray(ws.box_filled, dtype=float).ravel(),
+                [bool(v) for v in LEFT],
+                cfg.side,
+                cfg.workspace,
+                cfg.clearance,
+                cfg.side_margin,
+                cfg.reach_margin,
+                cfg.min_clearance,
+                np.ascontiguousarray(terrain.heights, dtype=float),
+                float(terrain.origin[0]),
+                float(terrain.origin[1]),
+                float(terrain.resolution),
+            )
+        self._native = (terrain, guards)
+        return guards
 
     def touchdown_frames(self, ctx: PlanContext) -> tuple[np.ndarray, np.ndarray]:
         """Base position (4, 3) and rotation (4, 3, 3) predicted at each leg's touchdown
@@ -214,7 +271,10 @@ class SafetyGuards:
                 footholds=out, residual_scale=1.0, clamps=0, scalings=0, residual=res0
             )
         n_side = n_clear = n_ws = 0
-        if cfg.side or cfg.workspace:
+        native = self._native_apply(ctx, out, guarded) if cfg.native else None
+        if native is not None:
+            out, n_side, n_ws, n_clear = native
+        elif cfg.side or cfg.workspace:
             base, R = self.touchdown_frames(ctx)
             body = ((out - base)[:, None, :] @ R)[:, 0, :]  # R^T (p - base)
             if cfg.side:
@@ -238,7 +298,7 @@ class SafetyGuards:
             if moved.any():
                 world = base + (R @ body[:, :, None])[:, :, 0]
                 out[moved, 0:2] = world[moved, 0:2]
-        if cfg.clearance:
+        if cfg.clearance and native is None:
             n_clear, pushed = self._clearance(ctx, out, guarded)
             moved |= pushed
         if moved.any():
@@ -263,6 +323,24 @@ class SafetyGuards:
             side_clamps=n_side,
             clearance_pushes=n_clear,
         )
+
+    def _native_apply(
+        self, ctx: PlanContext, out: np.ndarray, guarded: np.ndarray
+    ) -> tuple[np.ndarray, int, int, int] | None:
+        """The side, workspace and clearance guards and the moved footholds' heights in one
+        compiled call (sim.native's `Guards.apply`, bit for bit the Python below): (footholds,
+        side, workspace, clearance counts), or None where it does not apply."""
+        st = ctx.state
+        if not st.R.flags.c_contiguous:  # numpy's matmul would read it transposed
+            return None
+        guards = self._native_for(ctx.terrain)
+        if guards is None:
+            return None
+        cmd = ctx.command
+        return guards.apply(
+            st.pos, st.R, float(st.rpy[2]), float(cmd.vx), float(cmd.vy), float(cmd.yaw_rate),
+            np.asarray(ctx.time_to_touchdown, dtype=float), out, guarded, float(ctx.foot_radius),
+        )  # fmt: skip
 
     def support_scale(self, margin: float) -> float:
         """1 above support_start, 0 below support_zero, linear between; 0 for NaN (no stance

@@ -38,6 +38,7 @@ SOURCES = {
             "search.cpp",
             "stability.cpp",
             "feasible.cpp",
+            "guards.cpp",
         )
     )
 }
@@ -201,7 +202,7 @@ def build(name: str, force: bool = False) -> Path:
     objects = [_object(src, compile_args, current) for src in SOURCES[name]]
     todo = [(s, o) for s, o in zip(SOURCES[name], objects, strict=True) if force or not o.is_file()]
     with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
-        errors = [e for e in pool.map(lambda so: _compile(*so, compile_args), todo) if e]
+        errors = [e for e in pool.map(lambda so: _compile(so[0], so[1], compile_args), todo) if e]
     if errors:
         raise BuildError(errors[0])
     keep = set(objects)

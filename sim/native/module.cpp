@@ -60,4 +60,5 @@ PYBIND11_MODULE(_native, mod) {
   native::bind_search(mod);
   native::bind_stability(mod);
   native::bind_feasible(mod);
+  native::bind_guards(mod);
 }

@@ -165,6 +165,7 @@ void bind_course(py::module_& mod);
 void bind_search(py::module_& mod);
 void bind_stability(py::module_& mod);
 void bind_feasible(py::module_& mod);
+void bind_guards(py::module_& mod);
 
 }  // namespace native
 
