@@ -80,8 +80,10 @@ class RunResult:
 
 def _metrics_key(metrics: MetricsConfig, out: Path) -> dict:
     """The metrics settings as the manifest records them: a trace folder inside ``out`` as a
-    path relative to it, so a results folder resumes from any checkout or working directory."""
+    path relative to it, so a results folder resumes from any checkout or working directory;
+    `native` left out (either engine gives the same numbers)."""
     d = asdict(metrics)
+    d.pop("native")  # the compiled or the Python sample: the same numbers, not a setting
     trace = d.get("trace_dir")
     if trace:
         t, o = Path(trace).resolve(), out.resolve()
@@ -189,7 +191,10 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
     done: dict[str, str] = {}
     if has_results and run.resume:
         check_same_config(
-            out, manifest, asdict(MetricsConfig()), ignore_hashes=bool(run.rerun_planners)
+            out,
+            manifest,
+            _metrics_key(MetricsConfig(), out),
+            ignore_hashes=bool(run.rerun_planners),
         )
         if csv_path.exists():
             try:

@@ -433,7 +433,9 @@ def suite_observers(cfg: MetricsConfig = MetricsConfig()) -> list[Any]:
     obs: list[Any] = [
         StabilityObserver(cfg),
         FeasibleRegionObserver(
-            FeasibleConfig(every=cfg.feasible_every, margin_every=cfg.feasible_margin_every)
+            FeasibleConfig(
+                every=cfg.feasible_every, margin_every=cfg.feasible_margin_every, native=cfg.native
+            )
         ),
         PlanMetrics(),
     ]
