@@ -14,7 +14,6 @@ the workspace and side guards is the one predicted at each leg's touchdown from 
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -60,9 +59,6 @@ class GuardConfig:
     """FK samples per joint (hip, thigh, calf) for the workspace."""
     z_bin: float = 0.01
     """Height bin of the workspace boxes [m]."""
-    native: bool = True
-    """Apply the foothold guards in one compiled call (sim.native's `Guards`, bit for bit the
-    Python path) where the module is built and the terrain a heightfield."""
 
     def __post_init__(self) -> None:
         if not self.support_zero < self.support_start:
@@ -111,24 +107,6 @@ _ALL_LEGS = np.ones(4, dtype=bool)
 _SIDE_SIGN = np.where(LEFT, 1.0, -1.0)
 
 
-@functools.cache
-def _libm_is_numpys() -> bool:
-    """Whether numpy's cos, sin and hypot are libm's on this CPU (the compiled guards call
-    libm; numpy may vectorise them, e.g. with AVX-512): on 4096 random arguments each."""
-    module = sim_native.module()
-    if module is None:
-        return False
-    rng = np.random.default_rng(0)
-    a = rng.uniform(-10.0, 10.0, 4096)
-    b = rng.normal(0.0, 1.0, 4096) * 10.0 ** rng.integers(-6, 2, 4096)
-    c, s, h = module.libm(a, b)
-    return bool(
-        np.array_equal(np.cos(a), c)
-        and np.array_equal(np.sin(a), s)
-        and np.array_equal(np.hypot(a, b), h)
-    )
-
-
 def guards_for(
     current: SafetyGuards | None, robot: str, cfg: GuardConfig = GuardConfig()
 ) -> SafetyGuards:
@@ -142,8 +120,13 @@ def guards_for(
 class SafetyGuards:
     """Workspace, side, clearance and support guards for one robot."""
 
-    def __init__(self, robot_name: str = "go2", cfg: GuardConfig = GuardConfig()) -> None:
+    def __init__(
+        self, robot_name: str = "go2", cfg: GuardConfig = GuardConfig(), native: bool = True
+    ) -> None:
         self.cfg = cfg
+        self.native = native
+        """Apply the foothold guards in one compiled call (sim.native's `Guards`, bit for bit
+        the Python path) where the module is built and the terrain a heightfield."""
         self.robot = robot_name
         self.workspace = leg_workspace(robot_name, cfg.grid, cfg.z_bin)
         self._shrunk_cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -159,7 +142,7 @@ class SafetyGuards:
             return self._native[1]
         module = sim_native.module()
         guards = None
-        if module is not None and isinstance(terrain, Heightfield) and _libm_is_numpys():
+        if module is not None and isinstance(terrain, Heightfield) and sim_native.libm_is_numpys():
             ws, cfg = self.workspace, self.cfg
             guards = module.Guards(
                 np.ascontiguousarray(ws.hip, dtype=float).ravel(),
@@ -271,7 +254,7 @@ class SafetyGuards:
                 footholds=out, residual_scale=1.0, clamps=0, scalings=0, residual=res0
             )
         n_side = n_clear = n_ws = 0
-        native = self._native_apply(ctx, out, guarded) if cfg.native else None
+        native = self._native_apply(ctx, out, guarded) if self.native else None
         if native is not None:
             out, n_side, n_ws, n_clear = native
         elif cfg.side or cfg.workspace:

@@ -7,10 +7,13 @@ with the commanded motion; z from the terrain query (foot sphere centre on the s
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext, predicted_hips
+from sim import native as sim_native
+from sim.terrain import Heightfield
 
 
 @dataclass(frozen=True)
@@ -28,12 +31,46 @@ class RaibertPlanner(FootstepPlanner):
 
     name = "raibert"
 
-    def __init__(self, cfg: RaibertConfig = RaibertConfig()) -> None:
+    def __init__(self, cfg: RaibertConfig = RaibertConfig(), native: bool = True) -> None:
         self.cfg = cfg
+        self.native = native
+        """Compute the footholds in one compiled call where the module is built (bit for bit
+        the Python path)."""
+        self._native: tuple[object, Any] | None = None
+        """(terrain, sim.native's `Raibert` on it)."""
+
+    def _native_for(self, terrain: object) -> Any | None:
+        """sim.native's `Raibert` on `terrain` (None where it does not apply: the module not
+        built, not a heightfield, numpy's cos / sin not libm's on this CPU)."""
+        if self._native is not None and self._native[0] is terrain:
+            return self._native[1]
+        module = sim_native.module()
+        nat = None
+        if module is not None and isinstance(terrain, Heightfield) and sim_native.libm_is_numpys():
+            nat = module.Raibert(
+                np.ascontiguousarray(terrain.heights, dtype=float),
+                float(terrain.origin[0]),
+                float(terrain.origin[1]),
+                float(terrain.resolution),
+            )
+        self._native = (terrain, nat)
+        return nat
 
     def nominal(self, ctx: PlanContext) -> np.ndarray:
-        """Raibert footholds (4, 3), world [m]."""
+        """Raibert footholds (4, 3), world [m] (one compiled call where it applies: sim.native's
+        `Raibert.nominal`, bit for bit the numpy below)."""
         st = ctx.state
+        nat = self._native_for(ctx.terrain) if self.native else None
+        if nat is not None:
+            cmd = ctx.command
+            out = nat.nominal(
+                st.pos, st.vel, float(st.rpy[2]), float(cmd.vx), float(cmd.vy),
+                float(cmd.yaw_rate), np.asarray(ctx.time_to_touchdown, dtype=float),
+                ctx.hips_body, float(ctx.stance_time), self.cfg.k_feedback, self.cfg.max_offset,
+                float(ctx.foot_radius),
+            )  # fmt: skip
+            if out is not None:
+                return out
         v = st.vel[0:2]
         v_d = ctx.command.world_velocity(st.rpy[2])[0:2]
         offset = 0.5 * ctx.stance_time * v + self.cfg.k_feedback * (v - v_d)

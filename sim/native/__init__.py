@@ -49,9 +49,30 @@ def module() -> ModuleType | None:
     return _native
 
 
+@cache
+def libm_is_numpys() -> bool:
+    """Whether numpy's cos, sin and hypot of float64 arrays are libm's on this CPU, which the
+    compiled planners' parts call (numpy may vectorise them, e.g. with AVX-512): compared on
+    4096 random arguments each; False when the module is not built."""
+    module_ = module()
+    if module_ is None:
+        return False
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-10.0, 10.0, 4096)
+    b = rng.normal(0.0, 1.0, 4096) * 10.0 ** rng.integers(-6, 2, 4096)
+    c, s, h = module_.libm(a, b)
+    return bool(
+        np.array_equal(np.cos(a), c)
+        and np.array_equal(np.sin(a), s)
+        and np.array_equal(np.hypot(a, b), h)
+    )
+
+
 def available() -> bool:
     """Whether the compiled module is built and loads."""
     return module() is not None
 
 
-__all__ = ["available", "module", "numpy_blas"]
+__all__ = ["available", "libm_is_numpys", "module", "numpy_blas"]

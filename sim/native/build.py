@@ -39,6 +39,7 @@ SOURCES = {
             "stability.cpp",
             "feasible.cpp",
             "guards.cpp",
+            "raibert.cpp",
         )
     )
 }

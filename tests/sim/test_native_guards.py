@@ -13,7 +13,7 @@ import pytest
 import episode.loop as loop
 from bench.spec import TrialSpec
 from bench.trial import run_trial
-from planners.guards import GuardConfig, SafetyGuards, _libm_is_numpys
+from planners.guards import SafetyGuards
 from sim import native
 
 pytestmark = pytest.mark.skipif(not native.available(), reason="sim.native is not built")
@@ -69,9 +69,9 @@ def _same(a, b) -> bool:
 
 @pytest.mark.parametrize(("terrain", "planner"), [("stones", "quadsdk"), ("stairs", "raibert")])
 def test_apply_matches_python(monkeypatch, terrain, planner):
-    assert _libm_is_numpys()
+    assert native.libm_is_numpys()
     ctxs = _contexts(monkeypatch, terrain, planner)
-    nat, py = SafetyGuards("go2"), SafetyGuards("go2", GuardConfig(native=False))
+    nat, py = SafetyGuards("go2"), SafetyGuards("go2", native=False)
     rng = np.random.default_rng(3)
     counts = np.zeros(3, dtype=int)
     n = 0

@@ -1,0 +1,74 @@
+"""sim.native's `Raibert` (sim/native/raibert.cpp) against planners.raibert's Python path, bit
+for bit, on the contexts of real trials (turning, pushed, on slopes and stairs) with the
+commands and velocities varied so that the offset clips, and on whole trials' rows."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import episode.loop as loop
+from bench.spec import TrialSpec
+from bench.trial import run_trial
+from planners.raibert import RaibertPlanner
+from sim import native
+from sim.state import Command
+
+pytestmark = pytest.mark.skipif(not native.available(), reason="sim.native is not built")
+
+
+def _contexts(monkeypatch, spec: TrialSpec) -> list:
+    caps: list = []
+    orig = loop.Episode.context
+
+    def keep(self):
+        ctx = orig(self)
+        caps.append(ctx)
+        return ctx
+
+    monkeypatch.setattr(loop.Episode, "context", keep)
+    run_trial(spec)
+    monkeypatch.setattr(loop.Episode, "context", orig)
+    return caps
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        TrialSpec(terrain="slopes", difficulty=0.75, seed=3, duration=1.5, vx=0.5, yaw_rate=0.4),
+        TrialSpec(terrain="stairs", difficulty=0.5, seed=1, duration=1.5, vx=0.4, vy=0.1),
+    ],
+)
+def test_nominal_matches_python(monkeypatch, spec):
+    assert native.libm_is_numpys()
+    ctxs = _contexts(monkeypatch, spec)
+    nat, py = RaibertPlanner(), RaibertPlanner(native=False)
+    rng = np.random.default_rng(5)
+    clipped = 0
+    for ctx in ctxs[::2]:
+        for _ in range(3):
+            cmd = Command(*rng.normal(0.0, (0.6, 0.3, 0.8)))
+            st = dataclasses.replace(ctx.state, vel=ctx.state.vel + rng.normal(0.0, 0.5, 3))
+            c = dataclasses.replace(ctx, command=cmd, state=st)
+            a, b = nat.nominal(c), py.nominal(c)
+            assert a.tobytes() == b.tobytes(), (a, b)
+            v, vd = st.vel[0:2], cmd.world_velocity(st.rpy[2])[0:2]
+            raw = 0.5 * c.stance_time * v + py.cfg.k_feedback * (v - vd)
+            clipped += int(np.abs(raw).max() > py.cfg.max_offset)
+    assert nat._native is not None and nat._native[1] is not None
+    assert clipped > 10
+
+
+def test_whole_trial_rows_identical(monkeypatch):
+    spec = TrialSpec(terrain="rough", difficulty=0.5, seed=2, duration=3.0, vx=0.4)
+    row_native = run_trial(spec)
+    monkeypatch.setattr(RaibertPlanner, "_native_for", lambda self, terrain: None)
+    row_python = run_trial(spec)
+    for k, v in row_native.items():
+        if k in ("wall_s", "rtf") or k.startswith(("mpc_ms", "wbc_us")):
+            continue
+        w = row_python[k]
+        assert v == w or (isinstance(v, float) and math.isnan(v) and math.isnan(w)), k
