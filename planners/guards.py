@@ -193,6 +193,9 @@ class SafetyGuards:
         cfg = self.cfg
         if not (cfg.side or cfg.workspace):
             return np.ones(points.shape[:2], dtype=bool)
+        native = self._native_feasible(ctx, points, tol) if self.native else None
+        if native is not None:
+            return native
         base, R = self.touchdown_frames(ctx)
         body = (points - base[:, None, :]) @ R  # rows: R^T (p - base)
         ok = np.ones(points.shape[:2], dtype=bool)
@@ -211,6 +214,30 @@ class SafetyGuards:
             ok &= (x >= b[..., 0]) & (x <= b[..., 1]) & (y >= b[..., 2]) & (y <= b[..., 3])
             ok &= (r2 <= r2_hi[:, None]) & (r2 >= r2_lo[:, None])
         return ok
+
+    def _native_feasible(self, ctx: PlanContext, points: np.ndarray, tol: float) -> Any | None:
+        """`feasible` in one compiled call (sim.native's `Guards.feasible`, bit for bit), or
+        None where it does not apply."""
+        st = ctx.state
+        ok = (
+            st.R.flags.c_contiguous
+            and type(points) is np.ndarray
+            and points.dtype == np.float64
+            and points.ndim == 3
+            and points.shape[0] == 4
+            and points.shape[1] > 0
+            and points.shape[2] == 3
+        )
+        guards = self._native_for(ctx.terrain) if ok else None
+        if guards is None:
+            return None
+        cmd = ctx.command
+        box, r2_lo, r2_hi = self._shrunk(self.cfg.reach_margin + tol)
+        return guards.feasible(
+            st.pos, st.R, float(st.rpy[2]), float(cmd.vx), float(cmd.vy), float(cmd.yaw_rate),
+            np.asarray(ctx.time_to_touchdown, dtype=float), points, tol, box, r2_lo, r2_hi,
+            self.cfg.z_bin,
+        )  # fmt: skip
 
     def _shrunk(self, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Workspace boxes shrunk by ``margin`` (not past their middle) and squared radial

@@ -223,8 +223,9 @@ class QuadSDKPlanner(FootstepPlanner):
         """The guards of the robot of the last plan (from PlanContext.robot)."""
         self._terrain: object | None = None
         self._map: TraversabilityMap | None = None
-        self._spiral: tuple[np.ndarray, Any] | None = None
-        """The padded layer and sim.native's `Spiral` on it (`_native_spiral`)."""
+        self._spiral: tuple[np.ndarray, Any, np.ndarray] | None = None
+        """The padded layer, sim.native's `Spiral` on it and the padded heights
+        (`_native_spiral`)."""
         self.totals: dict[str, int] = {}
         """Counters summed over the trial."""
         self.reset()
@@ -264,7 +265,11 @@ class QuadSDKPlanner(FootstepPlanner):
     def _native_spiral(self) -> Any:
         """sim.native's `Spiral` on the current padded layer (rebuilt when a subclass or a new
         map replaces the layer), or None when the module is not built."""
-        if self._spiral is not None and self._spiral[0] is self._trav_pad:
+        if (
+            self._spiral is not None
+            and self._spiral[0] is self._trav_pad
+            and self._spiral[2] is self._z_pad
+        ):
             return self._spiral[1]
         module = sim_native.module()
         tmap = self._map
@@ -272,10 +277,10 @@ class QuadSDKPlanner(FootstepPlanner):
             return None
         ny, nx = tmap.shape
         spiral = module.Spiral(
-            self._trav_pad, tmap.origin[0], tmap.origin[1], tmap.resolution, nx, ny, self._rc,
-            self._pad, self._di, self._dj, self._off, self._off_norm,
+            self._trav_pad, self._z_pad, tmap.origin[0], tmap.origin[1], tmap.resolution, nx,
+            ny, self._rc, self._pad, self._di, self._dj, self._off, self._off_norm,
         )  # fmt: skip
-        self._spiral = (self._trav_pad, spiral)
+        self._spiral = (self._trav_pad, spiral, self._z_pad)
         return spiral
 
     # -- planning ----------------------------------------------------------------------------
@@ -339,6 +344,10 @@ class QuadSDKPlanner(FootstepPlanner):
             if ctx is None or self.guards is None or not cfg.guard_search or not scoped.any():
                 best = np.where(found[:, None], p_nom + self._off[k], p_nom)
                 return best, found, np.zeros(4, dtype=bool)
+            cand, cost, valid = spiral.candidates(
+                p_nom, p_prev, cfg.trav_threshold, cfg.prev_weight, self._toe(ctx)
+            )
+            return self._guarded_choice(ctx, p_nom, cand, cost, valid, k, scoped)
         jj, ii = self._disk(p_nom)
         valid = self._trav_pad[jj, ii] > self.cfg.trav_threshold
         rel = self._off[None, :, :] + (p_nom - p_prev)[:, None, :]  # c - p_prev
@@ -359,11 +368,30 @@ class QuadSDKPlanner(FootstepPlanner):
             cand = np.empty(valid.shape + (3,))
             cand[..., 0:2] = p_nom[:, None, :] + self._off[None, :, :]
             cand[..., 2] = self._z_pad[jj, ii] + self._toe(ctx)
-            ok = self.guards.feasible(ctx, cand)
-            k_ok = np.argmin(np.where(ok, cost, np.inf), axis=1)
-            have = np.isfinite(cost[rows, k_ok]) & scoped
-            masked = have & (k_ok != k)
-            k = np.where(have, k_ok, k)
+            return self._guarded_choice(ctx, p_nom, cand, cost, valid, k, scoped)
+        found = valid[rows, k]
+        best = np.where(found[:, None], p_nom + self._off[k], p_nom)
+        return best, found, masked
+
+    def _guarded_choice(
+        self,
+        ctx: PlanContext,
+        p_nom: np.ndarray,
+        cand: np.ndarray,
+        cost: np.ndarray,
+        valid: np.ndarray,
+        k: np.ndarray,
+        scoped: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The guard-aware step of `search`: among the candidates (4, K, 3) the guards leave
+        alone, the least `cost` (4, K) for the `scoped` legs (else the unguarded choice `k`)."""
+        assert self.guards is not None
+        rows = np.arange(p_nom.shape[0])
+        ok = self.guards.feasible(ctx, cand)
+        k_ok = np.argmin(np.where(ok, cost, np.inf), axis=1)
+        have = np.isfinite(cost[rows, k_ok]) & scoped
+        masked = have & (k_ok != k)
+        k = np.where(have, k_ok, k)
         found = valid[rows, k]
         best = np.where(found[:, None], p_nom + self._off[k], p_nom)
         return best, found, masked

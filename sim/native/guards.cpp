@@ -132,6 +132,76 @@ class Guards {
     return py::make_tuple(out_a, n_side, n_ws, n_clear);
   }
 
+  // SafetyGuards.feasible(ctx, points (4, K, 3), tol) with the side and / or workspace guard
+  // on: (4, K) bool, or None where an input is not finite. `box`, `r2_lo`, `r2_hi`: the
+  // workspace shrunk by reach_margin + tol (SafetyGuards._shrunk's arrays), z_bin its bin.
+  py::object feasible(const DIn& pos_a, const DIn& R_a, double yaw, double vx, double vy,
+                      double yaw_rate, const DIn& ttd_a, const DIn& points_a, double tol,
+                      const DIn& box_a, const DIn& r2_lo_a, const DIn& r2_hi_a, double z_bin) {
+    const double* pos = in(pos_a, 3, "pos");
+    const double* R = in(R_a, 9, "R");
+    const double* t = in(ttd_a, 4, "time_to_touchdown");
+    if (points_a.nd != 3 || points_a.dim0 != 4 || points_a.size % 12 != 0) {
+      throw std::invalid_argument("points: (4, K, 3) expected");
+    }
+    const int K = static_cast<int>(points_a.dim1);
+    const double* pts = points_a.data;
+    const double* box = in(box_a, 16 * nb_, "box");
+    const double* r2_lo = in(r2_lo_a, 4, "r2_lo");
+    const double* r2_hi = in(r2_hi_a, 4, "r2_hi");
+    bool finite = std::isfinite(yaw) && std::isfinite(vx) && std::isfinite(vy) &&
+                  std::isfinite(yaw_rate);
+    for (int i = 0; i < 3; ++i) finite = finite && std::isfinite(pos[i]);
+    for (int i = 0; i < 9; ++i) finite = finite && std::isfinite(R[i]);
+    for (int i = 0; i < 4; ++i) finite = finite && std::isfinite(t[i]);
+    for (py::ssize_t i = 0; i < points_a.size; ++i) finite = finite && std::isfinite(pts[i]);
+    if (!finite) return py::none();
+    double base[12], Rtd[36];
+    frames(pos, R, yaw, vx, vy, yaw_rate, t, base, Rtd);
+    // body = (points - base[:, None, :]) @ R: per leg (K, 3) @ (3, 3) (numpy: dgemm; one row:
+    // the vector @ matrix dgemv)
+    d_.resize(static_cast<size_t>(12) * K);
+    body_.resize(static_cast<size_t>(12) * K);
+    for (int i = 0; i < 4; ++i) {
+      for (int k = 0; k < K; ++k) {
+        for (int c = 0; c < 3; ++c) {
+          d_[(i * K + k) * 3 + c] = pts[(i * K + k) * 3 + c] - base[3 * i + c];
+        }
+      }
+      const double* a = &d_[static_cast<size_t>(i) * K * 3];
+      double* out = &body_[static_cast<size_t>(i) * K * 3];
+      if (K == 1) {
+        gemv_(kRowMajor, kTrans, 3, 3, 1.0, Rtd + 9 * i, 3, a, 1, 0.0, out, 1);
+      } else {
+        gemm_(kRowMajor, kNoTrans, kNoTrans, K, 3, 3, 1.0, a, 3, Rtd + 9 * i, 3, 0.0, out, 3);
+      }
+    }
+    py::array_t<bool> ok_a({4, K});
+    bool* ok = ok_a.mutable_data();
+    const double inv_bin = 1.0 / z_bin;
+    const long k_max = static_cast<long>(edges_.size()) - 2;
+    for (int i = 0; i < 4; ++i) {
+      const double sign = left_[i] ? 1.0 : -1.0;
+      for (int k = 0; k < K; ++k) {
+        const double* b = &body_[(static_cast<size_t>(i) * K + k) * 3];
+        bool good = true;
+        if (side_) good = b[1] * sign >= side_margin_ + tol;
+        if (workspace_) {
+          const double x = b[0] - hip_[3 * i], y = b[1] - hip_[3 * i + 1];
+          const double z = b[2] - hip_[3 * i + 2];
+          long kb = static_cast<long>((z - edges_[0]) * inv_bin);  // astype(intp): truncation
+          kb = std::min(std::max(kb, 0L), k_max);
+          const double* w = box + (static_cast<size_t>(i) * nb_ + kb) * 4;
+          const double r2 = x * x + y * y + z * z;
+          good = good && x >= w[0] && x <= w[1] && y >= w[2] && y <= w[3];
+          good = good && r2 <= r2_hi[i] && r2 >= r2_lo[i];
+        }
+        ok[i * K + k] = good;
+      }
+    }
+    return ok_a;
+  }
+
  private:
   // SafetyGuards._touchdown_frames: base (4, 3) and rotation (4, 3, 3) at each touchdown.
   void frames(const double* pos, const double* R, double yaw, double vx, double vy,
@@ -283,6 +353,7 @@ class Guards {
   Field field_;
   gemm_t gemm_ = nullptr;
   gemv_t gemv_ = nullptr;
+  std::vector<double> d_, body_;  // feasible's work arrays
 };
 
 // libm's cos and sin of a and hypot of (a, b), as this module computes them (the Python
@@ -306,7 +377,8 @@ void bind_guards(py::module_& mod) {
       .def(py::init<const DIn&, const DIn&, const DIn&, const DIn&, const DIn&,
                     std::array<bool, 4>, bool, bool, bool, double, double, double, py::array,
                     double, double, double>())
-      .def("apply", &Guards::apply);
+      .def("apply", &Guards::apply)
+      .def("feasible", &Guards::feasible);
 }
 
 }  // namespace native

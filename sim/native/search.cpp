@@ -1,5 +1,5 @@
 // Quad-SDK's spiral search of planners.quadsdk.QuadSDKPlanner (`_disk`, `hazard_near`,
-// `search` without its guard-aware step), compiled, bit for bit its numpy
+// `search`, its guard-aware step's candidates and costs), compiled, bit for bit its numpy
 // (sim/native/README.md): the disk's cells gathered from the padded traversability layer at
 // the same indices (np.rint is libm's rint, a float's cast to an index is x86-64's
 // truncating conversion, np.minimum / np.maximum of integers), the cost off_norm + w ·
@@ -35,11 +35,15 @@ class Spiral {
   // The padded traversability layer (ny + 2 pad, nx + 2 pad), the map's origin, resolution
   // and unpadded shape, the disk's radius r in cells and the pad, its cells' offsets (di, dj)
   // in spiral order with their metric offsets off (K, 2) and norms off_norm (K,).
-  Spiral(py::array trav_pad, double ox, double oy, double res, int nx, int ny, int r, int pad,
-         py::array di, py::array dj, py::array off, py::array off_norm)
+  Spiral(py::array trav_pad, py::array z_pad, double ox, double oy, double res, int nx, int ny,
+         int r, int pad, py::array di, py::array dj, py::array off, py::array off_norm)
       : ox_(ox), oy_(oy), res_(res), nx_(nx), ny_(ny), r_(r), pad_(pad) {
     trav_ = trav_pad.cast<Arr>();
+    z_ = z_pad.cast<Arr>();
     if (trav_.ndim() != 2) throw std::invalid_argument("Spiral: a 2-D padded layer expected");
+    if (z_.ndim() != 2 || z_.shape(0) != trav_.shape(0) || z_.shape(1) != trav_.shape(1)) {
+      throw std::invalid_argument("Spiral: the padded heights differ in shape from the layer");
+    }
     rows_ = trav_.shape(0);
     cols_ = trav_.shape(1);
     auto ints = [](py::array a) {
@@ -116,7 +120,46 @@ class Spiral {
     return py::make_tuple(k_a, found_a, nominal_a);
   }
 
+  // search's guard-aware step, its inputs: the candidates (4, K, 3) (p_nom + offset, the
+  // padded inpainted height + toe), their cost (4, K) (+inf where invalid) and validity.
+  py::tuple candidates(const DIn& p_nom_a, const DIn& p_prev_a, double threshold, double w,
+                       double toe) {
+    const double* p = in(p_nom_a, 8, "p_nom");
+    const double* q = in(p_prev_a, 8, "p_prev");
+    py::array_t<double> cand_a({4, K_, 3});
+    py::array_t<double> cost_a({4, K_});
+    py::array_t<bool> valid_a({4, K_});
+    double* cand = cand_a.mutable_data();
+    double* cost = cost_a.mutable_data();
+    bool* valid = valid_a.mutable_data();
+    const double* off = off_.data();
+    const double* norm = off_norm_.data();
+    const double inf = std::numeric_limits<double>::infinity();
+    for (int leg = 0; leg < 4; ++leg) {
+      int64_t i0, j0;
+      centre(p + 2 * leg, &i0, &j0);
+      const double d0 = p[2 * leg] - q[2 * leg], d1 = p[2 * leg + 1] - q[2 * leg + 1];
+      for (int k = 0; k < K_; ++k) {
+        const int64_t at = index(i0, j0, k);
+        const bool ok = trav_.data()[at] > threshold;
+        valid[leg * K_ + k] = ok;
+        // cost = off_norm + w * hypot(off + (p_nom - p_prev)), then where(valid, cost, inf)
+        const double c = norm[k] + w * std::hypot(off[2 * k] + d0, off[2 * k + 1] + d1);
+        cost[leg * K_ + k] = ok ? c : inf;
+        double* out = cand + (static_cast<size_t>(leg) * K_ + k) * 3;
+        out[0] = p[2 * leg] + off[2 * k];
+        out[1] = p[2 * leg + 1] + off[2 * k + 1];
+        out[2] = z_.data()[at] + toe;
+      }
+    }
+    return py::make_tuple(cand_a, cost_a, valid_a);
+  }
+
  private:
+  int64_t index(int64_t i0, int64_t j0, int k) const {
+    const int64_t jj = j0 + (dj_.data()[k] + pad_), ii = i0 + (di_.data()[k] + pad_);
+    return jj * cols_ + ii;
+  }
   void centre(const double* xy, int64_t* i0, int64_t* j0) const {
     int64_t i = to_index(std::rint((xy[0] - ox_) / res_));
     int64_t j = to_index(std::rint((xy[1] - oy_) / res_));
@@ -126,14 +169,11 @@ class Spiral {
     *i0 = i;
     *j0 = j;
   }
-  double cell(int64_t i0, int64_t j0, int k) const {
-    const int64_t jj = j0 + (dj_.data()[k] + pad_), ii = i0 + (di_.data()[k] + pad_);
-    return trav_.data()[jj * cols_ + ii];
-  }
+  double cell(int64_t i0, int64_t j0, int k) const { return trav_.data()[index(i0, j0, k)]; }
 
   double ox_, oy_, res_;
   int64_t nx_, ny_, r_, pad_;
-  Arr trav_, off_, off_norm_;
+  Arr trav_, z_, off_, off_norm_;
   py::array_t<int64_t, py::array::c_style | py::array::forcecast> di_, dj_;
   int K_ = 0;
   int64_t rows_ = 0, cols_ = 0;
@@ -143,10 +183,11 @@ class Spiral {
 
 void bind_search(py::module_& mod) {
   py::class_<Spiral>(mod, "Spiral")
-      .def(py::init<py::array, double, double, double, int, int, int, int, py::array, py::array,
-                    py::array, py::array>())
+      .def(py::init<py::array, py::array, double, double, double, int, int, int, int, py::array,
+                    py::array, py::array, py::array>())
       .def("hazard_near", &Spiral::hazard_near)
-      .def("search", &Spiral::search);
+      .def("search", &Spiral::search)
+      .def("candidates", &Spiral::candidates);
 }
 
 }  // namespace native

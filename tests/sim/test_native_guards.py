@@ -107,3 +107,21 @@ def test_whole_trial_rows_identical(monkeypatch):
             continue
         w = row_python[k]
         assert v == w or (isinstance(v, float) and math.isnan(v) and math.isnan(w)), k
+
+
+@pytest.mark.parametrize(("terrain", "planner"), [("stones", "quadsdk"), ("slopes", "raibert")])
+def test_feasible_matches_python(monkeypatch, terrain, planner):
+    ctxs = _contexts(monkeypatch, terrain, planner)
+    nat, py = SafetyGuards("go2"), SafetyGuards("go2", native=False)
+    rng = np.random.default_rng(11)
+    seen = np.zeros(2, dtype=int)
+    for ctx in ctxs[::4]:
+        st = ctx.state
+        hips = st.pos + (st.R @ ctx.hips_body.T).T
+        for k, spread, tol in ((1, 0.1, 0.005), (7, 0.25, 0.0), (81, 0.3, 0.005)):
+            pts = hips[:, None, :] + rng.normal(0.0, spread, (4, k, 3))
+            pts[..., 2] = st.foot_pos[:, None, 2] + rng.normal(0.0, 0.15, (4, k))
+            a, b = nat.feasible(ctx, pts, tol), py.feasible(ctx, pts, tol)
+            assert a.dtype == b.dtype and a.shape == b.shape and (a == b).all()
+            seen += (int(a.sum()), int((~a).sum()))
+    assert (seen > 100).all(), seen  # both answers, many times

@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 
+import episode.loop as loop
 import sim.native as native
 from bench.spec import TrialSpec
 from bench.trial import run_trial
-from planners.quadsdk import QuadSDKPlanner
+from planners.guards import SafetyGuards
+from planners.quadsdk import QuadSDKConfig, QuadSDKPlanner
 from policies.teacher import TeacherPlanner
 from sim.terrain_families import make_terrain
 
@@ -53,6 +55,7 @@ def test_a_quadsdk_trial_is_the_same_row(monkeypatch):
     spec = TrialSpec(planner="quadsdk", terrain="stones", difficulty=0.5, seed=2, duration=4.0)
     compiled = run_trial(spec)
     monkeypatch.setattr(QuadSDKPlanner, "_native_spiral", lambda self: None)
+    monkeypatch.setattr(SafetyGuards, "_native_for", lambda self, terrain: None)
     python = run_trial(spec)
     timing = {"wall_s", "rtf", "mpc_ms_p50", "mpc_ms_p99", "wbc_us_p50", "wbc_us_p99"}
     for key in compiled:
@@ -60,3 +63,43 @@ def test_a_quadsdk_trial_is_the_same_row(monkeypatch):
         if key not in timing:
             assert a == b or (isinstance(a, float) and a != a and b != b), key
     assert compiled["outcome"] == python["outcome"]
+
+
+def test_the_guard_aware_search_is_the_numpy_path(monkeypatch):
+    """search(p_nom, p_prev, ctx) with its guard-aware step on every leg (the compiled
+    candidates and guard test) against numpy's, on the contexts of a stones trial with
+    footholds around the hips, where the guards reject some cells of many disks."""
+    caps = []
+    orig = loop.Episode.context
+
+    def keep(self):
+        ctx = orig(self)
+        caps.append(ctx)
+        return ctx
+
+    monkeypatch.setattr(loop.Episode, "context", keep)
+    run_trial(TrialSpec(planner="quadsdk", terrain="stones", difficulty=0.75, seed=3,
+                        duration=1.5, vx=0.5))  # fmt: skip
+    monkeypatch.setattr(loop.Episode, "context", orig)
+    cfg = QuadSDKConfig(guard_search_scope="all")  # the guard test on every leg
+    compiled, python = QuadSDKPlanner(cfg), QuadSDKPlanner(cfg)
+    compiled.guards, python.guards = SafetyGuards("go2"), SafetyGuards("go2", native=False)
+    _python(python, monkeypatch)
+    rng = np.random.default_rng(8)
+    masked = 0
+    tests = []
+    feasible = compiled.guards.feasible
+    compiled.guards.feasible = lambda *a: tests.append(1) or feasible(*a)
+    for ctx in caps[40::2]:
+        for p in (compiled, python):
+            p.traversability(ctx.terrain)
+        st = ctx.state
+        hips = (st.pos + (st.R @ ctx.hips_body.T).T)[:, 0:2]
+        p_nom = hips + rng.normal(0.0, 0.2, (4, 2))
+        p_prev = p_nom + rng.normal(0.0, 0.05, (4, 2))
+        a, b = compiled.search(p_nom, p_prev, ctx), python.search(p_nom, p_prev, ctx)
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y, equal_nan=True)
+        masked += int(a[2].sum())
+    assert compiled._native_spiral() is not None
+    assert len(tests) > 20 and masked > 5, (len(tests), masked)  # guard tests changed choices
