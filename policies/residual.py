@@ -207,8 +207,32 @@ class ResidualPolicy:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic action (12,) for one observation."""
         x = self.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float32)[None, :])
-        action, _ = self.model.predict(x, deterministic=True)
+        action = self._mean_action(x)
         return np.clip(np.asarray(action, dtype=float).reshape(12), -1.0, 1.0)
+
+    def _mean_action(self, x: np.ndarray) -> np.ndarray:
+        """What ``model.predict(x, deterministic=True)`` returns, for a diagonal-Gaussian
+        actor: the Gaussian's mean, clipped to the action space, by the same network calls
+        (stable-baselines3's predict also re-sets the eval mode, validates the observation and
+        builds the distribution, ~0.2 ms a query; the mean is its mode)."""
+        import torch
+        from stable_baselines3.common.distributions import DiagGaussianDistribution
+
+        policy = self.model.policy
+        if not (
+            isinstance(policy.action_dist, DiagGaussianDistribution)
+            and not policy.squash_output
+            and not policy.training
+            and x.dtype == np.float32
+            and x.shape == (1, *policy.observation_space.shape)
+        ):
+            action, _ = self.model.predict(x, deterministic=True)
+            return np.asarray(action)
+        with torch.no_grad():
+            features = policy.extract_features(torch.as_tensor(x), policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        space = policy.action_space
+        return np.clip(mean.numpy().reshape((-1, *space.shape)), space.low, space.high)
 
     def __call__(self, ctx: PlanContext, nominal: np.ndarray) -> np.ndarray:
         """The action (12,) for the planner's view: PlanContext and prior footholds (4, 3)."""
@@ -286,6 +310,7 @@ def _load(directory: Path, manifest: dict[str, Any]) -> ResidualPolicy:
             f"{', '.join(CELL_CHOICES)}"
         )
     deploy_of(directory, manifest)
+    model.policy.set_training_mode(False)  # what every predict sets (inference only here)
     extractor: Any = getattr(model.policy, "mlp_extractor", None)
     if hasattr(extractor, "hard"):  # a cell actor (policies.cellnet)
         extractor.hard = choice == "best"

@@ -149,14 +149,17 @@ class Heightfield:
         if (
             type(x) is np.ndarray
             and type(y) is np.ndarray
-            and x.ndim == 1
+            and x.ndim >= 1
             and x.shape == y.shape
             and x.dtype == np.float64
             and y.dtype == np.float64
-        ):  # the planners' few footholds: one compiled call, the same arithmetic
-            return _height_points(
-                self.heights, self.origin[0], self.origin[1], self.resolution, x, y
-            )
+        ):  # the planners' footholds, the policy's patches: one compiled call, the same
+            # arithmetic per point
+            out = _height_points(
+                self.heights, self.origin[0], self.origin[1], self.resolution, x.ravel(),
+                y.ravel(),
+            )  # fmt: skip
+            return out if x.ndim == 1 else out.reshape(x.shape)
         if np.ndim(x) == 0 and np.ndim(y) == 0:
             return self.height_at(float(x), float(y))  # type: ignore[arg-type]
         ny, nx = self.shape

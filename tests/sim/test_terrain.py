@@ -347,3 +347,19 @@ def test_compiled_points_path_is_the_numpy_one_bit_for_bit(name: str) -> None:
     )
     with pytest.raises(ValueError, match="NaN"):
         t.height(np.array([np.nan]), np.array([0.0]))
+
+
+def test_height_of_grids_is_the_numpy_path_bit_for_bit() -> None:
+    """A 2-D query (the policy's patches) goes through the compiled per-point path: the same
+    numbers as numpy's broadcast expression, on and off the grid's vertices."""
+    rng = np.random.default_rng(2)
+    field = make_terrain("rough", 0.75, rng)
+    xmin, xmax, ymin, ymax = field.extent
+    for n in range(50):
+        x = rng.uniform(xmin - 0.5, xmax + 0.5, (13, 13))
+        y = rng.uniform(ymin - 0.5, ymax + 0.5, (13, 13))
+        if n % 2:
+            x = np.round(x / field.resolution) * field.resolution
+        fast = field.height(x, y)
+        slow = field.height(x.tolist(), y.tolist())  # lists: numpy's expression
+        assert fast.shape == (13, 13) and fast.tobytes() == np.asarray(slow).tobytes()
