@@ -217,8 +217,13 @@ class QuadSDKPlanner(FootstepPlanner):
 
     name = "quadsdk"
 
-    def __init__(self, cfg: QuadSDKConfig = QuadSDKConfig()) -> None:
+    def __init__(self, cfg: QuadSDKConfig = QuadSDKConfig(), native: bool = True) -> None:
         self.cfg = cfg
+        self.native = native
+        """Compute the nominal footholds in one compiled call where the module is built (bit
+        for bit the Python path; the search's switch is `_native_spiral`)."""
+        self._nominal_native: tuple[object, Any] | None = None
+        """(map, sim.native's `QuadsdkNominal` on it)."""
         self.guards: SafetyGuards | None = None
         """The guards of the robot of the last plan (from PlanContext.robot)."""
         self._terrain: object | None = None
@@ -293,9 +298,32 @@ class QuadSDKPlanner(FootstepPlanner):
     def _z(self, ctx: PlanContext, xy: np.ndarray) -> np.ndarray:
         return np.asarray(ctx.terrain.height(xy[:, 0], xy[:, 1]), dtype=float) + self._toe(ctx)
 
+    def _native_nominal(self, tmap: TraversabilityMap) -> Any | None:
+        """sim.native's `QuadsdkNominal` on `tmap` (None where it does not apply)."""
+        if self._nominal_native is not None and self._nominal_native[0] is tmap:
+            return self._nominal_native[1]
+        module = sim_native.module()
+        nat = None
+        if module is not None and sim_native.libm_is_numpys():
+            nat = module.QuadsdkNominal(
+                np.ascontiguousarray(tmap.z_inp, dtype=float), float(tmap.origin[0]),
+                float(tmap.origin[1]), float(tmap.resolution), float(self.cfg.gravity),
+            )  # fmt: skip
+        self._nominal_native = (tmap, nat)
+        return nat
+
     def _nominal_xy(self, ctx: PlanContext, tmap: TraversabilityMap) -> np.ndarray:
         st, cmd = ctx.state, ctx.command
         yaw = float(st.rpy[2])
+        if abs(cmd.yaw_rate) * ctx.stance_time <= math.pi and self.native:
+            nat = self._native_nominal(tmap)
+            out = None if nat is None else nat.nominal(
+                st.pos, st.vel, yaw, float(cmd.vx), float(cmd.vy), float(cmd.yaw_rate),
+                np.asarray(ctx.time_to_touchdown, dtype=float), float(ctx.stance_time),
+                ctx.hips_body,
+            )  # fmt: skip
+            if out is not None:
+                return out
         t0 = ctx.time_to_touchdown
         t = np.stack([t0, t0 + ctx.stance_time])  # (2, 4): touchdown and lift-off
         hips = hips_under_twist(st.pos, yaw, cmd.vx, cmd.vy, cmd.yaw_rate, ctx.hips_body, t)

@@ -39,7 +39,7 @@ SOURCES = {
             "stability.cpp",
             "feasible.cpp",
             "guards.cpp",
-            "raibert.cpp",
+            "nominal.cpp",
         )
     )
 }

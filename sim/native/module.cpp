@@ -61,5 +61,5 @@ PYBIND11_MODULE(_native, mod) {
   native::bind_stability(mod);
   native::bind_feasible(mod);
   native::bind_guards(mod);
-  native::bind_raibert(mod);
+  native::bind_nominal(mod);
 }

@@ -166,7 +166,7 @@ void bind_search(py::module_& mod);
 void bind_stability(py::module_& mod);
 void bind_feasible(py::module_& mod);
 void bind_guards(py::module_& mod);
-void bind_raibert(py::module_& mod);
+void bind_nominal(py::module_& mod);
 
 }  // namespace native
 

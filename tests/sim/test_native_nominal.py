@@ -1,4 +1,4 @@
-"""sim.native's `Raibert` (sim/native/raibert.cpp) against planners.raibert's Python path, bit
+"""sim.native/nominal.cpp (`Raibert`, `QuadsdkNominal`) against the planners' Python paths, bit
 for bit, on the contexts of real trials (turning, pushed, on slopes and stairs) with the
 commands and velocities varied so that the offset clips, and on whole trials' rows."""
 
@@ -72,3 +72,25 @@ def test_whole_trial_rows_identical(monkeypatch):
             continue
         w = row_python[k]
         assert v == w or (isinstance(v, float) and math.isnan(v) and math.isnan(w)), k
+
+
+@pytest.mark.parametrize("yaw_rate", [0.0, 0.6])
+def test_quadsdk_nominal_matches_python(monkeypatch, yaw_rate):
+    """QuadSDKPlanner._nominal_xy compiled (sim.native's `QuadsdkNominal`) against its numpy,
+    straight and turning, with the commands varied (a zero yaw rate is its own branch)."""
+    from planners.quadsdk import QuadSDKPlanner
+
+    spec = TrialSpec(planner="quadsdk", terrain="stones", difficulty=0.5, seed=2, duration=1.5,
+                     vx=0.4, yaw_rate=yaw_rate)  # fmt: skip
+    ctxs = _contexts(monkeypatch, spec)
+    nat, py = QuadSDKPlanner(), QuadSDKPlanner(native=False)
+    rng = np.random.default_rng(9)
+    for ctx in ctxs[::3]:
+        tmaps = [p.traversability(ctx.terrain) for p in (nat, py)]
+        for _ in range(3):
+            w = yaw_rate * rng.choice([0.0, 1.0, -2.0])
+            cmd = Command(float(rng.normal(0.3, 0.3)), float(rng.normal(0.0, 0.2)), w)
+            c = dataclasses.replace(ctx, command=cmd)
+            a, b = nat._nominal_xy(c, tmaps[0]), py._nominal_xy(c, tmaps[1])
+            assert a.shape == b.shape and a.tobytes() == b.tobytes(), (a, b)
+    assert nat._nominal_native is not None and nat._nominal_native[1] is not None
