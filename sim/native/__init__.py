@@ -5,8 +5,10 @@
 world's step and state readout (`world.cpp`, for sim.world), the references (`stack.cpp`),
 the MPC's build, solve and prediction (`mpc.cpp`, for controllers.mpc), the trial loop's
 geometry (`course.cpp`, for episode.course and sim.terrain), Quad-SDK's spiral search
-(`search.cpp`, for planners.quadsdk) and the stability observer's sample (`stability.cpp`,
-for bench.stability). `module()` gives it when it is built, else None, and
+(`search.cpp`, for planners.quadsdk), the stability observer's sample (`stability.cpp`,
+for bench.stability), the feasible-region check (`feasible.cpp`, for bench.feasible), the
+safety guards (`guards.cpp`, for planners.guards) and the nominal footholds of Raibert and
+Quad-SDK (`nominal.cpp`). `module()` gives it when it is built, else None, and
 the Python paths run instead with the same results, only slower (bench.perf prints which).
 """
 
