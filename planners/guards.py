@@ -138,13 +138,12 @@ class SafetyGuards:
     def _native_for(self, terrain: object) -> Any | None:
         """sim.native's `Guards` on `terrain` (None where it does not apply: the module not
         built, not a heightfield, or numpy's cos / sin / hypot not libm's on this CPU)."""
-        if self._native is not None and self._native[0] is terrain:
-            return self._native[1]
-        module = sim_native.module()
-        guards = None
-        if module is not None and isinstance(terrain, Heightfield) and sim_native.libm_is_numpys():
-            ws, cfg = self.workspace, self.cfg
-            guards = module.Guards(
+        ws, cfg = self.workspace, self.cfg
+
+        def make(module: Any) -> Any:
+            if not isinstance(terrain, Heightfield):
+                return None
+            return module.Guards(
                 np.ascontiguousarray(ws.hip, dtype=float).ravel(),
                 np.ascontiguousarray(ws.r_min, dtype=float),
                 np.ascontiguousarray(ws.r_max, dtype=float),
@@ -162,8 +161,9 @@ class SafetyGuards:
                 float(terrain.origin[1]),
                 float(terrain.resolution),
             )
-        self._native = (terrain, guards)
-        return guards
+
+        self._native = sim_native.bound(self._native, terrain, make)
+        return self._native[1]
 
     def touchdown_frames(self, ctx: PlanContext) -> tuple[np.ndarray, np.ndarray]:
         """Base position (4, 3) and rotation (4, 3, 3) predicted at each leg's touchdown

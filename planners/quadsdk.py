@@ -300,17 +300,16 @@ class QuadSDKPlanner(FootstepPlanner):
 
     def _native_nominal(self, tmap: TraversabilityMap) -> Any | None:
         """sim.native's `QuadsdkNominal` on `tmap` (None where it does not apply)."""
-        if self._nominal_native is not None and self._nominal_native[0] is tmap:
-            return self._nominal_native[1]
-        module = sim_native.module()
-        nat = None
-        if module is not None and sim_native.libm_is_numpys():
-            nat = module.QuadsdkNominal(
-                np.ascontiguousarray(tmap.z_inp, dtype=float), float(tmap.origin[0]),
-                float(tmap.origin[1]), float(tmap.resolution), float(self.cfg.gravity),
-            )  # fmt: skip
-        self._nominal_native = (tmap, nat)
-        return nat
+
+        def make(module: Any) -> Any:
+            z = np.ascontiguousarray(tmap.z_inp, dtype=float)
+            ox, oy = tmap.origin
+            return module.QuadsdkNominal(
+                z, float(ox), float(oy), float(tmap.resolution), float(self.cfg.gravity)
+            )
+
+        self._nominal_native = sim_native.bound(self._nominal_native, tmap, make)
+        return self._nominal_native[1]
 
     def _nominal_xy(self, ctx: PlanContext, tmap: TraversabilityMap) -> np.ndarray:
         st, cmd = ctx.state, ctx.command

@@ -42,19 +42,16 @@ class RaibertPlanner(FootstepPlanner):
     def _native_for(self, terrain: object) -> Any | None:
         """sim.native's `Raibert` on `terrain` (None where it does not apply: the module not
         built, not a heightfield, numpy's cos / sin not libm's on this CPU)."""
-        if self._native is not None and self._native[0] is terrain:
-            return self._native[1]
-        module = sim_native.module()
-        nat = None
-        if module is not None and isinstance(terrain, Heightfield) and sim_native.libm_is_numpys():
-            nat = module.Raibert(
-                np.ascontiguousarray(terrain.heights, dtype=float),
-                float(terrain.origin[0]),
-                float(terrain.origin[1]),
-                float(terrain.resolution),
-            )
-        self._native = (terrain, nat)
-        return nat
+
+        def make(module: Any) -> Any:
+            if not isinstance(terrain, Heightfield):
+                return None
+            heights = np.ascontiguousarray(terrain.heights, dtype=float)
+            ox, oy = terrain.origin
+            return module.Raibert(heights, float(ox), float(oy), float(terrain.resolution))
+
+        self._native = sim_native.bound(self._native, terrain, make)
+        return self._native[1]
 
     def nominal(self, ctx: PlanContext) -> np.ndarray:
         """Raibert footholds (4, 3), world [m] (one compiled call where it applies: sim.native's

@@ -17,8 +17,10 @@ from __future__ import annotations
 import glob
 import json
 import os
+from collections.abc import Callable
 from functools import cache
 from types import ModuleType
+from typing import Any
 
 
 @cache
@@ -72,9 +74,22 @@ def libm_is_numpys() -> bool:
     )
 
 
+def bound(
+    current: tuple[object, Any] | None, key: object, make: Callable[[ModuleType], Any]
+) -> tuple[object, Any]:
+    """`current` when it was made for `key` (a terrain, a map), else (key, make(module)): a
+    compiled object bound to one terrain; None in its place where the module is not built or
+    numpy's cos / sin / hypot are not libm's (`libm_is_numpys`: the planners' compiled parts
+    call libm)."""
+    if current is not None and current[0] is key:
+        return current
+    mod = module()
+    return (key, make(mod) if mod is not None and libm_is_numpys() else None)
+
+
 def available() -> bool:
     """Whether the compiled module is built and loads."""
     return module() is not None
 
 
-__all__ = ["available", "libm_is_numpys", "module", "numpy_blas"]
+__all__ = ["available", "bound", "libm_is_numpys", "module", "numpy_blas"]

@@ -68,7 +68,7 @@ class Feasible {
       throw std::invalid_argument("dirs: (n, 2) expected");
     }
     dirs_.assign(dirs.data, dirs.data + dirs.size);
-    qpgen2_ = reinterpret_cast<qpgen2_t>(loaded_symbol(quadprog_library, "qpgen2_"));
+    qp_.qpgen2 = reinterpret_cast<qpgen2_t>(loaded_symbol(quadprog_library, "qpgen2_"));
     daqp_ = reinterpret_cast<daqp_quadprog_t>(loaded_symbol(daqp_library, "daqp_quadprog"));
     st_ = daqp_settings(settings);
     gemm_ = blas().gemm;
@@ -240,16 +240,7 @@ class Feasible {
     const double rhs[6] = {0.0, 0.0, weight_, 0.0, 0.0, 0.0};
     for (int j = 0; j < 6; ++j) b_[j] = rhs[j] * scale;
     for (int j = 0; j < m_ub_; ++j) b_[6 + j] = -b_ub_[j] * scale;
-    x_.assign(n, 0.0);
-    lagr_.assign(m, 0.0);
-    iact_.assign(m, 0);
-    const int r = n < m ? n : m;
-    work_.assign(2 * n + 2 * m + r * (r + 5) / 2, 0.0);
-    double crval = 0.0;
-    int nact = 0;
-    int iters[2] = {0, 0};
-    return qpgen2_(G_.data(), a_.data(), n, x_.data(), lagr_.data(), &crval, C_.data(),
-                   b_.data(), m, 6, iact_.data(), &nact, iters, work_.data(), 0);
+    return qp_.solve(G_.data(), a_.data(), n, C_.data(), b_.data(), m, 6);
   }
 
   // lp.ray_extents(problem, com, dirs, stop_infeasible=True) where every ray is solved by
@@ -341,7 +332,7 @@ class Feasible {
   py::array heights_obj_;
   Field field_;
   std::vector<double> dirs_;
-  qpgen2_t qpgen2_ = nullptr;
+  Quadprog qp_;
   daqp_quadprog_t daqp_ = nullptr;
   DaqpSettings st_{};
   gemm_t gemm_ = nullptr;
@@ -353,8 +344,7 @@ class Feasible {
   std::vector<double> a_ub_, b_ub_;
   int m_ub_ = 0;
   // quadprog's and DAQP's arrays
-  std::vector<double> G_, a_, C_, b_, x_, lagr_, work_;
-  std::vector<int> iact_;
+  std::vector<double> G_, a_, C_, b_;
   std::vector<double> cost_, H_, upper_, lower_, a_full_, xs_, lams_, vals_, grad_;
   std::vector<int> sense_;
 };

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include <boost/python.hpp>
 
@@ -51,6 +52,31 @@ inline DaqpSettings daqp_settings(const py::dict& s) {
 // 1 "constraints are inconsistent, no solution", 2 "matrix G is not positive definite").
 using qpgen2_t = int (*)(double*, double*, int, double*, double*, double*, double*, double*, int,
                          int, int*, int*, int*, double*, int);
+
+// quadprog.solve_qp's call of qpgen2_ on the arrays it hands it (G (n, n) and C (n, m) in
+// Fortran order, a (n,), b (m,); qpgen2_ overwrites G): the error code; x and the
+// iterations of the last call.
+struct Quadprog {
+  qpgen2_t qpgen2 = nullptr;
+  std::vector<double> x, lagr, work;
+  std::vector<int> iact;
+  int iterations = 0;
+
+  int solve(double* G, double* a, int n, double* C, double* b, int m, int meq) {
+    x.assign(n, 0.0);
+    lagr.assign(m, 0.0);
+    iact.assign(m, 0);
+    const int r = n < m ? n : m;
+    work.assign(2 * n + 2 * m + r * (r + 5) / 2, 0.0);
+    double crval = 0.0;
+    int nact = 0;
+    int iters[2] = {0, 0};
+    const int ierr = qpgen2(G, a, n, x.data(), lagr.data(), &crval, C, b, m, meq, iact.data(),
+                            &nact, iters, work.data(), 0);
+    iterations = iters[0];
+    return ierr;
+  }
+};
 
 // A symbol of a library the Python side has loaded (by its path); throws naming both.
 void* loaded_symbol(const std::string& library, const char* name);

@@ -33,7 +33,7 @@ class Mpc {
     copy(t, N_ + 1, t_, "t");
     copy(half_t2, N_, half_t2_, "half_t2");
     copy(inertia_inv, 9, Iinv_, "inertia_inv");
-    qpgen2_ = reinterpret_cast<qpgen2_t>(loaded_symbol(quadprog_library, "qpgen2_"));
+    qp_.qpgen2 = reinterpret_cast<qpgen2_t>(loaded_symbol(quadprog_library, "qpgen2_"));
     gemm_ = blas().gemm;
     gemv_ = blas().gemv;
   }
@@ -188,7 +188,7 @@ class Mpc {
     }
     const double solve_s = seconds_since(t1);
     if (std::string(status) == "solved") {
-      for (int j = 0; j < n; ++j) forces[cols[j]] = x_[j];
+      for (int j = 0; j < n; ++j) forces[cols[j]] = qp_.x[j];
       predict(ns, step, Rz, pred);
     } else {
       for (int i = 0; i < 13 * N; ++i) pred[i] = kNaN;
@@ -230,25 +230,15 @@ class Mpc {
     for (int i = 0; i < m * n; ++i) Cq_[i] = -C[i];
     b_.resize(m);
     for (int i = 0; i < m; ++i) b_[i] = -u[i];
-    x_.assign(n, 0.0);
-    lagr_.assign(m, 0.0);
-    iact_.assign(m, 0);
-    const int r = n < m ? n : m;
-    work_.assign(2 * n + 2 * m + r * (r + 5) / 2, 0.0);
-    double crval = 0.0;
-    int nact = 0;
-    int iters[2] = {0, 0};
-    const int ierr = qpgen2_(G_.data(), a_.data(), n, x_.data(), lagr_.data(), &crval,
-                             Cq_.data(), b_.data(), m, 0, iact_.data(), &nact, iters,
-                             work_.data(), 0);
+    const int ierr = qp_.solve(G_.data(), a_.data(), n, Cq_.data(), b_.data(), m, 0);
     if (ierr == 1) return "infeasible";  // "constraints are inconsistent, no solution"
     if (ierr == 2) return "error";       // "matrix G is not positive definite"
-    *iterations = iters[0];
+    *iterations = qp_.iterations;
     for (int i = 0; i < n; ++i) {
-      if (!std::isfinite(x_[i])) return "nan";
+      if (!std::isfinite(qp_.x[i])) return "nan";
     }
     Cx_.resize(m);
-    gemv_(kColMajor, kTrans, n, m, 1.0, C, n, x_.data(), 1, 0.0, Cx_.data(), 1);
+    gemv_(kColMajor, kTrans, n, m, 1.0, C, n, qp_.x.data(), 1, 0.0, Cx_.data(), 1);
     double viol = 0.0, scale = 0.0;
     for (int i = 0; i < m; ++i) {
       const double v = Cx_[i] - u[i];
@@ -269,7 +259,7 @@ class Mpc {
     tau.assign(3 * N, 0.0);
     force.assign(3 * N, 0.0);
     for (int p = 0; p < ns; ++p) {
-      const double* f = &x_[3 * p];
+      const double* f = &qp_.x[3 * p];
       const double* Mp = &M_[9 * p];
       const int k = static_cast<int>(step[p]);
       for (int c = 0; c < 3; ++c) {
@@ -304,12 +294,11 @@ class Mpc {
   int N_;
   double dt_, m_, tol_;
   std::vector<double> q_, L_, U_, t_, half_t2_, Iinv_;
-  qpgen2_t qpgen2_ = nullptr;
+  Quadprog qp_;
   gemm_t gemm_ = nullptr;
   gemv_t gemv_ = nullptr;
-  std::vector<double> wl_, wf_, M_, K_, Kst_, Mst_, Kq_, Mq_, P_, free_, err_, G_, a_, Cq_, b_, x_, lagr_,
-      work_, Cx_, tau_, force_;
-  std::vector<int> iact_;
+  std::vector<double> wl_, wf_, M_, K_, Kst_, Mst_, Kq_, Mq_, P_, free_, err_, G_, a_, Cq_, b_, Cx_,
+      tau_, force_;
 };
 
 }  // namespace

@@ -91,8 +91,6 @@ class Spiral {
     int64_t* kk = k_a.mutable_data();
     bool* found = found_a.mutable_data();
     bool* nominal = nominal_a.mutable_data();
-    const double* off = off_.data();
-    const double* norm = off_norm_.data();
     const double inf = std::numeric_limits<double>::infinity();
     for (int leg = 0; leg < 4; ++leg) {
       int64_t i0, j0;
@@ -105,8 +103,7 @@ class Spiral {
         const bool valid = cell(i0, j0, k) > threshold;
         if (k == 0) nominal[leg] = valid;
         if (seen_nan) continue;  // np.argmin: the first NaN wins
-        const double cost =
-            valid ? norm[k] + w * std::hypot(off[2 * k] + d0, off[2 * k + 1] + d1) : inf;
+        const double cost = valid ? cost_of(k, d0, d1, w) : inf;
         if (std::isnan(cost) || best < 0 || cost < best_cost) {
           seen_nan = std::isnan(cost);
           best = k;
@@ -133,7 +130,6 @@ class Spiral {
     double* cost = cost_a.mutable_data();
     bool* valid = valid_a.mutable_data();
     const double* off = off_.data();
-    const double* norm = off_norm_.data();
     const double inf = std::numeric_limits<double>::infinity();
     for (int leg = 0; leg < 4; ++leg) {
       int64_t i0, j0;
@@ -143,9 +139,7 @@ class Spiral {
         const int64_t at = index(i0, j0, k);
         const bool ok = trav_.data()[at] > threshold;
         valid[leg * K_ + k] = ok;
-        // cost = off_norm + w * hypot(off + (p_nom - p_prev)), then where(valid, cost, inf)
-        const double c = norm[k] + w * std::hypot(off[2 * k] + d0, off[2 * k + 1] + d1);
-        cost[leg * K_ + k] = ok ? c : inf;
+        cost[leg * K_ + k] = ok ? cost_of(k, d0, d1, w) : inf;
         double* out = cand + (static_cast<size_t>(leg) * K_ + k) * 3;
         out[0] = p[2 * leg] + off[2 * k];
         out[1] = p[2 * leg + 1] + off[2 * k + 1];
@@ -156,6 +150,11 @@ class Spiral {
   }
 
  private:
+  // off_norm + w * hypot(off + (p_nom - p_prev)) of cell k, (d0, d1) = p_nom - p_prev
+  double cost_of(int k, double d0, double d1, double w) const {
+    const double* off = off_.data();
+    return off_norm_.data()[k] + w * std::hypot(off[2 * k] + d0, off[2 * k + 1] + d1);
+  }
   int64_t index(int64_t i0, int64_t j0, int k) const {
     const int64_t jj = j0 + (dj_.data()[k] + pad_), ii = i0 + (di_.data()[k] + pad_);
     return jj * cols_ + ii;

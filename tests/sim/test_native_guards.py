@@ -10,7 +10,6 @@ import math
 import numpy as np
 import pytest
 
-import episode.loop as loop
 from bench.spec import TrialSpec
 from bench.trial import run_trial
 from planners.guards import SafetyGuards
@@ -19,21 +18,10 @@ from sim import native
 pytestmark = pytest.mark.skipif(not native.available(), reason="sim.native is not built")
 
 
-def _contexts(monkeypatch, terrain: str, planner: str) -> list:
-    caps: list = []
-    orig = loop.Episode.context
-
-    def keep(self):
-        ctx = orig(self)
-        caps.append(ctx)
-        return ctx
-
-    monkeypatch.setattr(loop.Episode, "context", keep)
+def _contexts(plan_contexts, terrain: str, planner: str) -> list:
     spec = TrialSpec(terrain=terrain, difficulty=0.75, seed=4, duration=1.5, vx=0.5,
                      planner=planner)  # fmt: skip
-    run_trial(spec)
-    monkeypatch.setattr(loop.Episode, "context", orig)
-    return caps[60:]
+    return plan_contexts(spec)[60:]
 
 
 def _cases(rng: np.random.Generator, ctx) -> list[tuple[np.ndarray, np.ndarray | None]]:
@@ -68,9 +56,9 @@ def _same(a, b) -> bool:
 
 
 @pytest.mark.parametrize(("terrain", "planner"), [("stones", "quadsdk"), ("stairs", "raibert")])
-def test_apply_matches_python(monkeypatch, terrain, planner):
+def test_apply_matches_python(plan_contexts, terrain, planner):
     assert native.libm_is_numpys()
-    ctxs = _contexts(monkeypatch, terrain, planner)
+    ctxs = _contexts(plan_contexts, terrain, planner)
     nat, py = SafetyGuards("go2"), SafetyGuards("go2", native=False)
     rng = np.random.default_rng(3)
     counts = np.zeros(3, dtype=int)
@@ -110,8 +98,8 @@ def test_whole_trial_rows_identical(monkeypatch):
 
 
 @pytest.mark.parametrize(("terrain", "planner"), [("stones", "quadsdk"), ("slopes", "raibert")])
-def test_feasible_matches_python(monkeypatch, terrain, planner):
-    ctxs = _contexts(monkeypatch, terrain, planner)
+def test_feasible_matches_python(plan_contexts, terrain, planner):
+    ctxs = _contexts(plan_contexts, terrain, planner)
     nat, py = SafetyGuards("go2"), SafetyGuards("go2", native=False)
     rng = np.random.default_rng(11)
     seen = np.zeros(2, dtype=int)

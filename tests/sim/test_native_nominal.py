@@ -10,7 +10,6 @@ import math
 import numpy as np
 import pytest
 
-import episode.loop as loop
 from bench.spec import TrialSpec
 from bench.trial import run_trial
 from planners.raibert import RaibertPlanner
@@ -20,21 +19,6 @@ from sim.state import Command
 pytestmark = pytest.mark.skipif(not native.available(), reason="sim.native is not built")
 
 
-def _contexts(monkeypatch, spec: TrialSpec) -> list:
-    caps: list = []
-    orig = loop.Episode.context
-
-    def keep(self):
-        ctx = orig(self)
-        caps.append(ctx)
-        return ctx
-
-    monkeypatch.setattr(loop.Episode, "context", keep)
-    run_trial(spec)
-    monkeypatch.setattr(loop.Episode, "context", orig)
-    return caps
-
-
 @pytest.mark.parametrize(
     "spec",
     [
@@ -42,9 +26,9 @@ def _contexts(monkeypatch, spec: TrialSpec) -> list:
         TrialSpec(terrain="stairs", difficulty=0.5, seed=1, duration=1.5, vx=0.4, vy=0.1),
     ],
 )
-def test_nominal_matches_python(monkeypatch, spec):
+def test_nominal_matches_python(plan_contexts, spec):
     assert native.libm_is_numpys()
-    ctxs = _contexts(monkeypatch, spec)
+    ctxs = plan_contexts(spec)
     nat, py = RaibertPlanner(), RaibertPlanner(native=False)
     rng = np.random.default_rng(5)
     clipped = 0
@@ -75,14 +59,14 @@ def test_whole_trial_rows_identical(monkeypatch):
 
 
 @pytest.mark.parametrize("yaw_rate", [0.0, 0.6])
-def test_quadsdk_nominal_matches_python(monkeypatch, yaw_rate):
+def test_quadsdk_nominal_matches_python(plan_contexts, yaw_rate):
     """QuadSDKPlanner._nominal_xy compiled (sim.native's `QuadsdkNominal`) against its numpy,
     straight and turning, with the commands varied (a zero yaw rate is its own branch)."""
     from planners.quadsdk import QuadSDKPlanner
 
     spec = TrialSpec(planner="quadsdk", terrain="stones", difficulty=0.5, seed=2, duration=1.5,
                      vx=0.4, yaw_rate=yaw_rate)  # fmt: skip
-    ctxs = _contexts(monkeypatch, spec)
+    ctxs = plan_contexts(spec)
     nat, py = QuadSDKPlanner(), QuadSDKPlanner(native=False)
     rng = np.random.default_rng(9)
     for ctx in ctxs[::3]:

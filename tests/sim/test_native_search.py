@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-import episode.loop as loop
 import sim.native as native
 from bench.spec import TrialSpec
 from bench.trial import run_trial
@@ -65,22 +64,14 @@ def test_a_quadsdk_trial_is_the_same_row(monkeypatch):
     assert compiled["outcome"] == python["outcome"]
 
 
-def test_the_guard_aware_search_is_the_numpy_path(monkeypatch):
+def test_the_guard_aware_search_is_the_numpy_path(plan_contexts, monkeypatch):
     """search(p_nom, p_prev, ctx) with its guard-aware step on every leg (the compiled
     candidates and guard test) against numpy's, on the contexts of a stones trial with
     footholds around the hips, where the guards reject some cells of many disks."""
-    caps = []
-    orig = loop.Episode.context
-
-    def keep(self):
-        ctx = orig(self)
-        caps.append(ctx)
-        return ctx
-
-    monkeypatch.setattr(loop.Episode, "context", keep)
-    run_trial(TrialSpec(planner="quadsdk", terrain="stones", difficulty=0.75, seed=3,
-                        duration=1.5, vx=0.5))  # fmt: skip
-    monkeypatch.setattr(loop.Episode, "context", orig)
+    caps = plan_contexts(
+        TrialSpec(planner="quadsdk", terrain="stones", difficulty=0.75, seed=3, duration=1.5,
+                  vx=0.5)
+    )  # fmt: skip
     cfg = QuadSDKConfig(guard_search_scope="all")  # the guard test on every leg
     compiled, python = QuadSDKPlanner(cfg), QuadSDKPlanner(cfg)
     compiled.guards, python.guards = SafetyGuards("go2"), SafetyGuards("go2", native=False)
