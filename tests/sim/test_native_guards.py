@@ -74,7 +74,7 @@ def test_apply_matches_python(plan_contexts, terrain, planner):
     assert n > 100 and (counts > 20).all(), counts  # every guard acted, many times
 
 
-def test_whole_trial_rows_identical(monkeypatch):
+def test_whole_trial_rows_identical(monkeypatch, same_rows):
     spec = TrialSpec(terrain="stones", difficulty=0.75, seed=2, duration=3.0, vx=0.4,
                      planner="quadsdk")  # fmt: skip
     calls = []
@@ -90,11 +90,7 @@ def test_whole_trial_rows_identical(monkeypatch):
     assert calls and all(calls)
     monkeypatch.setattr(SafetyGuards, "_native_apply", lambda self, *args: None)
     row_python = run_trial(spec)
-    for k, v in row_native.items():
-        if k in ("wall_s", "rtf") or k.startswith(("mpc_ms", "wbc_us")):
-            continue
-        w = row_python[k]
-        assert v == w or (isinstance(v, float) and math.isnan(v) and math.isnan(w)), k
+    same_rows(row_native, row_python)
 
 
 @pytest.mark.parametrize(("terrain", "planner"), [("stones", "quadsdk"), ("slopes", "raibert")])

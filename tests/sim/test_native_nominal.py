@@ -5,7 +5,6 @@ commands and velocities varied so that the offset clips, and on whole trials' ro
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -46,16 +45,12 @@ def test_nominal_matches_python(plan_contexts, spec):
     assert clipped > 10
 
 
-def test_whole_trial_rows_identical(monkeypatch):
+def test_whole_trial_rows_identical(monkeypatch, same_rows):
     spec = TrialSpec(terrain="rough", difficulty=0.5, seed=2, duration=3.0, vx=0.4)
     row_native = run_trial(spec)
     monkeypatch.setattr(RaibertPlanner, "_native_for", lambda self, terrain: None)
     row_python = run_trial(spec)
-    for k, v in row_native.items():
-        if k in ("wall_s", "rtf") or k.startswith(("mpc_ms", "wbc_us")):
-            continue
-        w = row_python[k]
-        assert v == w or (isinstance(v, float) and math.isnan(v) and math.isnan(w)), k
+    same_rows(row_native, row_python)
 
 
 @pytest.mark.parametrize("yaw_rate", [0.0, 0.6])

@@ -48,7 +48,7 @@ def test_search_and_hazard_are_the_numpy_paths(make, family, monkeypatch):
             assert np.array_equal(x, y, equal_nan=True)
 
 
-def test_a_quadsdk_trial_is_the_same_row(monkeypatch):
+def test_a_quadsdk_trial_is_the_same_row(monkeypatch, same_rows):
     """A whole quadsdk trial on stones (guard-aware searches among the plans) gives the same
     row with the compiled search as with numpy's."""
     spec = TrialSpec(planner="quadsdk", terrain="stones", difficulty=0.5, seed=2, duration=4.0)
@@ -56,11 +56,7 @@ def test_a_quadsdk_trial_is_the_same_row(monkeypatch):
     monkeypatch.setattr(QuadSDKPlanner, "_native_spiral", lambda self: None)
     monkeypatch.setattr(SafetyGuards, "_native_for", lambda self, terrain: None)
     python = run_trial(spec)
-    timing = {"wall_s", "rtf", "mpc_ms_p50", "mpc_ms_p99", "wbc_us_p50", "wbc_us_p99"}
-    for key in compiled:
-        a, b = compiled[key], python[key]
-        if key not in timing:
-            assert a == b or (isinstance(a, float) and a != a and b != b), key
+    same_rows(compiled, python)
     assert compiled["outcome"] == python["outcome"]
 
 
