@@ -273,18 +273,45 @@ class SafetyGuards:
         given, and a guarded foothold too close to one of them moves the whole distance."""
         cfg = self.cfg
         out = np.array(footholds, dtype=float, copy=True)
-        moved = np.zeros(4, dtype=bool)
         guarded = _ALL_LEGS if legs is None else np.asarray(legs, dtype=bool)
         if not (guarded.any() or cfg.support):
             res0 = None if residual is None else np.asarray(residual, dtype=float)
             return GuardResult(
                 footholds=out, residual_scale=1.0, clamps=0, scalings=0, residual=res0
             )
-        n_side = n_clear = n_ws = 0
         native = self._native_apply(ctx, out, guarded) if self.native else None
-        if native is not None:
-            out, n_side, n_ws, n_clear = native
-        elif cfg.side or cfg.workspace:
+        out, n_side, n_ws, n_clear = (
+            native if native is not None else self._guard_footholds(ctx, out, guarded)
+        )
+        scale, margin, scalings = 1.0, math.nan, 0
+        if cfg.support:
+            st = ctx.state
+            stance = np.asarray(ctx.contact, dtype=bool)
+            margin = support_margin(st.foot_pos[stance, 0:2], st.com[0:2])
+            scale = self.support_scale(margin)
+            scalings = int(scale < 1.0)
+        res = None if residual is None else np.asarray(residual, dtype=float) * scale
+        return GuardResult(
+            footholds=out,
+            residual_scale=scale,
+            clamps=n_side + n_ws + n_clear,
+            scalings=scalings,
+            residual=res,
+            margin=margin,
+            workspace_clamps=n_ws,
+            side_clamps=n_side,
+            clearance_pushes=n_clear,
+        )
+
+    def _guard_footholds(
+        self, ctx: PlanContext, out: np.ndarray, guarded: np.ndarray
+    ) -> tuple[np.ndarray, int, int, int]:
+        """The side, workspace and clearance guards on ``out`` (4, 3), in place, and the moved
+        footholds' heights: (footholds, side, workspace, clearance counts)."""
+        cfg = self.cfg
+        moved = np.zeros(4, dtype=bool)
+        n_side = n_clear = n_ws = 0
+        if cfg.side or cfg.workspace:
             base, R = self.touchdown_frames(ctx)
             body = ((out - base)[:, None, :] @ R)[:, 0, :]  # R^T (p - base)
             if cfg.side:
@@ -308,37 +335,19 @@ class SafetyGuards:
             if moved.any():
                 world = base + (R @ body[:, :, None])[:, :, 0]
                 out[moved, 0:2] = world[moved, 0:2]
-        if cfg.clearance and native is None:
+        if cfg.clearance:
             n_clear, pushed = self._clearance(ctx, out, guarded)
             moved |= pushed
         if moved.any():
             h = np.asarray(ctx.terrain.height(out[moved, 0], out[moved, 1]), dtype=float)
             out[moved, 2] = h + ctx.foot_radius
-        scale, margin, scalings = 1.0, math.nan, 0
-        if cfg.support:
-            st = ctx.state
-            stance = np.asarray(ctx.contact, dtype=bool)
-            margin = support_margin(st.foot_pos[stance, 0:2], st.com[0:2])
-            scale = self.support_scale(margin)
-            scalings = int(scale < 1.0)
-        res = None if residual is None else np.asarray(residual, dtype=float) * scale
-        return GuardResult(
-            footholds=out,
-            residual_scale=scale,
-            clamps=n_side + n_ws + n_clear,
-            scalings=scalings,
-            residual=res,
-            margin=margin,
-            workspace_clamps=n_ws,
-            side_clamps=n_side,
-            clearance_pushes=n_clear,
-        )
+        return out, n_side, n_ws, n_clear
 
     def _native_apply(
         self, ctx: PlanContext, out: np.ndarray, guarded: np.ndarray
     ) -> tuple[np.ndarray, int, int, int] | None:
-        """The side, workspace and clearance guards and the moved footholds' heights in one
-        compiled call (sim.native's `Guards.apply`, bit for bit the Python below): (footholds,
+        """`_guard_footholds` in one compiled call (sim.native's `Guards.apply`, bit for bit):
+        (footholds,
         side, workspace, clearance counts), or None where it does not apply."""
         st = ctx.state
         if not st.R.flags.c_contiguous:  # numpy's matmul would read it transposed

@@ -87,10 +87,9 @@ class Feasible {
     const double* com = com_a.data;
     const double* mu = in(mu_a, K, "mu");
     const double* cap = in(cap_a, NF, "capacity");
-    bool finite = std::isfinite(com[0]) && std::isfinite(com[1]);
-    for (int i = 0; i < m_->nq; ++i) finite = finite && std::isfinite(q[i]);
-    for (int i = 0; i < NF; ++i) finite = finite && std::isfinite(feet[i]);
-    if (!finite) return result(kPython, false, kNaN);
+    if (!(all_finite(com, 2) && all_finite(q, m_->nq) && all_finite(feet, NF))) {
+      return result(kPython, false, kNaN);
+    }
     build(q, feet, contact, mu, cap);
     blocks(com[0], com[1]);
     if (!with_margin) {

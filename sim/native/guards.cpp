@@ -60,13 +60,9 @@ class Guards {
     const double* t = in(ttd_a, 4, "time_to_touchdown");
     const double* f = in(footholds_a, 12, "footholds");
     const bool* guarded = in(guarded_a, 4, "legs");
-    bool finite = std::isfinite(yaw) && std::isfinite(vx) && std::isfinite(vy) &&
-                  std::isfinite(yaw_rate);
-    for (int i = 0; i < 3; ++i) finite = finite && std::isfinite(pos[i]);
-    for (int i = 0; i < 9; ++i) finite = finite && std::isfinite(R[i]);
-    for (int i = 0; i < 4; ++i) finite = finite && std::isfinite(t[i]);
-    for (int i = 0; i < 12; ++i) finite = finite && std::isfinite(f[i]);
-    if (!finite) return py::none();
+    if (!(frame_inputs_finite(pos, R, yaw, vx, vy, yaw_rate, t) && all_finite(f, 12))) {
+      return py::none();
+    }
     py::array_t<double> out_a({4, 3});
     double* out = out_a.mutable_data();
     std::copy(f, f + 12, out);
@@ -149,13 +145,10 @@ class Guards {
     const double* box = in(box_a, 16 * nb_, "box");
     const double* r2_lo = in(r2_lo_a, 4, "r2_lo");
     const double* r2_hi = in(r2_hi_a, 4, "r2_hi");
-    bool finite = std::isfinite(yaw) && std::isfinite(vx) && std::isfinite(vy) &&
-                  std::isfinite(yaw_rate);
-    for (int i = 0; i < 3; ++i) finite = finite && std::isfinite(pos[i]);
-    for (int i = 0; i < 9; ++i) finite = finite && std::isfinite(R[i]);
-    for (int i = 0; i < 4; ++i) finite = finite && std::isfinite(t[i]);
-    for (py::ssize_t i = 0; i < points_a.size; ++i) finite = finite && std::isfinite(pts[i]);
-    if (!finite) return py::none();
+    if (!(frame_inputs_finite(pos, R, yaw, vx, vy, yaw_rate, t) &&
+          all_finite(pts, points_a.size))) {
+      return py::none();
+    }
     double base[12], Rtd[36];
     frames(pos, R, yaw, vx, vy, yaw_rate, t, base, Rtd);
     // body = (points - base[:, None, :]) @ R: per leg (K, 3) @ (3, 3) (numpy: dgemm; one row:
@@ -203,6 +196,12 @@ class Guards {
   }
 
  private:
+  static bool frame_inputs_finite(const double* pos, const double* R, double yaw, double vx,
+                                  double vy, double yaw_rate, const double* t) {
+    return all_finite({yaw, vx, vy, yaw_rate}) && all_finite(pos, 3) && all_finite(R, 9) &&
+           all_finite(t, 4);
+  }
+
   // SafetyGuards._touchdown_frames: base (4, 3) and rotation (4, 3, 3) at each touchdown.
   void frames(const double* pos, const double* R, double yaw, double vx, double vy,
               double yaw_rate, const double* t, double* base, double* Rtd) const {

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <initializer_list>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -78,6 +79,21 @@ inline double* bound(const py::array& a, py::ssize_t size, const char* name) {
                                 ": not a writeable C-contiguous float64 array of its size");
   }
   return static_cast<double*>(a.request().ptr);
+}
+
+// Whether the n values at p (or the values listed) are all finite: the compiled parts hand
+// a non-finite input back to the Python path, whose errors are its own.
+inline bool all_finite(const double* p, py::ssize_t n) {
+  for (py::ssize_t i = 0; i < n; ++i) {
+    if (!std::isfinite(p[i])) return false;
+  }
+  return true;
+}
+inline bool all_finite(std::initializer_list<double> values) {
+  for (double v : values) {
+    if (!std::isfinite(v)) return false;
+  }
+  return true;
 }
 
 // Python's min and max of two floats (the first argument unless the second compares better).

@@ -35,12 +35,10 @@ class Raibert {
     const double* vel = in(vel_a, 3, "vel");
     const double* t = in(ttd_a, 4, "time_to_touchdown");
     const double* hips = in(hips_a, 12, "hips_body");
-    bool finite = std::isfinite(yaw) && std::isfinite(vx) && std::isfinite(vy) &&
-                  std::isfinite(yaw_rate) && std::isfinite(stance_time);
-    for (int i = 0; i < 3; ++i) finite = finite && std::isfinite(pos[i]) && std::isfinite(vel[i]);
-    for (int i = 0; i < 4; ++i) finite = finite && std::isfinite(t[i]);
-    for (int i = 0; i < 12; ++i) finite = finite && std::isfinite(hips[i]);
-    if (!finite) return py::none();
+    if (!(all_finite({yaw, vx, vy, yaw_rate, stance_time}) && all_finite(pos, 3) &&
+          all_finite(vel, 3) && all_finite(t, 4) && all_finite(hips, 12))) {
+      return py::none();
+    }
     // Command.world_velocity(yaw)[0:2]
     const double c0 = std::cos(yaw), s0 = std::sin(yaw);
     const double vd[2] = {c0 * vx - s0 * vy, s0 * vx + c0 * vy};
@@ -91,12 +89,10 @@ class QuadsdkNominal {
     const double* vel = in(vel_a, 3, "vel");
     const double* t0 = in(ttd_a, 4, "time_to_touchdown");
     const double* hips = in(hips_a, 12, "hips_body");
-    bool finite = std::isfinite(yaw) && std::isfinite(vx) && std::isfinite(vy) &&
-                  std::isfinite(w) && std::isfinite(stance_time);
-    for (int i = 0; i < 3; ++i) finite = finite && std::isfinite(pos[i]) && std::isfinite(vel[i]);
-    for (int i = 0; i < 4; ++i) finite = finite && std::isfinite(t0[i]);
-    for (int i = 0; i < 12; ++i) finite = finite && std::isfinite(hips[i]);
-    if (!finite) return py::none();
+    if (!(all_finite({yaw, vx, vy, w, stance_time}) && all_finite(pos, 3) &&
+          all_finite(vel, 3) && all_finite(t0, 4) && all_finite(hips, 12))) {
+      return py::none();
+    }
     // hips_under_twist at t = [t0, t0 + stance_time] (2, 4), then their midpoint
     const double c = std::cos(yaw), s = std::sin(yaw);  // math.cos / math.sin
     double hx_w[2][4], hy_w[2][4];
