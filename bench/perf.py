@@ -183,6 +183,7 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
 
         stack._wbc_tick = timed_tick
         holder["world"] = world
+        holder["stack"] = stack
         marks["dt"] = world.dt
         marks["start"] = time.perf_counter()
 
@@ -205,6 +206,10 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
         )
         wall = time.perf_counter() - marks["start"]
     s = clock.s
+    fast = holder["stack"]._fast
+    if fast is not None:  # the compiled nominal tick clocks its parts
+        for key, seconds in zip(("reference", "swing", "wbc", "wbc_qp"), fast.clock, strict=True):
+            s[key] += seconds
     native_world = holder["world"]._native
     if native_world is not None:  # the compiled step clocks its own mj_step2 + mj_step1
         s["physics"] += native_world.physics_s

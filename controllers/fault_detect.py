@@ -209,7 +209,7 @@ class ActuatorFaultDetector:
                 r,
                 self.max_abs_residual,
             )
-        self.residual = r
+        self.residual[:] = r  # in place: the stack's compiled tick writes this buffer
         if not any_big and not self._running:
             return None
         cfg = self.cfg

@@ -73,7 +73,7 @@ class BodyReference:
             if module is None
             else module.Reference(
                 cfg.com_height, cfg.max_lead, cfg.max_yaw_lead, cfg.terrain_filter,
-                cfg.max_pitch, cfg.max_accel, cfg.max_yaw_accel,
+                cfg.max_pitch, cfg.max_accel, cfg.max_yaw_accel, sim_native.libm_is_numpys(),
             )
         )  # fmt: skip
         self._pos: np.ndarray | None = None

@@ -131,7 +131,6 @@ class LocomotionStack:
         self._mpc_bad = 0
         self._last_tau = np.zeros(12)
         self._wbc_bad = 0
-        self.last_target: BodyTarget | None = None
         self._zero3 = np.zeros(3)
         self._zero43 = np.zeros((4, 3))
         qi = np.asarray(robot.q_idx)
@@ -140,6 +139,15 @@ class LocomotionStack:
         front = self.wbc._front if cfg.native else None
         if front is not None and self.wbc._native_solve:
             self.detector.attach(front)
+        self._fast: Any = None
+        """The compiled nominal tick between MPC solves (sim.native's NominalTick), with the
+        compiled WBC tick and detector; None: every tick takes the Python path."""
+        ref_native = self.reference._native
+        if self.detector.attached and ref_native is not None and self._native is not None:
+            self._fast = self._native.NominalTick(
+                self, front, ref_native, self.counters.wbc_us, self._liftoff,
+                self._prev_contact, self.detector.residual,
+            )  # fmt: skip
         self.three: ThreeLegStance | None = None
         """The three-legged stance, once a calf failure has been detected."""
         self._capacity = np.ones(12)
@@ -209,6 +217,22 @@ class LocomotionStack:
 
         The fault detector watches every tick (it only reads); once it declares a calf failed
         the stack switches to its three-legged mode (`_step_three_legs`) for good."""
+        if (
+            self._fast is not None
+            and self._tick % self.cfg.mpc_every
+            and self._plan is not None
+            and self.three is None
+            and self.detector.detected is None
+            and self.wbc._override is None
+        ):
+            det = self.detector
+            out = self._fast.tick(
+                state, footholds, command.vx, command.vy, command.yaw_rate,
+                self._plan.forces_horizon, self._tick - self._plan_tick, self._mpc_bad,
+                det._have, det._feet_only, det._running, self.wbc._tau_max,
+            )  # fmt: skip
+            if out is not False:
+                return self._after_fast(state, footholds, out)
         feet_only = not state.nonfoot_contact
         fault = self.detector.observe(state.v_pin, state.foot_force, feet_only)
         self._footholds = footholds
@@ -225,6 +249,27 @@ class LocomotionStack:
             self.detector.record(state.t, state.v_pin, Mj, hj, Jc, tau, feet_only, state.q)
         return tau
 
+    def _after_fast(
+        self, state: RobotState, footholds: np.ndarray, tau: np.ndarray | None
+    ) -> np.ndarray:
+        """The stack's bookkeeping of a compiled nominal tick (`_fast`); `tau` None: the WBC
+        failed, and the fallback's torques are recorded instead."""
+        self._footholds = footholds
+        if self._mpc_bad:
+            self.counters.fallback_ticks += 1
+        self._tick += 1
+        det = self.detector
+        if tau is None:
+            tau = self._wbc_failed(state)
+            det.record_native(state.t, state.v_pin, tau, not state.nonfoot_contact, state.q)
+            return tau
+        self._wbc_bad = 0
+        self._last_tau = tau
+        det._feet_only = not state.nonfoot_contact
+        det._t = state.t
+        det._have = True
+        return tau
+
     def _step_nominal(
         self, state: RobotState, footholds: np.ndarray, command: Command
     ) -> np.ndarray:
@@ -237,13 +282,12 @@ class LocomotionStack:
         lifted = self._prev_contact & ~contact
         if lifted.any():
             self._liftoff[lifted] = state.foot_pos[lifted]
-        self._prev_contact = contact
+        self._prev_contact[:] = contact  # in place: the compiled tick holds this buffer
         if gait is self.stand and self.gait is not self.stand:
             command = Command()
         target = self.reference.update(
             self.dt, state.com, state.rpy[2], command, footholds, self.foot_radius
         )
-        self.last_target = target
         if self._tick % cfg.mpc_every == 0 or self._plan is None:
             self._run_mpc(state, target, footholds, t)
         forces = self._current_forces(contact)

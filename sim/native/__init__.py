@@ -54,10 +54,12 @@ def module() -> ModuleType | None:
 
 
 @cache
+@cache
 def libm_is_numpys() -> bool:
-    """Whether numpy's cos, sin and hypot of float64 arrays are libm's on this CPU, which the
-    compiled planners' parts call (numpy may vectorise them, e.g. with AVX-512): compared on
-    4096 random arguments each; False when the module is not built."""
+    """Whether numpy's cos, sin, hypot and arctan of float64 arrays are libm's on this CPU,
+    which the compiled planners' parts and the body reference call (numpy may vectorise them,
+    e.g. with AVX-512): compared on 4096 random arguments each, once per process; False when
+    the module is not built."""
     module_ = module()
     if module_ is None:
         return False
@@ -66,11 +68,12 @@ def libm_is_numpys() -> bool:
     rng = np.random.default_rng(0)
     a = rng.uniform(-10.0, 10.0, 4096)
     b = rng.normal(0.0, 1.0, 4096) * 10.0 ** rng.integers(-6, 2, 4096)
-    c, s, h = module_.libm(a, b)
+    c, s, h, t = module_.libm(a, b)
     return bool(
         np.array_equal(np.cos(a), c)
         and np.array_equal(np.sin(a), s)
         and np.array_equal(np.hypot(a, b), h)
+        and np.array_equal(np.arctan(b), t)
     )
 
 

@@ -40,11 +40,17 @@ SOURCES = {
             "feasible.cpp",
             "guards.cpp",
             "nominal.cpp",
+            "tick.cpp",
         )
     )
 }
 """Module name -> its C++ sources."""
-HEADERS = (HERE / "native.hpp", HERE / "libs.hpp")
+HEADERS = (
+    HERE / "native.hpp",
+    HERE / "libs.hpp",
+    HERE / "reference.hpp",
+    HERE / "wbc_front.hpp",
+)
 DEFINES = (
     "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
     "BOOST_MPL_LIMIT_LIST_SIZE=30",

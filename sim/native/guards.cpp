@@ -355,23 +355,25 @@ class Guards {
   std::vector<double> d_, body_;  // feasible's work arrays
 };
 
-// libm's cos and sin of a and hypot of (a, b), as this module computes them (the Python
-// side compares them with numpy's before it uses the guards).
+// libm's cos and sin of a, hypot of (a, b) and atan of b, as the compiled parts call them
+// (the Python side compares them with numpy's before it uses the guards, the planners' and
+// the body reference's libm paths).
 py::tuple libm(const DIn& a, const DIn& b) {
   if (a.size != b.size) throw std::invalid_argument("libm: a and b of one size");
-  py::array_t<double> c(a.size), s(a.size), h(a.size);
+  py::array_t<double> c(a.size), s(a.size), h(a.size), t(a.size);
   for (py::ssize_t i = 0; i < a.size; ++i) {
     c.mutable_data()[i] = std::cos(a.data[i]);
     s.mutable_data()[i] = std::sin(a.data[i]);
     h.mutable_data()[i] = std::hypot(a.data[i], b.data[i]);
+    t.mutable_data()[i] = std::atan(b.data[i]);
   }
-  return py::make_tuple(c, s, h);
+  return py::make_tuple(c, s, h, t);
 }
 
 }  // namespace
 
 void bind_guards(py::module_& mod) {
-  mod.def("libm", &libm, "libm's cos(a), sin(a), hypot(a, b) as the compiled guards call them.");
+  mod.def("libm", &libm, "libm's cos(a), sin(a), hypot(a, b), atan(b) as the compiled parts call them.");
   py::class_<Guards>(mod, "Guards")
       .def(py::init<const DIn&, const DIn&, const DIn&, const DIn&, const DIn&,
                     std::array<bool, 4>, bool, bool, bool, double, double, double, py::array,

@@ -62,4 +62,5 @@ PYBIND11_MODULE(_native, mod) {
   native::bind_feasible(mod);
   native::bind_guards(mod);
   native::bind_nominal(mod);
+  native::bind_tick(mod);
 }

@@ -1,0 +1,202 @@
+// controllers.stack.LocomotionStack's nominal tick between two MPC solves in one compiled
+// call, bit for bit its Python (sim/native/README.md): the fault detector's residual of the
+// last tick, the gait's phase and contact, the lift-off points, the body reference
+// (reference.hpp), the MPC force of this tick, the whole-body tick (wbc_front.hpp: swing
+// references, compute, clamped torques) and the detector's record.
+//
+// What it does not do, it hands back untouched: a tick on which the detector judges (a
+// residual above r_min, a run of fault ticks, a contact other than a foot), an MPC tick, the
+// three-legged mode; the stack checks the last three before calling and runs its Python path.
+#include <cmath>
+
+#include "reference.hpp"
+#include "wbc_front.hpp"
+
+namespace native {
+namespace {
+
+// A periodic gait's schedule (controllers.gait.Gait).
+struct Schedule {
+  double period, duty, offsets[4];
+
+  // Gait.phase: np.mod(t / period + offsets, 1.0)
+  void phase(double t, double* ph) const {
+    const double c = t / period;
+    for (int i = 0; i < 4; ++i) ph[i] = py_mod(c + offsets[i], 1.0);
+  }
+  double swing_time() const { return (1.0 - duty) * period; }
+};
+
+Schedule schedule_of(const py::object& gait) {
+  Schedule s{};
+  s.period = gait.attr("period").cast<double>();
+  s.duty = gait.attr("duty").cast<double>();
+  const auto off = gait.attr("offsets").cast<std::array<double, 4>>();
+  for (int i = 0; i < 4; ++i) s.offsets[i] = off[i];
+  return s;
+}
+
+class NominalTick {
+ public:
+  // stack: the LocomotionStack (its gaits, buffers and configuration are read once here).
+  NominalTick(py::object stack, py::object front, py::object reference, py::list wbc_us,
+              py::array liftoff, py::array prev_contact, py::array residual)
+      : keep_{stack, front, reference, liftoff, prev_contact, residual}, wbc_us_(wbc_us) {
+    front_ = &front.cast<Front&>();
+    ref_ = &reference.cast<Reference&>();
+    if (!front_->detector_bound()) throw std::invalid_argument("the front has no detector");
+    const py::object cfg = stack.attr("cfg");
+    gait_ = schedule_of(stack.attr("gait"));
+    stand_ = schedule_of(stack.attr("stand"));
+    gait_is_stand_ = stack.attr("gait").is(stack.attr("stand"));
+    stand_time_ = cfg.attr("stand_time").cast<double>();
+    mpc_every_ = cfg.attr("mpc_every").cast<long>();
+    horizon_ = cfg.attr("mpc").attr("horizon").cast<long>();
+    mpc_hold_ = cfg.attr("mpc_hold").cast<long>();
+    const py::object sw = cfg.attr("swing");
+    clearance_ = sw.attr("clearance").cast<double>();
+    max_apex_ = sw.attr("max_apex_below_hip").cast<double>();
+    dt_ = stack.attr("dt").cast<double>();
+    foot_radius_ = stack.attr("foot_radius").cast<double>();
+    mass_g_ = (stack.attr("mass") * py::module_::import("controllers.stack").attr("GRAVITY"))
+                  .cast<double>();
+    liftoff_ = bound(liftoff, 12, "liftoff");
+    if (!(prev_contact.dtype().is(py::dtype::of<bool>()) &&
+          (prev_contact.flags() & py::array::c_style) && prev_contact.size() == 4 &&
+          prev_contact.writeable())) {
+      throw std::invalid_argument("prev_contact: not a writeable C-contiguous bool array of 4");
+    }
+    prev_contact_ = static_cast<bool*>(prev_contact.request().ptr);
+    residual_ = bound(residual, 12, "residual");
+    tau_max_ = bound(stack.attr("tau_max").cast<py::array>(), 12, "tau_max");
+    keep_tau_max_ = stack.attr("tau_max");
+  }
+
+  // The tick: the clamped torques, None when the WBC failed (the stack's fallback follows),
+  // False when the detector judges this tick (nothing was changed but its running maxima,
+  // which the Python path's residual updates to the same values).
+  py::object tick(const py::object& state, const DIn& footholds_a, double vx, double vy,
+                  double yaw_rate, const DIn& forces_horizon_a, long since_plan, long mpc_bad,
+                  bool have, bool prev_feet_only, bool running, const DIn& wbc_tau_max_a) {
+    const double t = state.attr(s_t).cast<double>();
+    const DIn v_a = cast_in(state.attr(s_v_pin));
+    const double* v = in(v_a, NV, "v_pin");
+    const bool feet_only = !state.attr(s_nonfoot).cast<bool>();
+    if (have) {  // ActuatorFaultDetector.observe
+      if (!(feet_only && prev_feet_only) || running) return py::bool_(false);
+      const DIn ff_a = cast_in(state.attr(s_foot_force));
+      if (front_->residual_raw(v, in(ff_a, 12, "foot_force"), residual_)) {
+        return py::bool_(false);
+      }
+    }
+    const double* fh = in(footholds_a, 12, "footholds");
+    const DIn foot_pos_a = cast_in(state.attr(s_foot_pos));
+    const double* foot_pos = in(foot_pos_a, 12, "foot_pos");
+    // _gait_at, Gait.phase, the contact and the lift-off points
+    const bool standing = t < stand_time_;
+    const Schedule& g = standing ? stand_ : gait_;
+    double phase[4];
+    g.phase(standing ? t : t - stand_time_, phase);
+    bool contact[4];
+    for (int i = 0; i < 4; ++i) {
+      contact[i] = phase[i] < g.duty;
+      if (prev_contact_[i] && !contact[i]) {
+        for (int j = 0; j < 3; ++j) liftoff_[3 * i + j] = foot_pos[3 * i + j];
+      }
+      prev_contact_[i] = contact[i];
+    }
+    if (standing && !gait_is_stand_) vx = vy = yaw_rate = 0.0;  // Command()
+    const DIn com_a = cast_in(state.attr(s_com));
+    const DIn rpy_a = cast_in(state.attr(s_rpy));
+    double pos[3], vel[3], rpy[3], omega[3];
+    auto t0 = std::chrono::steady_clock::now();
+    ref_->update_raw(dt_, in(com_a, 3, "com"), in(rpy_a, 3, "rpy")[2], vx, vy, yaw_rate, fh,
+                     foot_radius_, pos, vel, rpy, omega);
+    reference_s_ += seconds_since(t0);
+    // _current_forces (the stack counts the fallback tick of a failed MPC)
+    double forces[12];
+    if (mpc_bad > mpc_hold_) {  // "mpc_static"
+      int n_st = 0;
+      for (int i = 0; i < 4; ++i) n_st += contact[i] ? 1 : 0;
+      for (int k = 0; k < 12; ++k) forces[k] = 0.0;
+      if (n_st) {
+        for (int i = 0; i < 4; ++i) {
+          if (contact[i]) forces[3 * i + 2] = mass_g_ / n_st;
+        }
+      }
+    } else {
+      const long k = std::min(since_plan / mpc_every_, horizon_ - 1);
+      const double* f = in(forces_horizon_a, 12 * horizon_, "forces_horizon") + 12 * k;
+      for (int i = 0; i < 4; ++i) {
+        const double c = contact[i] ? 1.0 : 0.0;
+        for (int j = 0; j < 3; ++j) forces[3 * i + j] = f[3 * i + j] * c;
+      }
+    }
+    const DIn q_pin_a = cast_in(state.attr(s_q_pin));
+    const DIn R_a = cast_in(state.attr(s_R));
+    const DIn base_a = cast_in(state.attr(s_pos));
+    alignas(64) double tau[12];
+    bool ok = false;
+    double seconds = 0.0, solve_s = 0.0;
+    t0 = std::chrono::steady_clock::now();
+    front_->tick_raw(in(q_pin_a, NV + 1, "q_pin"), v, in(R_a, 9, "R"), foot_pos, contact,
+                     forces, pos, vel, rpy, omega, phase, g.duty, g.swing_time(), liftoff_, fh,
+                     in(base_a, 3, "pos")[2], clearance_, max_apex_,
+                     in(wbc_tau_max_a, 12, "wbc tau_max"), tau_max_, tau, &ok, &seconds,
+                     &solve_s);
+    swing_s_ += seconds_since(t0) - seconds;
+    wbc_s_ += seconds;
+    solve_s_ += solve_s;
+    append(wbc_us_.ptr(), seconds * 1e6);
+    if (!ok) return py::none();
+    const DIn q_a = cast_in(state.attr(s_q));
+    front_->record_raw(v, tau, in(q_a, 12, "q"));
+    py::array_t<double> out(12);
+    std::copy(tau, tau + 12, out.mutable_data());
+    return out;
+  }
+
+ // Wall time [s] in the body reference, the swing references with the WBC call, the WBC's
+ // compute and the solve within it, summed over the ticks (bench.perf's breakdown).
+ py::tuple clock() const { return py::make_tuple(reference_s_, swing_s_, wbc_s_, solve_s_); }
+
+ private:
+  static DIn cast_in(const py::object& o) { return o.cast<DIn>(); }
+
+  static void append(PyObject* list, double value) {
+    PyObject* f = PyFloat_FromDouble(value);
+    if (f == nullptr) throw py::error_already_set();
+    const int rc = PyList_Append(list, f);
+    Py_DECREF(f);
+    if (rc != 0) throw py::error_already_set();
+  }
+
+  std::array<py::object, 6> keep_;
+  py::object keep_tau_max_;
+  py::list wbc_us_;
+  Front* front_ = nullptr;
+  Reference* ref_ = nullptr;
+  Schedule gait_{}, stand_{};
+  bool gait_is_stand_ = false;
+  double stand_time_ = 0.0, clearance_ = 0.0, max_apex_ = 0.0, dt_ = 0.0, foot_radius_ = 0.0,
+         mass_g_ = 0.0;
+  long mpc_every_ = 1, horizon_ = 1, mpc_hold_ = 0;
+  double *liftoff_ = nullptr, *residual_ = nullptr, *tau_max_ = nullptr;
+  bool* prev_contact_ = nullptr;
+  double reference_s_ = 0.0, swing_s_ = 0.0, wbc_s_ = 0.0, solve_s_ = 0.0;
+  const py::str s_t{"t"}, s_v_pin{"v_pin"}, s_nonfoot{"nonfoot_contact"},
+      s_foot_force{"foot_force"}, s_foot_pos{"foot_pos"}, s_com{"com"}, s_rpy{"rpy"},
+      s_q_pin{"q_pin"}, s_R{"R"}, s_pos{"pos"}, s_q{"q"};
+};
+
+}  // namespace
+
+void bind_tick(py::module_& mod) {
+  py::class_<NominalTick>(mod, "NominalTick")
+      .def(py::init<py::object, py::object, py::object, py::list, py::array, py::array,
+                    py::array>())
+      .def("tick", &NominalTick::tick)
+      .def_property_readonly("clock", &NominalTick::clock);
+}
+
+}  // namespace native
