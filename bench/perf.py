@@ -159,7 +159,7 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
         world.state = clock.wrap("state", world.state)
         stack.step = clock.wrap("stack", stack.step)
         stack.reference.update = clock.wrap("reference", stack.reference.update)
-        stack._run_mpc = clock.wrap("mpc", stack._run_mpc)
+        stack._solve_mpc = clock.wrap("mpc", stack._solve_mpc)
         stack._wbc_reference = clock.wrap("swing", stack._wbc_reference)
         compute = clock.wrap("wbc", stack.wbc.compute)
 

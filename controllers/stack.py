@@ -217,21 +217,29 @@ class LocomotionStack:
 
         The fault detector watches every tick (it only reads); once it declares a calf failed
         the stack switches to its three-legged mode (`_step_three_legs`) for good."""
+        fast = self._fast
         if (
-            self._fast is not None
-            and self._tick % self.cfg.mpc_every
-            and self._plan is not None
+            fast is not None
             and self.three is None
             and self.detector.detected is None
             and self.wbc._override is None
         ):
-            det = self.detector
-            out = self._fast.tick(
-                state, footholds, command.vx, command.vy, command.yaw_rate,
-                self._plan.forces_horizon, self._tick - self._plan_tick, self._mpc_bad,
-                det._have, det._feet_only, det._running, self.wbc._tau_max,
+            det, plan = self.detector, self._plan
+            mpc_due = self._tick % self.cfg.mpc_every == 0 or plan is None
+            out = fast.tick(
+                state, footholds, command.vx, command.vy, command.yaw_rate, det._have,
+                det._feet_only, det._running, mpc_due,
+                None if plan is None else plan.forces_horizon, self._tick - self._plan_tick,
+                self._mpc_bad, self.wbc._tau_max,
             )  # fmt: skip
             if out is not False:
+                if mpc_due:  # the MPC's inputs: solve, then the rest of the tick
+                    self._solve_mpc(*out)
+                    plan = self._plan
+                    out = fast.finish(
+                        None if plan is None else plan.forces_horizon,
+                        self._tick - self._plan_tick, self._mpc_bad, self.wbc._tau_max,
+                    )  # fmt: skip
                 return self._after_fast(state, footholds, out)
         feet_only = not state.nonfoot_contact
         fault = self.detector.observe(state.v_pin, state.foot_force, feet_only)

@@ -18,20 +18,25 @@ pytestmark = pytest.mark.skipif(not native.available(), reason="sim.native is no
 
 
 def _rows(spec: TrialSpec, stack_cfg: StackConfig | None = None, observers=()):
-    """(row with the compiled tick, row without it, ticks it ran, ticks the stack stepped)."""
+    """(row with the compiled tick, row without it, ticks it ran, ticks the stack stepped,
+    MPC ticks among them)."""
     seen: dict[str, object] = {}
 
     def count(ctx) -> None:
         stack = ctx.stack
         fast, step = stack._fast, stack.step
         assert fast is not None
-        calls = {"fast": 0, "all": 0}
+        calls = {"fast": 0, "all": 0, "mpc": 0}
 
         class Counting:
             def tick(self, *args):
                 out = fast.tick(*args)
                 calls["fast"] += out is not False
+                calls["mpc"] += isinstance(out, tuple)
                 return out
+
+            def finish(self, *args):
+                return fast.finish(*args)
 
         def counted(*args):
             calls["all"] += 1
@@ -48,7 +53,7 @@ def _rows(spec: TrialSpec, stack_cfg: StackConfig | None = None, observers=()):
     b = run_trial(spec, observers=[type(o)() for o in observers], setup=python_path, **cfg)
     calls = seen["calls"]
     assert isinstance(calls, dict)
-    return a, b, calls["fast"], calls["all"]
+    return a, b, calls["fast"], calls["all"], calls["mpc"]
 
 
 @pytest.mark.parametrize(
@@ -57,14 +62,14 @@ def _rows(spec: TrialSpec, stack_cfg: StackConfig | None = None, observers=()):
 )
 def test_trials_are_the_python_paths_rows(planner, terrain, seed, duration, share, same_rows):
     """Trials with the suite's observers (a walk up stairs, a fall on stepping stones): the
-    same rows, with the compiled tick on every tick but the MPC's and those the detector
-    judges (many, while the robot falls)."""
+    same rows, with the compiled tick on every tick (the MPC's in two calls around the
+    solve) but those the detector judges (many, while the robot falls)."""
     spec = TrialSpec(planner=planner, terrain=terrain, difficulty=0.5, seed=seed, duration=duration)
-    fast, slow, n_fast, n_all = _rows(spec, observers=suite_observers())
+    fast, slow, n_fast, n_all, n_mpc = _rows(spec, observers=suite_observers())
     same_rows(fast, slow)
-    mpc_ticks = -(-n_all // StackConfig().mpc_every)
-    assert n_fast <= n_all - mpc_ticks
     assert n_fast > share * n_all
+    mpc_ticks = -(-n_all // StackConfig().mpc_every)
+    assert share * mpc_ticks < n_mpc <= mpc_ticks
     if terrain == "stones":
         assert fast["outcome"] == "fall"
 
@@ -76,7 +81,7 @@ def test_a_failing_wbc_falls_back_as_in_python(same_rows):
     base = StackConfig()
     cfg = dataclasses.replace(base, wbc=dataclasses.replace(base.wbc, fz_min=160.0))
     spec = TrialSpec(planner="raibert", terrain="flat", seed=0, duration=2.0)
-    fast, slow, n_fast, _ = _rows(spec, cfg)
+    fast, slow, n_fast, _, _ = _rows(spec, cfg)
     same_rows(fast, slow)
     assert fast["wbc_fail"] > 0 and fast["fallback_ticks"] > 0
     assert n_fast > 0
