@@ -167,7 +167,11 @@ class _Pattern(NamedTuple):
     g_force: FloatArray | None  # −2 R U_g (force_reference "gravity")
 
 
-_PATTERN_CACHE = 64  # contact tables kept; a periodic gait uses a few
+_PATTERN_CACHE = 256  # contact tables kept per configuration; a periodic gait uses a few dozen
+_PATTERNS: dict[tuple[str, float], dict[bytes, _Pattern]] = {}
+"""The contact-table patterns of every ConvexMPC of this process, per (configuration, mass):
+a pattern is a function of those and the table alone, so a trial reuses the patterns of the
+trials before it in its process (a grid's, forked from a warmed server, those of the warm-up)."""
 
 NATIVE_QUADPROG = "0.1.14"
 """The quadprog release whose solve_qp sim/native/mpc.cpp reproduces around its qpgen2_
@@ -237,7 +241,7 @@ class ConvexMPC:
         self._pair_tables = np.stack([2.0 * dt**4 * a_cols, 2.0 * dt**2 * b_cols, const])
         self._q_rot = q[0:3, None]
         self._q_ang = q[6:9, None]
-        self._patterns: dict[bytes, _Pattern] = {}
+        self._patterns = _PATTERNS.setdefault((repr(cfg), self.mass), {})
         mu = cfg.mu
         self._friction_block = np.array(
             [

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -30,6 +31,7 @@ from controllers.stack import LocomotionStack, StackConfig
 from episode.course import CommandCourse
 from planners.base import FootholdPlan, FootstepPlanner, PlanContext, make_context
 from planners.exceptions import PlannerError
+from sim import native as sim_native
 from sim.faults import Course, FaultInjector, Push
 from sim.start import start_pose
 from sim.state import Command, RobotState
@@ -174,6 +176,8 @@ class Episode:
         """Why the episode ended ("" while it runs)."""
         self._field: tuple[tuple[Heightfield, Limits], float, float, float, float] | None = None
         """The terrain and the field's inner bounds (its extent less course_edge)."""
+        self._native_checks: tuple[tuple[Heightfield, Limits], Any] | None = None
+        """The compiled fall and field tests of a terrain and limits (`_checks`)."""
 
     # -- the loop ------------------------------------------------------------------------------
     def context(self) -> PlanContext:
@@ -244,7 +248,13 @@ class Episode:
         lim = self.limits
         if self.world.diverged:
             return "diverged"
-        if has_fallen(state, self.terrain, lim.min_base_clearance, lim.max_tilt):
+        checks = self._checks()
+        flags = None if checks is None else checks.check(state)  # 1: fallen, 2: outside
+        if flags is None:
+            fallen = has_fallen(state, self.terrain, lim.min_base_clearance, lim.max_tilt)
+        else:
+            fallen = bool(flags & 1)
+        if fallen:
             return "fall"
         if self.stack.failing_ticks >= lim.solver_failure_ticks:
             return "solver_failure"
@@ -252,11 +262,30 @@ class Episode:
             return "path_done"
         if tick % lim.course_every == 0 and self.off_course(state):
             return "off_course"
-        if not self.inside_field(state):
+        if not self.inside_field(state) if flags is None else flags & 2:
             return "field_edge"
         if self.tick >= self.n_ticks:
             return "time_limit"
         return ""
+
+    def _checks(self) -> Any:
+        """sim.native's Checks (has_fallen and inside_field in one compiled call, bit for bit)
+        for the current terrain and limits; None where the module is not built."""
+        key = (self.terrain, self.limits)
+        if self._native_checks is None or self._native_checks[0] != key:
+            module = sim_native.module()
+            made = None
+            if module is not None:
+                self.inside_field(self.state)  # the field's inner bounds, for this key
+                assert self._field is not None
+                _, x_lo, x_hi, y_lo, y_hi = self._field
+                t, lim = self.terrain, self.limits
+                made = module.Checks(
+                    t.heights, t.origin[0], t.origin[1], t.resolution, lim.min_base_clearance,
+                    lim.max_tilt, x_lo, x_hi, y_lo, y_hi,
+                )  # fmt: skip
+            self._native_checks = (key, made)
+        return self._native_checks[1]
 
     def inside_field(self, state: RobotState) -> bool:
         """Farther than ``course_edge`` from every edge of the field."""

@@ -359,7 +359,7 @@ class World:
     def state(self) -> RobotState:
         """State of the robot now (the contact list belongs to this state)."""
         if self._native is not None:
-            return RobotState(*self._native.state())
+            return self._native.state()
         d = self.data
         ix = self.index
         qpos, qvel = self._qpos, self._qvel

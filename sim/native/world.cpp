@@ -11,6 +11,8 @@
 
 #include "native.hpp"
 
+#include <structmember.h>  // after Python.h (native.hpp): T_OBJECT_EX
+
 namespace native {
 namespace {
 
@@ -87,8 +89,24 @@ class WorldStep {
     }
   }
 
+  // World.state: the RobotState of now (its fields set as its dataclass __init__ sets them,
+  // without the call: sim.state.RobotState is a frozen dataclass with __slots__ and no
+  // __post_init__, whose slots are written here through their member offsets).
+  py::object state() {
+    if (state_type_ == nullptr) bind_state_type();
+    const py::tuple fields = state_fields();
+    PyObject* obj = state_type_->tp_alloc(state_type_, 0);
+    if (obj == nullptr) throw py::error_already_set();
+    for (size_t k = 0; k < slot_offsets_.size(); ++k) {
+      PyObject* v = PyTuple_GET_ITEM(fields.ptr(), k);
+      Py_INCREF(v);
+      *reinterpret_cast<PyObject**>(reinterpret_cast<char*>(obj) + slot_offsets_[k]) = v;
+    }
+    return py::reinterpret_steal<py::object>(obj);
+  }
+
   // World.state's fields, in RobotState's order.
-  py::tuple state() {
+  py::tuple state_fields() {
     const mjData* d = d_;
     auto R = py::array_t<double>({3, 3});
     double* r = R.mutable_data();
@@ -147,6 +165,30 @@ class WorldStep {
  double physics_s() const { return physics_s_; }
 
  private:
+  // RobotState's slots in its fields' order (each a member descriptor of an object slot).
+  void bind_state_type() {
+    const py::object cls = py::module_::import("sim.state").attr("RobotState");
+    const py::object names = cls.attr("__dataclass_fields__");
+    if (py::hasattr(cls, "__post_init__") || py::len(names) != 17) {
+      throw std::runtime_error("sim.state.RobotState: 17 fields and no __post_init__ expected");
+    }
+    std::vector<Py_ssize_t> offsets;
+    for (const py::handle name : names) {
+      const py::object descr = cls.attr("__dict__")[name];
+      if (!Py_IS_TYPE(descr.ptr(), &PyMemberDescr_Type)) {
+        throw std::runtime_error("sim.state.RobotState: a slotted dataclass expected");
+      }
+      const PyMemberDef* member = reinterpret_cast<PyMemberDescrObject*>(descr.ptr())->d_member;
+      if (member->type != T_OBJECT_EX) {
+        throw std::runtime_error("sim.state.RobotState: object slots expected");
+      }
+      offsets.push_back(member->offset);
+    }
+    keep_state_type_ = cls;
+    state_type_ = reinterpret_cast<PyTypeObject*>(cls.ptr());
+    slot_offsets_ = std::move(offsets);
+  }
+
   static void check_index(int i, int n, const char* name) {
     if (i < 0 || i >= n) throw std::invalid_argument(std::string(name) + ": index out of range");
   }
@@ -228,6 +270,9 @@ class WorldStep {
   double* force_ = nullptr;
   gemv_t gemv_ = nullptr;
   double physics_s_ = 0.0;  // wall time in mj_step2 + mj_step1 (bench.perf's breakdown)
+  py::object keep_state_type_;
+  PyTypeObject* state_type_ = nullptr;
+  std::vector<Py_ssize_t> slot_offsets_;
 };
 
 }  // namespace
@@ -240,6 +285,7 @@ void bind_world(py::module_& mod) {
                     std::vector<int>, std::vector<int>, double, py::array>())
       .def("step", &WorldStep::step)
       .def("state", &WorldStep::state)
+      .def("state_fields", &WorldStep::state_fields)
       .def_property_readonly("physics_s", &WorldStep::physics_s);
 }
 

@@ -332,3 +332,34 @@ def test_bad_shapes_are_rejected(mpc: ConvexMPC) -> None:
         ConvexMPC(MPCConfig(), -1.0, INERTIA)
     with pytest.raises(ConfigError):
         ConvexMPC(MPCConfig(), MASS, -INERTIA)
+
+
+def test_patterns_are_shared_per_configuration_and_change_nothing():
+    """Two MPCs of one configuration and mass share their contact-table patterns (a trial
+    reuses those its process built before); another configuration has its own; a solve on a
+    warm pattern is the cold solve bit for bit."""
+    import controllers.mpc as mpc_mod
+
+    cfg = MPCConfig()
+    inertia = np.diag([0.1, 0.25, 0.3])
+    mpc_mod._PATTERNS.clear()
+    a, b = ConvexMPC(cfg, 15.0, inertia), ConvexMPC(cfg, 15.0, inertia)
+    other = ConvexMPC(dataclasses.replace(cfg, fz_max=cfg.fz_max + 1.0), 15.0, inertia)
+    heavier = ConvexMPC(cfg, 16.0, inertia)
+    assert a._patterns is b._patterns
+    assert other._patterns is not a._patterns and heavier._patterns is not a._patterns
+    n = cfg.horizon
+    x0 = np.array([0.0, 0.0, 0.1, 0.0, 0.0, 0.28, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0])
+    x_ref = np.tile(x0, (n, 1))
+    feet = np.tile(np.array([[0.2, 0.15, 0.0], [0.2, -0.15, 0.0], [-0.2, 0.15, 0.0],
+                             [-0.2, -0.15, 0.0]]), (n, 1, 1))  # fmt: skip
+    contact = np.zeros((n, 4), dtype=bool)
+    contact[:, [0, 3]] = np.arange(n)[:, None] % 6 < 3
+    contact[:, [1, 2]] = ~contact[:, [0, 3]]
+    cold = a.solve(x0, x_ref, feet, contact)
+    assert len(a._patterns) == 1 and len(other._patterns) == 0
+    warm = b.solve(x0, x_ref, feet, contact)
+    assert len(b._patterns) == 1
+    np.testing.assert_array_equal(cold.forces_horizon, warm.forces_horizon)
+    np.testing.assert_array_equal(cold.states_pred, warm.states_pred)
+    assert cold.ok and warm.ok

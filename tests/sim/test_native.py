@@ -307,3 +307,32 @@ def test_another_daqp_release_solves_through_python(monkeypatch):
     assert fast._native_solve
     case = _random_case(robot, np.random.default_rng(2), [True, False, False, True])
     np.testing.assert_array_equal(other.compute(*case).tau, fast.compute(*case).tau)
+
+
+def test_the_compiled_state_is_a_frozen_robot_state():
+    """World.state's object, made without RobotState's __init__, is one: equal field by field
+    to the one its __init__ makes from the same values, frozen, replaceable, and its arrays
+    freed with it (no reference leaked)."""
+    import dataclasses
+    import gc
+    import weakref
+
+    from bench.trial import terrain_for
+    from sim.state import RobotState
+    from sim.world import World, WorldConfig
+
+    spec = TrialSpec(planner="raibert", terrain="rough", difficulty=0.5, seed=0, duration=0.3)
+    world = World(terrain_for(spec), WorldConfig())
+    world.reset(world.stand_configuration((0.0, 0.0), 0.3))
+    for _ in range(20):
+        world.step(np.zeros(12))
+    state = world.state()
+    assert type(state) is RobotState
+    _same_state(state, RobotState(*world._native.state_fields()))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        state.t = 0.0  # type: ignore[misc]
+    assert dataclasses.replace(state, t=1.0).pos is state.pos
+    ref = weakref.ref(state.pos)
+    del state
+    gc.collect()
+    assert ref() is None

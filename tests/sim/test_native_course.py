@@ -66,3 +66,44 @@ def test_height_at_is_the_python_paths(family, monkeypatch):
     assert compiled == python
     with pytest.raises(ValueError):
         ter.height_at(math.nan, 0.0)
+
+
+def test_the_fall_and_field_tests_are_the_python_paths():
+    """episode.loop's compiled Checks against has_fallen and Episode.inside_field on states
+    over a rough field: bases low and high over the terrain, tipped in roll and pitch at the
+    limit, trunk contacts, points on and beyond the field's inner bounds; a NaN position
+    raises as the Python height query does."""
+    import dataclasses
+
+    from episode.loop import Episode
+    from planners.raibert import RaibertPlanner
+    from sim.world import has_fallen
+
+    terrain = make_terrain("rough", 0.75, np.random.default_rng(0))
+    ep = Episode(terrain, RaibertPlanner(), seed=0, duration=1.0)
+    checks = ep._checks()
+    assert checks is not None
+    lim, rng = ep.limits, np.random.default_rng(5)
+    x0, x1, y0, y1 = terrain.extent
+    edge = lim.course_edge
+    seen = set()
+    for k in range(3000):
+        x = float(rng.uniform(x0 - 0.2, x1 + 0.2))
+        y = float(rng.uniform(y0 - 0.2, y1 + 0.2))
+        if k % 7 == 0:  # on the inner bound itself
+            x = x0 + edge if k % 2 else x1 - edge
+        z = float(terrain.height(x, y)) + float(rng.choice([lim.min_base_clearance, 0.05, 0.3]))
+        tilt = float(rng.choice([0.0, lim.max_tilt, np.nextafter(lim.max_tilt, 2.0), -1.2]))
+        rpy = np.array([tilt, 0.0, 0.1]) if k % 2 else np.array([0.0, tilt, 0.1])
+        state = dataclasses.replace(
+            ep.state, pos=np.array([x, y, z]), rpy=rpy, trunk_contact=bool(k % 11 == 0)
+        )
+        want = int(has_fallen(state, terrain, lim.min_base_clearance, lim.max_tilt)) + (
+            0 if ep.inside_field(state) else 2
+        )
+        assert checks.check(state) == want, (x, y, z, rpy)
+        seen.add(want)
+    assert seen == {0, 1, 2, 3}
+    bad = dataclasses.replace(ep.state, pos=np.array([np.nan, 0.0, 0.3]))
+    with pytest.raises(ValueError):
+        checks.check(bad)
