@@ -175,6 +175,9 @@ class LocomotionStack:
             return GaitTiming(
                 contact, ttd, self._walk3.stance_time, self.cfg.three_leg_gait.swing_time
             )
+        if self._fast is not None:  # the same arithmetic, compiled
+            contact, ttd = self._fast.timing(t)
+            return GaitTiming(contact, ttd, self.gait.stance_time, self.gait.swing_time)
         gait, tau = self._gait_at(t)
         ttd = gait.time_to_touchdown(tau)
         if gait is self.stand:

@@ -20,6 +20,7 @@ episode ends normally (``ENDINGS``). ``bench.trial`` scores a trial from them,
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -92,7 +93,8 @@ def check_plan(plan: object, name: str) -> FootholdPlan:
     fh = np.asarray(plan.footholds)
     if fh.shape != (4, 3):
         raise PlannerError(f"planner {name!r} returned footholds of shape {fh.shape}, not (4, 3)")
-    if not np.all(np.isfinite(fh)):
+    # a finite sum has no NaN or inf among its terms (the full test only where it is not)
+    if not math.isfinite(fh.sum()) and not np.all(np.isfinite(fh)):
         raise PlannerError(f"planner {name!r} returned non-finite footholds {fh.tolist()}")
     return plan
 

@@ -175,6 +175,30 @@ class NominalTick {
     return out;
   }
 
+ // LocomotionStack.timing before the three-legged walk: (contact, time to touchdown) at t,
+ // the gait's, or during the stand the stand's contact and the times to the gait's first
+ // touchdowns.
+ py::tuple timing(double t) const {
+   const bool standing = t < stand_time_;
+   const Schedule& g = standing ? stand_ : gait_;
+   double ph[4];
+   g.phase(standing ? t : t - stand_time_, ph);
+   py::array_t<bool> contact(4);
+   py::array_t<double> ttd(4);
+   bool* c = contact.mutable_data();
+   double* d = ttd.mutable_data();
+   for (int i = 0; i < 4; ++i) {
+     c[i] = ph[i] < g.duty;
+     d[i] = (1.0 - ph[i]) * g.period;  // Gait.time_to_touchdown
+   }
+   if (standing || gait_is_stand_) {  // np.full(4, stand_time - t) + gait.time_to_touchdown(0)
+     double ph0[4];
+     gait_.phase(0.0, ph0);
+     for (int i = 0; i < 4; ++i) d[i] = (stand_time_ - t) + (1.0 - ph0[i]) * gait_.period;
+   }
+   return py::make_tuple(contact, ttd);
+ }
+
  // Wall time [s] in the body reference, the swing references with the WBC call, the WBC's
  // compute and the solve within it, summed over the ticks (bench.perf's breakdown).
  py::tuple clock() const { return py::make_tuple(reference_s_, swing_s_, wbc_s_, solve_s_); }
@@ -279,6 +303,7 @@ void bind_tick(py::module_& mod) {
                     py::array>())
       .def("tick", &NominalTick::tick)
       .def("finish", &NominalTick::finish)
+      .def("timing", &NominalTick::timing)
       .def_property_readonly("clock", &NominalTick::clock);
 }
 

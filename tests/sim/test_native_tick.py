@@ -11,7 +11,7 @@ import pytest
 from bench.spec import TrialSpec
 from bench.stability import suite_observers
 from bench.trial import run_trial
-from controllers.stack import StackConfig
+from controllers.stack import LocomotionStack, StackConfig
 from sim import native
 
 pytestmark = pytest.mark.skipif(not native.available(), reason="sim.native is not built")
@@ -37,6 +37,9 @@ def _rows(spec: TrialSpec, stack_cfg: StackConfig | None = None, observers=()):
 
             def finish(self, *args):
                 return fast.finish(*args)
+
+            def timing(self, t):
+                return fast.timing(t)
 
         def counted(*args):
             calls["all"] += 1
@@ -85,3 +88,28 @@ def test_a_failing_wbc_falls_back_as_in_python(same_rows):
     same_rows(fast, slow)
     assert fast["wbc_fail"] > 0 and fast["fallback_ticks"] > 0
     assert n_fast > 0
+
+
+@pytest.mark.parametrize("gait", ["trot", "stand"])
+def test_timing_is_the_python_paths(gait):
+    """LocomotionStack.timing compiled: contact and time to touchdown over the stand and
+    the gait that follows (and a stack whose gait is the stand itself), bit for bit."""
+    import numpy as np
+
+    from sim.robot import load_pinocchio
+
+    cfg = dataclasses.replace(StackConfig(), gait=gait)
+    stack = LocomotionStack(load_pinocchio(), 0.002, cfg)
+    assert stack._fast is not None
+    fast = stack._fast
+    for t in np.concatenate([np.linspace(0.0, 1.2, 601), [cfg.stand_time]]):
+        stack._fast = fast
+        a = stack.timing(float(t))
+        stack._fast = None
+        b = stack.timing(float(t))
+        np.testing.assert_array_equal(a.contact, b.contact)
+        np.testing.assert_array_equal(a.time_to_touchdown, b.time_to_touchdown)
+        assert a.contact.dtype == b.contact.dtype and (a.stance_time, a.swing_time) == (
+            b.stance_time,
+            b.swing_time,
+        )
