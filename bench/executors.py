@@ -1,10 +1,11 @@
-"""Where trials run: one isolated worker per trial, locally or on Ray.
+"""Where trials run: isolated worker processes, locally or on Ray.
 
 A worker that crashes (segfault, os._exit, an exception) or runs past the per-trial timeout
 yields a row with outcome `crashed` / `timeout`; every other trial still runs. The local
-executor starts a fresh process per trial (multiprocessing forkserver, with the simulator
-preloaded so a start costs a fork, not an import) and talks to it through a Pipe, so no
-pool can break (ProcessPoolExecutor's BrokenProcessPool fails every pending trial).
+executor's workers (multiprocessing forkserver, with the simulator preloaded so a start
+costs a fork, not an import) run one trial after another and talk through a Pipe, so no pool
+can break (ProcessPoolExecutor's BrokenProcessPool fails every pending trial); a worker that
+crashed, timed out or saw its trial raise is replaced by a fresh one.
 
 Test-only hook: `TrialTask.test_hook` "ACTION@FIELD=VALUE[;...]" (ACTION one of exit, segv,
 raise, hang) makes the trials whose spec FIELD equals VALUE misbehave at tick 10. The runner fills
@@ -13,7 +14,9 @@ it from the STEPBENCH_TEST_HOOK environment variable.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import math
 import multiprocessing as mp
 import os
 import signal
@@ -106,14 +109,24 @@ def execute(task: TrialTask, extra_observers: Sequence[Any] = ()) -> dict[str, A
     return complete_row(run_trial(task.spec, observers=observers))
 
 
-def _child(conn: Connection, task: TrialTask) -> None:
+def _worker(conn: Connection) -> None:
+    """A trial worker: runs the tasks it is sent, one after the other, and sends each one's
+    ("ok", row) or ("error", message); returns on None or a closed pipe. A trial that raises
+    ends the worker after its message: the next trial starts in a fresh one."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-    try:
-        msg: tuple[str, Any] = ("ok", execute(task))
-    except BaseException as exc:  # noqa: BLE001 - every failure is a row
-        msg = ("error", f"{type(exc).__name__}: {exc}")
-    conn.send(msg)
-    conn.close()
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        try:
+            msg: tuple[str, Any] = ("ok", execute(task))
+        except BaseException as exc:  # noqa: BLE001 - every failure is a row
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+            return
+        conn.send(msg)
 
 
 def _exit_reason(code: int | None) -> str:
@@ -137,8 +150,28 @@ class Executor(Protocol):
     def close(self) -> None: ...
 
 
+@dataclass
+class _Slot:
+    """A worker process of the local executor, the pipe to it and the task it runs."""
+
+    proc: Any
+    conn: Connection
+    task: TrialTask | None = None
+    deadline: float = math.inf
+
+
 class LocalExecutor:
-    """`workers` concurrent trials, each in its own fresh process."""
+    """`workers` concurrent trials in worker processes that each run one trial after another.
+
+    Workers are forked from one forkserver (with the simulator preloaded and warmed, so a
+    start costs a fork, not an import) and talk through a Pipe, so no pool can break
+    (ProcessPoolExecutor's BrokenProcessPool fails every pending trial). A worker runs trials
+    in turn: a trial reads no state an earlier one leaves behind but the caches a warm-up
+    trial leaves (bench.warm: compiled code, loaded models, the MPC's contact patterns), so
+    it changes no result and saves the fork and the first touches of a process (~0.1 s a
+    trial). A worker that crashes, exits or runs past the timeout is killed and its trial is a
+    row; a trial that raises ends its worker; the next trial starts in a fresh one.
+    """
 
     def __init__(self, workers: int = 1, address: str | None = None) -> None:
         if workers <= 0:
@@ -161,70 +194,106 @@ class LocalExecutor:
             ]
         )
 
-    def _start(self, task: TrialTask):
-        parent, child = self._ctx.Pipe(duplex=False)
-        proc = self._ctx.Process(target=_child, args=(child, task), daemon=True)
+    def _start(self) -> _Slot:
+        parent, child = self._ctx.Pipe(duplex=True)
+        proc = self._ctx.Process(target=_worker, args=(child,), daemon=True)
         proc.start()
         child.close()
-        return parent, proc
+        return _Slot(proc, parent)
 
     def run(self, tasks: Sequence[TrialTask], timeout_s: float) -> Iterator[Result]:
         pending = deque(tasks)
-        running: dict[Connection, tuple[TrialTask, Any, float]] = {}
+        slots: list[_Slot] = []
         try:
-            while pending or running:
-                while pending and len(running) < self.workers:
+            while pending or any(s.task is not None for s in slots):
+                while pending:  # hand tasks to idle workers, starting new ones up to the limit
+                    slot = next((s for s in slots if s.task is None), None)
+                    if slot is None:
+                        if len(slots) >= self.workers:
+                            break
+                        slot = self._started(slots)
                     task = pending.popleft()
-                    # A Ctrl-C between the forkserver handshake and the bookkeeping would
-                    # leave a child nobody kills: hold SIGINT / SIGTERM until it is listed.
-                    held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
                     try:
-                        conn, proc = self._start(task)
-                        running[conn] = (task, proc, time.monotonic() + timeout_s)
-                    finally:
-                        signal.pthread_sigmask(signal.SIG_SETMASK, held)
-                next_deadline = min(d for _, _, d in running.values())
-                waitables = [*running, *(p.sentinel for _, p, _ in running.values())]
+                        slot.conn.send(task)
+                    except OSError:  # it died idle: the task goes to another worker
+                        pending.appendleft(task)
+                        self._drop(slots, slot)
+                        continue
+                    slot.task, slot.deadline = task, time.monotonic() + timeout_s
+                busy = [s for s in slots if s.task is not None]
+                next_deadline = min(s.deadline for s in busy)
+                waitables = [*(s.conn for s in busy), *(s.proc.sentinel for s in busy)]
                 ready = set(wait(waitables, timeout=max(0.0, next_deadline - time.monotonic())))
                 now = time.monotonic()
-                for conn, (task, proc, deadline) in list(running.items()):
-                    if conn in ready or proc.sentinel in ready:
-                        row = self._collect(task, conn, proc)
-                    elif now >= deadline:
-                        proc.kill()
-                        proc.join()
-                        row = failure_row(
-                            task.spec, "timeout", f"no result within {timeout_s:g} s of wall time"
+                for slot in busy:
+                    running = slot.task
+                    assert running is not None
+                    if slot.conn in ready or slot.proc.sentinel in ready:
+                        row, alive = self._collect(running, slot)
+                    elif now >= slot.deadline:
+                        row, alive = (
+                            failure_row(
+                                running.spec,
+                                "timeout",
+                                f"no result within {timeout_s:g} s of wall time",
+                            ),
+                            False,
                         )
                     else:
                         continue
-                    del running[conn]
-                    conn.close()
-                    yield task, row
+                    slot.task = None
+                    if not alive:
+                        self._drop(slots, slot)
+                    yield running, row
         finally:
-            for conn, (_, proc, _) in running.items():
-                proc.kill()
-                proc.join()
-                conn.close()
+            for slot in slots:
+                if slot.task is None:
+                    with contextlib.suppress(OSError):
+                        slot.conn.send(None)
+                else:
+                    slot.proc.kill()
+            for slot in slots:
+                slot.proc.join(timeout=10.0)
+                if slot.proc.is_alive():
+                    slot.proc.kill()
+                    slot.proc.join()
+                slot.conn.close()
+
+    def _started(self, slots: list[_Slot]) -> _Slot:
+        """A new worker, listed in `slots` (a Ctrl-C between the forkserver handshake and the
+        listing would leave a child nobody kills: SIGINT / SIGTERM wait until it is listed)."""
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        try:
+            slot = self._start()
+            slots.append(slot)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        return slot
 
     @staticmethod
-    def _collect(task: TrialTask, conn: Connection, proc) -> dict[str, Any]:
+    def _drop(slots: list[_Slot], slot: _Slot) -> None:
+        """Kill a worker and forget it."""
+        slots.remove(slot)
+        slot.proc.kill()
+        slot.proc.join()
+        slot.conn.close()
+
+    @staticmethod
+    def _collect(task: TrialTask, slot: _Slot) -> tuple[dict[str, Any], bool]:
+        """The row of the task a worker was running, and whether the worker lives on."""
         msg = None
-        if conn.poll():
+        if slot.conn.poll():
             try:
-                msg = conn.recv()
+                msg = slot.conn.recv()
             except (EOFError, OSError):
                 msg = None
-        proc.join(timeout=10.0)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
         if msg is None:
-            return failure_row(task.spec, "crashed", _exit_reason(proc.exitcode))
+            slot.proc.join(timeout=10.0)
+            return failure_row(task.spec, "crashed", _exit_reason(slot.proc.exitcode)), False
         kind, payload = msg
         if kind == "ok":
-            return payload
-        return failure_row(task.spec, "crashed", payload)
+            return payload, True
+        return failure_row(task.spec, "crashed", payload), False
 
     def close(self) -> None:
         pass

@@ -106,6 +106,35 @@ def test_crashing_and_hanging_workers_are_rows(tmp_path):
     assert res.n_run == 5 and sum(res.outcomes.values()) == 5
 
 
+def test_workers_run_trials_in_turn_and_a_failure_gets_a_fresh_one(monkeypatch):
+    """One worker runs the trials one after another (one process for all of them); the trial
+    that raises is a row and ends its worker, the next trial runs in a fresh one; every row
+    is the row of its trial run alone."""
+    from bench.executors import LocalExecutor, TrialTask, execute
+    from bench.spec import TrialSpec
+
+    starts = []
+    start = LocalExecutor._start
+
+    def counted(self):
+        starts.append(1)
+        return start(self)
+
+    monkeypatch.setattr(LocalExecutor, "_start", counted)
+    specs = [TrialSpec(planner="raibert", terrain="flat", seed=s, duration=0.1) for s in range(4)]
+    tasks = [TrialTask(i, spec, test_hook="raise@seed=2") for i, spec in enumerate(specs)]
+    ex = LocalExecutor(workers=1)
+    rows = {task.index: row for task, row in ex.run(tasks, timeout_s=60.0)}
+    assert len(starts) == 2  # the first worker ran seeds 0-2, a fresh one seed 3
+    assert rows[2]["outcome"] == "crashed" and "test hook raised" in rows[2]["error"]
+    for i in (0, 1, 3):
+        alone = execute(TrialTask(i, specs[i]))
+        assert rows[i].keys() == alone.keys()
+        for key in (k for k in alone if k not in TIMING_COLUMNS):
+            a, b = rows[i][key], alone[key]
+            assert a == b or (a != a and b != b), key  # NaN is NaN
+
+
 @pytest.mark.slow  # in the full suite on a fresh clone its run outlived the 60 s wait after
 # Ctrl-C twice (commit 6e60281; passes alone and with the bench tests around it): not yet traced
 def test_ctrl_c_then_resume_equals_an_uninterrupted_run(baseline, tmp_path):
