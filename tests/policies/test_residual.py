@@ -276,13 +276,22 @@ def test_env_config_round_trips_through_json():
 
 
 def test_the_deployed_action_is_predicts_mean_bit_for_bit() -> None:
-    """ResidualPolicy's lean path (the actor's mean by the same network calls) returns what
-    stable-baselines3's deterministic predict returns, on observations across the box."""
+    """ResidualPolicy's lean path (the actor's mean by the same network calls, traced)
+    returns what stable-baselines3's deterministic predict returns, on observations across
+    the box, from the first call on, and again after the extractor's deployment switch
+    flips (the trace is remade)."""
     policy = load_policy()
     rng = np.random.default_rng(4)
     shape = policy.model.policy.observation_space.shape
-    for n in range(60):
-        x = rng.normal(0.0, 1.0 + 2.0 * (n % 3), (1, *shape)).astype(np.float32)
-        a = policy._mean_action(x)
-        b, _ = policy.model.predict(x, deterministic=True)
-        assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    extractor = policy.model.policy.mlp_extractor
+    deployed = extractor.hard
+    try:
+        for n in range(90):
+            extractor.hard = deployed if n < 60 else not deployed  # the trace follows it
+            x = rng.normal(0.0, 1.0 + 2.0 * (n % 3), (1, *shape)).astype(np.float32)
+            a = policy._mean_action(x)
+            b, _ = policy.model.predict(x, deterministic=True)
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+            assert policy._traced is not None and policy._traced[0] == extractor.hard
+    finally:
+        extractor.hard = deployed
