@@ -38,10 +38,12 @@ Schedule schedule_of(const py::object& gait) {
 
 class NominalTick {
  public:
-  // stack: the LocomotionStack (its gaits, buffers and configuration are read once here).
+  // stack: the LocomotionStack (its gaits, buffers and configuration are read once here, and
+  // it is not kept: the stack holds this object, and a cycle through a compiled object is
+  // one Python's collector cannot see, which would keep every trial's stack alive).
   NominalTick(py::object stack, py::object front, py::object reference, py::list wbc_us,
               py::array liftoff, py::array prev_contact, py::array residual)
-      : keep_{stack, front, reference, liftoff, prev_contact, residual}, wbc_us_(wbc_us) {
+      : keep_{front, reference, liftoff, prev_contact, residual}, wbc_us_(wbc_us) {
     front_ = &front.cast<Front&>();
     ref_ = &reference.cast<Reference&>();
     if (!front_->detector_bound()) throw std::invalid_argument("the front has no detector");
@@ -268,7 +270,7 @@ class NominalTick {
     if (rc != 0) throw py::error_already_set();
   }
 
-  std::array<py::object, 6> keep_;
+  std::array<py::object, 5> keep_;
   py::object keep_tau_max_;
   py::list wbc_us_;
   Front* front_ = nullptr;

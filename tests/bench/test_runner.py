@@ -389,3 +389,33 @@ def test_a_fault_grid_resumes_after_its_folder_moved(tmp_path):
     assert len(read_csv(moved / "trials.csv")) == 2
     assert len(list((moved / "traces").glob("*.npz"))) == 2
     assert not first.exists()
+
+
+@pytest.mark.parametrize("planner", ["raibert", "quadsdk", "residual"])
+def test_a_trial_leaves_nothing_alive_behind(planner, monkeypatch):
+    """A worker runs trial after trial: once a trial is done, its episode, world and stack
+    are freed (a reference cycle through a compiled object, which Python's collector cannot
+    see, kept every trial's stack alive: 5 MB a trial)."""
+    import gc
+    import weakref
+
+    import controllers.stack
+    import episode.loop
+    import sim.world
+    from bench.executors import TrialTask, execute
+    from bench.spec import TrialSpec
+
+    made: list[weakref.ref] = []
+    for cls in (controllers.stack.LocomotionStack, sim.world.World, episode.loop.Episode):
+        init = cls.__init__
+
+        def tracked(self, *args, _init=init, **kwargs):
+            _init(self, *args, **kwargs)
+            made.append(weakref.ref(self))
+
+        monkeypatch.setattr(cls, "__init__", tracked)
+    spec = TrialSpec(planner=planner, terrain="stones", difficulty=0.5, seed=0, duration=0.4)
+    row = execute(TrialTask(0, spec))
+    assert row["outcome"] != "crashed" and len(made) == 3
+    gc.collect()
+    assert [r() for r in made] == [None, None, None]
