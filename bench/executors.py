@@ -158,6 +158,13 @@ class _Slot:
     conn: Connection
     task: TrialTask | None = None
     deadline: float = math.inf
+    done: int = 0
+    """Trials it has run."""
+
+
+TRIALS_PER_WORKER = 64
+"""Trials a worker runs before a fresh one takes over: what a process's heap keeps of its
+trials' peaks (glibc returns little of it) stays bounded."""
 
 
 class LocalExecutor:
@@ -170,7 +177,8 @@ class LocalExecutor:
     trial leaves (bench.warm: compiled code, loaded models, the MPC's contact patterns), so
     it changes no result and saves the fork and the first touches of a process (~0.1 s a
     trial). A worker that crashes, exits or runs past the timeout is killed and its trial is a
-    row; a trial that raises ends its worker; the next trial starts in a fresh one.
+    row; a trial that raises ends its worker; the next trial starts in a fresh one, as it does
+    after TRIALS_PER_WORKER trials.
     """
 
     def __init__(self, workers: int = 1, address: str | None = None) -> None:
@@ -241,8 +249,8 @@ class LocalExecutor:
                         )
                     else:
                         continue
-                    slot.task = None
-                    if not alive:
+                    slot.task, slot.done = None, slot.done + 1
+                    if not alive or slot.done >= TRIALS_PER_WORKER:
                         self._drop(slots, slot)
                     yield running, row
         finally:
@@ -421,6 +429,7 @@ __all__ = [
     "Executor",
     "LocalExecutor",
     "RayExecutor",
+    "TRIALS_PER_WORKER",
     "TrialTask",
     "execute",
     "make_executor",

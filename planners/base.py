@@ -125,8 +125,11 @@ def yaw_rotation(yaw: float) -> np.ndarray:
 
 def late_swing(ctx: PlanContext, after: float) -> np.ndarray:
     """(4,) legs in swing whose swing progress (0 at lift-off, 1 at touchdown) is >= after."""
-    progress = 1.0 - ctx.time_to_touchdown / max(ctx.swing_time, 1e-9)
-    return ~np.asarray(ctx.contact, dtype=bool) & (progress >= after)
+    swing = max(ctx.swing_time, 1e-9)
+    contact = np.asarray(ctx.contact, dtype=bool).tolist()
+    ttd = np.asarray(ctx.time_to_touchdown, dtype=float).tolist()
+    # per leg in Python floats: the array expression's operations, a third of its cost
+    return np.array([not c and 1.0 - t / swing >= after for c, t in zip(contact, ttd, strict=True)])
 
 
 def predicted_hips(ctx: PlanContext) -> np.ndarray:

@@ -32,6 +32,7 @@ from planners.guards import GuardConfig, SafetyGuards, guards_for
 from planners.traversability import TraversabilityConfig, TraversabilityMap, traversability_map
 from sim import native as sim_native
 from sim.exceptions import ConfigError
+from sim.terrain import Heightfield
 
 GUARD_SEARCH_SCOPES = ("all", "invalid_nominal")
 """Valid QuadSDKConfig.guard_search_scope values."""
@@ -296,7 +297,10 @@ class QuadSDKPlanner(FootstepPlanner):
         return np.column_stack([xy, self._z(ctx, xy)])
 
     def _z(self, ctx: PlanContext, xy: np.ndarray) -> np.ndarray:
-        return np.asarray(ctx.terrain.height(xy[:, 0], xy[:, 1]), dtype=float) + self._toe(ctx)
+        terrain = ctx.terrain
+        if isinstance(terrain, Heightfield):  # one compiled call, the same heights
+            return terrain.height_xy(xy) + self._toe(ctx)
+        return np.asarray(terrain.height(xy[:, 0], xy[:, 1]), dtype=float) + self._toe(ctx)
 
     def _native_nominal(self, tmap: TraversabilityMap) -> Any | None:
         """sim.native's `QuadsdkNominal` on `tmap` (None where it does not apply)."""
@@ -483,12 +487,16 @@ class QuadSDKPlanner(FootstepPlanner):
         p_prev = np.where(same[:, None], self._prev, p_nom)
         hold = same & late_swing(ctx, self.cfg.freeze_after) & self.hazard_near(p_nom)
         xy, found, masked = self.search(p_nom, p_prev, ctx)
-        xy[hold] = self._prev[hold]
-        found |= hold
-        masked &= ~hold
+        held = bool(hold.any())  # (most plans hold no leg: the masked writes are then no-ops)
+        if held:
+            xy[hold] = self._prev[hold]
+            found |= hold
+            masked &= ~hold
         self._prev = xy
         self._prev_td = td
-        footholds = np.column_stack([xy, self._z(ctx, xy)])
+        footholds = np.empty((4, 3))  # np.column_stack([xy, z]), without its checks
+        footholds[:, 0:2] = xy
+        footholds[:, 2] = self._z(ctx, xy)
         counters = {"search_failures": int(4 - np.count_nonzero(found))}
         if self.guards is not None:
             guarded = self.guards.apply(ctx, footholds)
@@ -499,7 +507,8 @@ class QuadSDKPlanner(FootstepPlanner):
             counters["guard_search_masked"] = n_mask
         # A held foothold is the one already sent (guarded then), not re-guarded as the
         # body frame moves: re-guarding walks it off its stone.
-        footholds[hold] = self._out[hold]
+        if held:
+            footholds[hold] = self._out[hold]
         self._out = footholds.copy()
         for key, n in counters.items():
             self.totals[key] = self.totals.get(key, 0) + n

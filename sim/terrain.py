@@ -184,6 +184,17 @@ class Heightfield:
             h00 + (h10 - h00) * fv + (h11 - h10) * fu,
         )
 
+    def height_xy(self, xy: np.ndarray) -> FloatArray:
+        """:meth:`height` at each point of ``xy`` (n, 2) [m] (n,): one compiled call (sim.native's
+        `height_xy`, height_at's arithmetic per point) when it is built."""
+        module = sim_native.module()
+        if module is not None:
+            return module.height_xy(
+                self.heights, self.origin[0], self.origin[1], self.resolution, xy
+            )
+        xy = np.asarray(xy, dtype=np.float64)
+        return np.asarray(self.height(xy[:, 0].copy(), xy[:, 1].copy()), dtype=float)
+
     def height_at(self, x: float, y: float) -> float:
         """:meth:`height` at one point (x, y floats) [m]: one compiled call (sim.native's
         `height_at`, bit for bit the Python below) when it is built, else pure Python, a few

@@ -132,6 +132,19 @@ class Checks {
   const py::str s_pos_{"pos"}, s_rpy_{"rpy"}, s_trunk_{"trunk_contact"};
 };
 
+// Heightfield.height_xy: height_at of each point of xy (n, 2).
+py::array_t<double> height_xy(const DIn& H_a, double ox, double oy, double res, const DIn& xy_a) {
+  if (H_a.nd != 2 || H_a.dim0 < 2 || H_a.dim1 < 2) {
+    throw std::invalid_argument("height_xy: a 2-D heights array of at least 2 x 2 expected");
+  }
+  if (xy_a.nd != 2 || xy_a.dim1 != 2) throw std::invalid_argument("height_xy: xy (n, 2)");
+  const Field f{H_a.data, static_cast<long>(H_a.dim0), static_cast<long>(H_a.dim1), ox, oy, res};
+  py::array_t<double> out(xy_a.dim0);
+  double* z = out.mutable_data();
+  for (py::ssize_t i = 0; i < xy_a.dim0; ++i) z[i] = f.height(xy_a.data[2 * i], xy_a.data[2 * i + 1]);
+  return out;
+}
+
 }  // namespace
 
 void bind_course(py::module_& mod) {
@@ -141,6 +154,7 @@ void bind_course(py::module_& mod) {
                     double>())
       .def("check", &Checks::check);
   mod.def("height_at", &height_at, "Heightfield.height_at on its heights array.");
+  mod.def("height_xy", &height_xy, "Heightfield.height_xy on its heights array.");
 }
 
 }  // namespace native

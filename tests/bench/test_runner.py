@@ -108,8 +108,8 @@ def test_crashing_and_hanging_workers_are_rows(tmp_path):
 
 def test_workers_run_trials_in_turn_and_a_failure_gets_a_fresh_one(monkeypatch):
     """One worker runs the trials one after another (one process for all of them); the trial
-    that raises is a row and ends its worker, the next trial runs in a fresh one; every row
-    is the row of its trial run alone."""
+    that raises is a row and ends its worker, the next trial runs in a fresh one, as after
+    TRIALS_PER_WORKER trials; every row is the row of its trial run alone."""
     from bench.executors import LocalExecutor, TrialTask, execute
     from bench.spec import TrialSpec
 
@@ -126,6 +126,10 @@ def test_workers_run_trials_in_turn_and_a_failure_gets_a_fresh_one(monkeypatch):
     ex = LocalExecutor(workers=1)
     rows = {task.index: row for task, row in ex.run(tasks, timeout_s=60.0)}
     assert len(starts) == 2  # the first worker ran seeds 0-2, a fresh one seed 3
+    monkeypatch.setattr("bench.executors.TRIALS_PER_WORKER", 2)
+    again = {task.index: row for task, row in ex.run(tasks, timeout_s=60.0)}
+    assert len(starts) == 2 + 3  # seeds 0-1, then 2 (raises), then 3
+    assert [again[i]["outcome"] for i in range(4)] == [rows[i]["outcome"] for i in range(4)]
     assert rows[2]["outcome"] == "crashed" and "test hook raised" in rows[2]["error"]
     for i in (0, 1, 3):
         alone = execute(TrialTask(i, specs[i]))

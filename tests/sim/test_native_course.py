@@ -68,6 +68,26 @@ def test_height_at_is_the_python_paths(family, monkeypatch):
         ter.height_at(math.nan, 0.0)
 
 
+@pytest.mark.parametrize("family", ["rough", "stairs"])
+def test_height_xy_is_the_python_paths(family, monkeypatch):
+    """Heightfield.height_xy on (n, 2) points (on and off the grid, on its vertices, a
+    strided view) compiled and without the module: height_at's values, bit for bit."""
+    ter = make_terrain(family, 0.7, np.random.default_rng(3))
+    rng = np.random.default_rng(5)
+    xmin, xmax, ymin, ymax = ter.extent
+    xy = np.column_stack(
+        [rng.uniform(xmin - 1, xmax + 1, 2000), rng.uniform(ymin - 1, ymax + 1, 2000)]
+    )
+    xy = np.vstack([xy, [(x, y) for x in ter.xs()[::9] for y in ter.ys()[::9]]])
+    want = np.array([ter.height_at(float(x), float(y)) for x, y in xy])
+    np.testing.assert_array_equal(ter.height_xy(xy), want)
+    wide = np.zeros((len(xy), 3))
+    wide[:, 0:2] = xy
+    np.testing.assert_array_equal(ter.height_xy(wide[:, 0:2]), want)  # not contiguous
+    monkeypatch.setattr(native, "module", lambda: None)
+    np.testing.assert_array_equal(ter.height_xy(xy), want)
+
+
 def test_the_fall_and_field_tests_are_the_python_paths():
     """episode.loop's compiled Checks against has_fallen and Episode.inside_field on states
     over a rough field: bases low and high over the terrain, tipped in roll and pitch at the
