@@ -1,15 +1,15 @@
 """Warm-up of the trial workers' parent, the local executor's forkserver (bench.warm_server).
 
-Every trial of the local executor runs in a fresh process forked from one forkserver
-(bench.executors). A process pays, on its first trial only, for numba loading the compiled
-kernels from its cache, the solvers' and the terrain map's first calls, and for what building
-a residual policy imports lazily (torch._dynamo and ~800 modules with it: 1.3-2.3 s per
-process; the policy's PPO.load is 0.06 s once they are imported). :func:`warm`, run by the
-forkserver when it starts, pays that once: it imports those modules and runs
-:data:`WARM_TRIALS`, a short trial of each built-in planner, so the committed default
-checkpoint is loaded (and kept, by policies.residual's cache, which re-checks its manifest
-and hashes on every later load) and every kernel a trial calls is compiled. A forked trial
-starts from that state.
+Every worker of the local executor is a process forked from one forkserver
+(bench.executors), which runs trials one after another. A process pays, on its first trial
+only, for numba loading the compiled kernels from its cache, the solvers' and the terrain
+map's first calls, and for what building a residual policy imports lazily (torch._dynamo and
+~800 modules with it: 1.3-2.3 s per process; the policy's PPO.load is 0.06 s once they are
+imported). :func:`warm`, run by the forkserver when it starts, pays that once: it imports
+those modules and runs :data:`WARM_TRIALS`, a short trial of each built-in planner, so the
+committed default checkpoint is loaded (and kept, by policies.residual's cache, which
+re-checks its manifest and hashes on every later load) and every kernel a trial calls is
+compiled. A forked worker starts from that state.
 
 It changes no result: a trial reads no state a warm-up trial leaves behind but those caches
 (compiled code, loaded models keyed by their files), the same in every forked process; the

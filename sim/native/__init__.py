@@ -1,15 +1,16 @@
 """Compiled parts of the control stack, bit for bit the Python code they replace.
 
-`python -m sim.native.build` (run by `make setup`) compiles them into one module,
-`_native`: the set-up of the whole-body QP (`wbc_front.cpp`, for controllers.wbc), the
-world's step and state readout (`world.cpp`, for sim.world), the references (`stack.cpp`),
-the MPC's build, solve and prediction (`mpc.cpp`, for controllers.mpc), the trial loop's
-geometry (`course.cpp`, for episode.course and sim.terrain), Quad-SDK's spiral search
-(`search.cpp`, for planners.quadsdk), the stability observer's sample (`stability.cpp`,
-for bench.stability), the feasible-region check (`feasible.cpp`, for bench.feasible), the
-safety guards (`guards.cpp`, for planners.guards) and the nominal footholds of Raibert and
-Quad-SDK (`nominal.cpp`). `module()` gives it when it is built, else None, and
-the Python paths run instead with the same results, only slower (bench.perf prints which).
+`python -m sim.native.build` (run by `make setup`) compiles them into one module, `_native`:
+the set-up of the whole-body QP (`wbc_front.cpp`, for controllers.wbc), the world's step and
+state readout (`world.cpp`, for sim.world), the references (`stack.cpp`), the stack's
+nominal tick (`tick.cpp`, for controllers.stack), the MPC's build, solve and prediction
+(`mpc.cpp`, for controllers.mpc), the trial loop's geometry (`course.cpp`, for
+episode.course, episode.loop and sim.terrain), Quad-SDK's spiral search (`search.cpp`, for
+planners.quadsdk), the stability observer's sample (`stability.cpp`, for bench.stability),
+the feasible-region check (`feasible.cpp`, for bench.feasible), the safety guards
+(`guards.cpp`, for planners.guards) and the nominal footholds of Raibert and Quad-SDK
+(`nominal.cpp`). `module()` gives it when it is built, else None, and the Python paths run
+instead with the same results, only slower (bench.perf prints which).
 """
 
 from __future__ import annotations
