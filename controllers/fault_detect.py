@@ -150,9 +150,14 @@ class ActuatorFaultDetector:
         self, t: float, v: np.ndarray, tau: np.ndarray, feet_only: bool, q: np.ndarray
     ) -> None:
         """`record` with the model terms of the attached front's last `compute`."""
+        self._native.record(v, tau, q)
+        self.recorded(t, feet_only)
+
+    def recorded(self, t: float, feet_only: bool) -> None:
+        """Tick t's terms are in the buffers (the attached front wrote them: `record_native`,
+        or the stack's compiled tick); `feet_only`: only feet touch the ground at tick t."""
         self._feet_only = feet_only
         self._t = t
-        self._native.record(v, tau, q)
         self._have = True
 
     def record(

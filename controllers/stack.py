@@ -140,8 +140,9 @@ class LocomotionStack:
         if front is not None and self.wbc._native_solve:
             self.detector.attach(front)
         self._fast: Any = None
-        """The compiled nominal tick between MPC solves (sim.native's NominalTick), with the
-        compiled WBC tick and detector; None: every tick takes the Python path."""
+        """The compiled nominal tick (sim.native's NominalTick; on an MPC tick around the
+        solve), with the compiled WBC tick and detector; None: every tick takes the Python
+        path."""
         ref_native = self.reference._native
         if self.detector.attached and ref_native is not None and self._native is not None:
             self._fast = self._native.NominalTick(
@@ -276,9 +277,7 @@ class LocomotionStack:
             return tau
         self._wbc_bad = 0
         self._last_tau = tau
-        det._feet_only = not state.nonfoot_contact
-        det._t = state.t
-        det._have = True
+        det.recorded(state.t, not state.nonfoot_contact)
         return tau
 
     def _step_nominal(

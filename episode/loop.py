@@ -278,9 +278,7 @@ class Episode:
             module = sim_native.module()
             made = None
             if module is not None:
-                self.inside_field(self.state)  # the field's inner bounds, for this key
-                assert self._field is not None
-                _, x_lo, x_hi, y_lo, y_hi = self._field
+                x_lo, x_hi, y_lo, y_hi = self._inner_bounds()
                 t, lim = self.terrain, self.limits
                 made = module.Checks(
                     t.heights, t.origin[0], t.origin[1], t.resolution, lim.min_base_clearance,
@@ -289,14 +287,19 @@ class Episode:
             self._native_checks = (key, made)
         return self._native_checks[1]
 
-    def inside_field(self, state: RobotState) -> bool:
-        """Farther than ``course_edge`` from every edge of the field."""
+    def _inner_bounds(self) -> tuple[float, float, float, float]:
+        """(x_lo, x_hi, y_lo, y_hi): the field's extent less course_edge (kept per terrain and
+        limits)."""
         key = (self.terrain, self.limits)
         if self._field is None or self._field[0] != key:
             xmin, xmax, ymin, ymax = self.terrain.extent
             edge = self.limits.course_edge
             self._field = (key, xmin + edge, xmax - edge, ymin + edge, ymax - edge)
-        _, x_lo, x_hi, y_lo, y_hi = self._field
+        return self._field[1:]
+
+    def inside_field(self, state: RobotState) -> bool:
+        """Farther than ``course_edge`` from every edge of the field."""
+        x_lo, x_hi, y_lo, y_hi = self._inner_bounds()
         px, py = state.pos[0], state.pos[1]
         return bool(x_lo < px < x_hi and y_lo < py < y_hi)
 
