@@ -45,6 +45,7 @@ from controllers.swing import SwingConfig, swing_targets
 from controllers.wbc import WBCReference, WholeBodyController
 from episode.loop import Episode
 from planners import make_planner
+from sim import native as sim_native
 from sim.robot import body_inertia
 from sim.state import rpy_to_rot
 from sim.world import World
@@ -184,6 +185,7 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
         stack._wbc_tick = timed_tick
         holder["world"] = world
         holder["stack"] = stack
+        holder["stretch0"] = _stretch_clock()
         marks["dt"] = world.dt
         marks["start"] = time.perf_counter()
 
@@ -213,6 +215,10 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
     native_world = holder["world"]._native
     if native_world is not None:  # the compiled step clocks its own mj_step2 + mj_step1
         s["physics"] += native_world.physics_s
+    # the compiled stretches between planner calls clock their stack ticks, steps and states
+    parts = zip(("stack", "world_step", "state"), holder["stretch0"], _stretch_clock(), strict=True)
+    for key, a, b in parts:
+        s[key] += b - a
     ticks = max(1, int(round(row["duration_s"] / marks["dt"])))
     us = {
         "physics": s["physics"],
@@ -231,6 +237,12 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
     out = {k: v * 1e6 / ticks for k, v in us.items()}
     out["total"] = wall * 1e6 / ticks
     return {"us_per_tick": out, "ticks": ticks, "outcome": row["outcome"]}
+
+
+def _stretch_clock() -> tuple[float, float, float]:
+    """sim.native's seconds in the episode's compiled stretches (stack, world step, state)."""
+    module = sim_native.module()
+    return (0.0, 0.0, 0.0) if module is None else tuple(module.stretch_clock()[:3])
 
 
 def _stats(samples: list[float]) -> dict[str, float]:
@@ -392,6 +404,7 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
     holder: dict[str, Any] = {}
 
     def instrument(ctx) -> None:
+        ctx.episode.compiled_stretches = False  # every tick through the recorded stack.step
         holder["stack"] = ctx.stack
         rec.install(ctx.stack, ctx.world)
 

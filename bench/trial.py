@@ -154,7 +154,7 @@ def run_trial(
     reason = "planner_error" if error else ""
     while not reason:
         try:
-            reason = ep.step()
+            reason = ep.advance(ep.n_ticks + 1)
         except PlannerError as exc:
             reason, error = "planner_error", str(exc)
     state = ep.state

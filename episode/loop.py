@@ -180,6 +180,9 @@ class Episode:
         """The terrain and the field's inner bounds (its extent less course_edge)."""
         self._native_checks: tuple[tuple[Heightfield, Limits], Any] | None = None
         """The compiled fall and field tests of a terrain and limits (`_checks`)."""
+        self.compiled_stretches = True
+        """Run the ticks between planner calls in one compiled call each (`advance`); tools
+        that hook the stack's or the world's methods per tick switch it off."""
 
     # -- the loop ------------------------------------------------------------------------------
     def context(self) -> PlanContext:
@@ -227,7 +230,11 @@ class Episode:
                     self.reason = reason
                     return reason
         plan = self.plan
-        tau = self.stack.step(state, plan.footholds, self.driven)
+        return self._finish(tick, state, plan, self.stack.step(state, plan.footholds, self.driven))
+
+    def _finish(self, tick: int, state: RobotState, plan: FootholdPlan, tau: np.ndarray) -> str:
+        """The rest of tick `tick` once the stack gave its torques: faults, observers, MuJoCo's
+        step, the course, the new state and the terminations."""
         tau = self.faults.apply(self.world, state, tau)
         if self.on_step is not None:
             self.on_step(state, self.command, plan, tau)
@@ -239,11 +246,77 @@ class Episode:
         self.reason = self._check(tick, self.state)
         return self.reason
 
+    def advance(self, n: int) -> str:
+        """Up to `n` ticks, fewer where the episode ends: its reason ("" while it goes on).
+
+        The same as :meth:`step` called `n` times, bit for bit; the ticks between two planner
+        calls run in one compiled call (`_stretch`) where sim.native is built and they need
+        nothing but the compiled parts."""
+        left = n
+        while left > 0 and not self.reason:
+            done = self._stretch(left)
+            if done == 0:  # a tick of the Python path: a planner call, an MPC solve, ...
+                self.step()
+                done = 1
+            left -= done
+        return self.reason
+
     def run(self) -> str:
         """Step until the episode ends; the reason."""
-        while not self.step():
+        while not self.advance(self.n_ticks + 1):
             pass
         return self.reason
+
+    def _stretch(self, left: int) -> int:
+        """Run up to `left` ticks from this one through sim.native's `run_ticks`, stopping
+        before the next planner call, MPC solve or off-course test; the ticks done (0: the next
+        tick needs the Python path). A tick whose whole-body QP fails is finished here."""
+        module = sim_native.module()
+        tick, stack, world = self.tick, self.stack, self.world
+        if (
+            module is None
+            or not self.compiled_stretches
+            or self.reason
+            or self.plan is None
+            or tick % PLAN_EVERY == 0
+        ):
+            return 0
+        plan_mpc = stack._plan
+        if (
+            not isinstance(stack._fast, module.NominalTick)
+            or not isinstance(world._native, module.WorldStep)
+            or plan_mpc is None
+            or stack.three is not None
+            or stack.detector.detected is not None
+            or stack.wbc._override is not None
+            or world.friction_patch is not None
+            or self.faults.events
+        ):
+            return 0
+        every, s_tick = stack.cfg.mpc_every, stack._tick
+        if s_tick % every == 0:
+            return 0
+        lim = self.limits
+        n = min(left, PLAN_EVERY - tick % PLAN_EVERY, every - s_tick % every, self.n_ticks - tick)
+        if lim.max_cross_track is not None:  # the off-course test's ticks take the Python path
+            if tick % lim.course_every == 0:
+                return 0
+            n = min(n, lim.course_every - tick % lim.course_every)
+        checks = self._checks()
+        if checks is None or n <= 0:
+            return 0
+        cmd = self.driven
+        done, status = module.run_ticks(
+            self, stack, stack.detector, world, self.course, checks, plan_mpc.forces_horizon,
+            stack.wbc._tau_max, stack.counters, cmd.vx, cmd.vy, cmd.yaw_rate, world.dt,
+            self.n_ticks, lim.solver_failure_ticks,
+            self.follower is not None and self.follower.done, n,
+        )  # fmt: skip
+        if status == 2:  # the next tick's WBC failed: its fallback, then the rest of it
+            state, plan = self.state, self.plan
+            self._finish(self.tick, state, plan, stack._after_fast(state, plan.footholds, None))
+            done += 1
+        return done
 
     # -- terminations --------------------------------------------------------------------------
     def _check(self, tick: int, state: RobotState) -> str:

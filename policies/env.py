@@ -195,11 +195,7 @@ class ResidualFootstepEnv(gym.Env):
         com0 = st.com[0:2].copy()
         t0 = st.t
         self._acc = acc = _StepAccumulator()
-        reason = ""
-        for _ in range(self._ticks_per_step):
-            reason = ep.step()
-            if reason:
-                break
+        reason = ep.advance(self._ticks_per_step)
         st = self.state
         terminated = bool(reason) and reason not in ENDINGS
         truncated = reason in ENDINGS

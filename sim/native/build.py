@@ -41,6 +41,7 @@ SOURCES = {
             "guards.cpp",
             "nominal.cpp",
             "tick.cpp",
+            "episode.cpp",
         )
     )
 }
@@ -50,6 +51,9 @@ HEADERS = (
     HERE / "libs.hpp",
     HERE / "reference.hpp",
     HERE / "wbc_front.hpp",
+    HERE / "tick.hpp",
+    HERE / "world.hpp",
+    HERE / "checks.hpp",
 )
 DEFINES = (
     "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",

@@ -63,4 +63,5 @@ PYBIND11_MODULE(_native, mod) {
   native::bind_guards(mod);
   native::bind_nominal(mod);
   native::bind_tick(mod);
+  native::bind_episode(mod);
 }

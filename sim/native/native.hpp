@@ -184,6 +184,7 @@ void bind_feasible(py::module_& mod);
 void bind_guards(py::module_& mod);
 void bind_nominal(py::module_& mod);
 void bind_tick(py::module_& mod);
+void bind_episode(py::module_& mod);
 
 }  // namespace native
 

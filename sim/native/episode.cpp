@@ -1,0 +1,267 @@
+// episode.loop.Episode's ticks between two planner calls in one compiled call, bit for bit
+// `Episode.step` called tick after tick (sim/native/README.md): the stack's compiled nominal
+// tick (tick.hpp) and its bookkeeping (LocomotionStack._after_fast), the observers' on_step
+// (a call back into Python), the world's step and state (world.hpp), the commanded course's
+// advance (CommandCourse.advance: the same float arithmetic, libm's cos / sin as Python's
+// math module calls them, a new vertex by the course's own method) and the terminations
+// (Episode._check, with checks.hpp's fall and field tests).
+//
+// Every Python attribute a tick of `Episode.step` writes is written here too, tick by tick,
+// so an observer called back sees the episode, the stack, its detector, the world and the
+// course as the Python path leaves them. The caller (Episode._stretch) hands over only ticks
+// the compiled parts cover: no planner call, no MPC solve, no off-course test, no fault
+// event, no friction patch, the stack's nominal mode; a tick the detector judges, or whose
+// whole-body QP fails, comes back to it.
+#include <chrono>
+#include <cmath>
+
+#include "checks.hpp"
+#include "tick.hpp"
+#include "world.hpp"
+
+namespace native {
+namespace {
+
+// Attribute names, interned once (never freed: they outlive every call).
+PyObject* name(const char* s) {
+  PyObject* o = PyUnicode_InternFromString(s);
+  if (o == nullptr) throw py::error_already_set();
+  return o;
+}
+
+struct Names {
+  PyObject *state = name("state"), *tick = name("tick"), *reason = name("reason"),
+           *t = name("t"), *nonfoot = name("nonfoot_contact"), *footholds = name("_footholds"),
+           *stack_tick = name("_tick"), *wbc_bad = name("_wbc_bad"),
+           *last_tau = name("_last_tau"), *fallback = name("fallback_ticks"),
+           *feet_only = name("_feet_only"), *det_t = name("_t"), *have = name("_have"),
+           *diverged = name("diverged"), *impulse = name("terrain_impulse"), *x = name("_x"),
+           *y = name("_y"), *yaw = name("_yaw"), *arc = name("_arc"),
+           *since = name("_since_vertex"), *expected = name("expected_m"),
+           *add_vertex = name("_add_vertex");
+};
+
+const Names& names() {
+  static const Names* n = new Names();
+  return *n;
+}
+
+void set(PyObject* obj, PyObject* attr, PyObject* value) {  // steals `value`
+  if (value == nullptr) throw py::error_already_set();
+  const int rc = PyObject_SetAttr(obj, attr, value);
+  Py_DECREF(value);
+  if (rc != 0) throw py::error_already_set();
+}
+
+void set_float(PyObject* obj, PyObject* attr, double v) { set(obj, attr, PyFloat_FromDouble(v)); }
+
+double get_float(PyObject* obj, PyObject* attr) {
+  PyObject* v = PyObject_GetAttr(obj, attr);
+  if (v == nullptr) throw py::error_already_set();
+  const double out = PyFloat_AsDouble(v);
+  Py_DECREF(v);
+  if (out == -1.0 && PyErr_Occurred()) throw py::error_already_set();
+  return out;
+}
+
+// Wall time [s] of the stretches' parts, summed over the process (bench.perf's breakdown):
+// the stack's tick with its bookkeeping, the world's step, its state readout; and the ticks.
+struct StretchClock {
+  double stack = 0.0, world = 0.0, state = 0.0;
+  long ticks = 0;
+};
+StretchClock g_clock;
+
+// The commanded course's state (episode.course.CommandCourse), read at the start of a
+// stretch, advanced here and written back every tick.
+struct CourseState {
+  double start_time, speed, dir, yaw_rate, spacing, x, y, yaw, arc, since;
+};
+
+}  // namespace
+
+// Ticks of `ep` (an episode.loop.Episode) from its current one: at most `n`, fewer where it
+// ends (its reason set) or a tick needs the Python path. The objects are the episode's own,
+// passed in once per call (nothing is kept: a compiled object holding the episode would make
+// a cycle Python's collector cannot see). Returns (ticks done, status): status 0 all done or
+// the episode ended; 1: the detector judges the next tick (nothing of it was done); 2: the
+// next tick's whole-body QP failed (its stack part is done; the caller records the fallback
+// and finishes the tick).
+py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::object& det,
+                    const py::object& world, const py::object& course, const py::object& checks_o,
+                    const py::object& forces_horizon, const py::object& wbc_tau_max,
+                    const py::object& counters, double vx, double vy, double yaw_rate,
+                    double dt, long n_ticks, long solver_failure_ticks, bool path_done, long n) {
+  const Names& nm = names();
+  NominalTick& fast = stack.attr("_fast").cast<NominalTick&>();
+  WorldStep& ws = world.attr("_native").cast<WorldStep&>();
+  const Checks& checks = checks_o.cast<const Checks&>();
+  PyObject* const e = ep.ptr();
+  PyObject* const st = stack.ptr();
+  PyObject* const dt_o = det.ptr();
+  PyObject* const w = world.ptr();
+  const py::object plan = ep.attr("plan");
+  const py::object footholds = plan.attr("footholds");
+  const DIn fh = footholds.cast<DIn>();
+  const DIn tau_max = wbc_tau_max.cast<DIn>();
+  const py::object command = ep.attr("command");
+  const py::object on_step = ep.attr("on_step");
+  const bool observe = !on_step.is_none();
+  py::object state = ep.attr("state");
+  bool have = det.attr("_have").cast<bool>();
+  bool feet_only = det.attr("_feet_only").cast<bool>();
+  const bool running = det.attr("_running").cast<bool>();
+  long stack_tick = stack.attr("_tick").cast<long>();
+  long since_plan = stack_tick - stack.attr("_plan_tick").cast<long>();
+  const long mpc_bad = stack.attr("_mpc_bad").cast<long>();
+  long tick = ep.attr("tick").cast<long>();
+  const bool track_load = world.attr("_track_load").cast<bool>();
+  double impulse[4] = {0.0, 0.0, 0.0, 0.0};
+  if (track_load) {
+    const auto imp = world.attr("terrain_impulse").cast<std::array<double, 4>>();
+    for (int k = 0; k < 4; ++k) impulse[k] = imp[k];
+  }
+  const bool walking_course = !course.is_none();
+  CourseState cs{};
+  if (walking_course) {
+    cs = CourseState{course.attr("start_time").cast<double>(),
+                     course.attr("speed").cast<double>(),
+                     course.attr("_dir").cast<double>(),
+                     course.attr("yaw_rate").cast<double>(),
+                     course.attr("cfg").attr("vertex_spacing").cast<double>(),
+                     course.attr("_x").cast<double>(),
+                     course.attr("_y").cast<double>(),
+                     course.attr("_yaw").cast<double>(),
+                     course.attr("_arc").cast<double>(),
+                     course.attr("_since_vertex").cast<double>()};
+  }
+  bool first = true;
+  for (long i = 0; i < n; ++i) {
+    // LocomotionStack.step: the compiled nominal tick, no MPC solve due
+    auto t0 = std::chrono::steady_clock::now();
+    const py::object out = fast.tick(state, fh, vx, vy, yaw_rate, have, feet_only, running,
+                                     false, forces_horizon, since_plan, mpc_bad, tau_max);
+    if (PyBool_Check(out.ptr())) return py::make_tuple(i, 1);
+    if (out.is_none()) return py::make_tuple(i, 2);
+    // LocomotionStack._after_fast
+    PyObject* s = state.ptr();
+    const double t = get_float(s, nm.t);
+    if (first) {
+      Py_INCREF(footholds.ptr());
+      set(st, nm.footholds, footholds.ptr());
+      set(st, nm.wbc_bad, PyLong_FromLong(0));
+      Py_INCREF(Py_True);
+      set(dt_o, nm.have, Py_True);
+      first = false;
+    }
+    if (mpc_bad) {
+      PyObject* c = PyObject_GetAttr(counters.ptr(), nm.fallback);
+      if (c == nullptr) throw py::error_already_set();
+      PyObject* one = PyLong_FromLong(1);
+      PyObject* sum = PyNumber_Add(c, one);
+      Py_DECREF(c);
+      Py_XDECREF(one);
+      set(counters.ptr(), nm.fallback, sum);
+    }
+    ++stack_tick;
+    ++since_plan;
+    set(st, nm.stack_tick, PyLong_FromLong(stack_tick));
+    Py_INCREF(out.ptr());
+    set(st, nm.last_tau, out.ptr());
+    PyObject* nonfoot = PyObject_GetAttr(s, nm.nonfoot);
+    if (nonfoot == nullptr) throw py::error_already_set();
+    const int nf = PyObject_IsTrue(nonfoot);
+    Py_DECREF(nonfoot);
+    if (nf < 0) throw py::error_already_set();
+    feet_only = nf == 0;
+    have = true;
+    PyObject* fo = feet_only ? Py_True : Py_False;
+    Py_INCREF(fo);
+    set(dt_o, nm.feet_only, fo);
+    set(dt_o, nm.det_t, PyObject_GetAttr(s, nm.t));
+    g_clock.stack += seconds_since(t0);
+    // the observers (Episode.on_step), before MuJoCo steps
+    if (observe) on_step(state, command, plan, out);
+    // World.step (its compiled path)
+    t0 = std::chrono::steady_clock::now();
+    const py::tuple res = ws.step(out.cast<DIn>(), track_load, false);
+    const bool diverged = res[0].cast<bool>() || res[1].cast<bool>();
+    if (diverged) {
+      Py_INCREF(Py_True);
+      set(w, nm.diverged, Py_True);
+    }
+    if (track_load && !res[2].is_none()) {
+      const auto load = res[2].cast<std::array<double, 4>>();
+      for (int k = 0; k < 4; ++k) impulse[k] = impulse[k] + dt * load[k];
+      set(w, nm.impulse,
+          py::make_tuple(impulse[0], impulse[1], impulse[2], impulse[3]).release().ptr());
+    }
+    g_clock.world += seconds_since(t0);
+    // CommandCourse.advance(t, dt)
+    if (walking_course && !(t < cs.start_time)) {
+      PyObject* c = course.ptr();
+      const double heading = cs.yaw + cs.dir;
+      const double step = cs.speed * dt;
+      cs.x += step * std::cos(heading);
+      cs.y += step * std::sin(heading);
+      cs.yaw += cs.yaw_rate * dt;
+      cs.arc += step;
+      cs.since += step;
+      set_float(c, nm.x, cs.x);
+      set_float(c, nm.y, cs.y);
+      set_float(c, nm.yaw, cs.yaw);
+      set_float(c, nm.arc, cs.arc);
+      set_float(c, nm.since, cs.since);
+      set_float(c, nm.expected, cs.arc);
+      if (cs.since >= cs.spacing) {
+        PyObject* r = PyObject_CallMethodNoArgs(c, nm.add_vertex);
+        if (r == nullptr) throw py::error_already_set();
+        Py_DECREF(r);
+        cs.since = 0.0;
+        set_float(c, nm.since, 0.0);
+      }
+    }
+    // the new state, the tick count, Episode._check
+    t0 = std::chrono::steady_clock::now();
+    state = ws.state();
+    g_clock.state += seconds_since(t0);
+    ++g_clock.ticks;
+    Py_INCREF(state.ptr());
+    set(e, nm.state, state.ptr());
+    ++tick;
+    set(e, nm.tick, PyLong_FromLong(tick));
+    const char* reason = "";
+    if (diverged) {
+      reason = "diverged";
+    } else {
+      const int flags = checks.check(state);
+      if (flags & 1) {
+        reason = "fall";
+      } else if (0 >= solver_failure_ticks) {  // the stack's failing ticks: 0, it solved
+        reason = "solver_failure";
+      } else if (path_done) {
+        reason = "path_done";
+      } else if (flags & 2) {
+        reason = "field_edge";
+      } else if (tick >= n_ticks) {
+        reason = "time_limit";
+      }
+    }
+    if (*reason) {
+      set(e, nm.reason, PyUnicode_FromString(reason));
+      return py::make_tuple(i + 1, 0);
+    }
+  }
+  return py::make_tuple(n, 0);
+}
+
+void bind_episode(py::module_& mod) {
+  mod.def("run_ticks", &run_ticks,
+          "Episode's ticks between two planner calls in one call (episode.loop.Episode._stretch).");
+  mod.def(
+      "stretch_clock",
+      [] { return py::make_tuple(g_clock.stack, g_clock.world, g_clock.state, g_clock.ticks); },
+      "Seconds in the stretches' stack ticks, world steps and state readouts, and their ticks.");
+}
+
+}  // namespace native
