@@ -160,6 +160,52 @@ class _Slot:
     deadline: float = math.inf
     done: int = 0
     """Trials it has run."""
+    terrain: tuple[Any, ...] | None = None
+    """The terrain of the last trial it was given (terrain_key)."""
+
+
+def terrain_key(spec: TrialSpec) -> tuple[Any, ...]:
+    """What a trial's terrain is made from (bench.trial.terrain_for): the trials that share it
+    share its heightfield and the maps made of it (planners.traversability) in one process."""
+    return (
+        spec.terrain, spec.difficulty, spec.seed, spec.terrain_file, spec.terrain_resolution,
+        spec.path, spec.vy, spec.duration,
+    )  # fmt: skip
+
+
+class _Pending:
+    """The tasks to hand out, in grid order, grouped by terrain: a worker goes on with the
+    trials of the terrain it ran last (its caches hold that terrain and its maps), else takes
+    the first terrain no other worker is on, else helps with the first one left."""
+
+    def __init__(self, tasks: Sequence[TrialTask]) -> None:
+        self._groups: dict[tuple[Any, ...], deque[TrialTask]] = {}
+        for task in tasks:
+            self._groups.setdefault(terrain_key(task.spec), deque()).append(task)
+
+    def __bool__(self) -> bool:
+        return bool(self._groups)
+
+    def take(self, last: tuple[Any, ...] | None, taken: set[tuple[Any, ...]]) -> TrialTask:
+        """The next task for a worker whose last terrain was `last`, while other workers are
+        on the terrains `taken`."""
+        key = last if last in self._groups else None
+        if key is None:
+            key = next((k for k in self._groups if k not in taken), next(iter(self._groups)))
+        group = self._groups[key]
+        task = group.popleft()
+        if not group:
+            del self._groups[key]
+        return task
+
+    def put_back(self, task: TrialTask) -> None:
+        """A task that could not be handed out: first of its terrain again."""
+        key = terrain_key(task.spec)
+        group = self._groups.get(key)
+        if group is None:
+            self._groups = {key: deque([task]), **self._groups}
+        else:
+            group.appendleft(task)
 
 
 TRIALS_PER_WORKER = 64
@@ -210,7 +256,7 @@ class LocalExecutor:
         return _Slot(proc, parent)
 
     def run(self, tasks: Sequence[TrialTask], timeout_s: float) -> Iterator[Result]:
-        pending = deque(tasks)
+        pending = _Pending(tasks)
         slots: list[_Slot] = []
         try:
             while pending or any(s.task is not None for s in slots):
@@ -220,14 +266,16 @@ class LocalExecutor:
                         if len(slots) >= self.workers:
                             break
                         slot = self._started(slots)
-                    task = pending.popleft()
+                    taken = {s.terrain for s in slots if s.task is not None}
+                    task = pending.take(slot.terrain, taken)
                     try:
                         slot.conn.send(task)
                     except OSError:  # it died idle: the task goes to another worker
-                        pending.appendleft(task)
+                        pending.put_back(task)
                         self._drop(slots, slot)
                         continue
                     slot.task, slot.deadline = task, time.monotonic() + timeout_s
+                    slot.terrain = terrain_key(task.spec)
                 busy = [s for s in slots if s.task is not None]
                 next_deadline = min(s.deadline for s in busy)
                 waitables = [*(s.conn for s in busy), *(s.proc.sentinel for s in busy)]

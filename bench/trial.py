@@ -14,6 +14,7 @@ import argparse
 import json
 import sys
 import time
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -83,7 +84,23 @@ def terrain_for(spec: TrialSpec) -> Heightfield:
             pad_start=float(pts[:, 0].min()) - 1.5,
             length=float(pts[:, 0].max()) + 1.5 - cfg.pad_end,
         )
-    return make_terrain(spec.terrain, spec.difficulty, spec.seed, cfg)
+    key = (spec.terrain, spec.difficulty, spec.seed, cfg)
+    made = _TERRAINS.get(key)
+    if made is None:
+        made = make_terrain(spec.terrain, spec.difficulty, spec.seed, cfg)
+        _TERRAINS[key] = made
+        while len(_TERRAINS) > TERRAIN_CACHE:
+            _TERRAINS.popitem(last=False)
+    else:
+        _TERRAINS.move_to_end(key)
+    return made
+
+
+TERRAIN_CACHE = 4
+"""Generated terrains a process keeps (a grid runs every planner on the same terrain, and a
+benchmark worker takes a terrain's trials one after the other: bench.executors). A
+Heightfield is frozen, its arrays read-only: trials share it safely."""
+_TERRAINS: OrderedDict[tuple[Any, ...], Heightfield] = OrderedDict()
 
 
 def run_trial(

@@ -16,6 +16,10 @@ One tick of :meth:`Episode.step`:
 The first three and ``off_course`` are failures (``FAILURES``); the others are the ways an
 episode ends normally (``ENDINGS``). ``bench.trial`` scores a trial from them,
 ``policies.env`` turns them into gym terminations and truncations.
+
+``Episode.advance(n)`` is ``step`` called n times, bit for bit; where sim.native is built it
+runs the ticks between two planner calls in one compiled call each (sim/native/episode.cpp),
+calling the observers back tick by tick.
 """
 
 from __future__ import annotations
@@ -102,8 +106,9 @@ def check_plan(plan: object, name: str) -> FootholdPlan:
 class Episode:
     """One episode on ``terrain``: world, stack, planner, faults, command or path, course.
 
-    Call :meth:`step` until it returns a reason (or :meth:`run`). ``on_plan(ctx, plan)`` is
-    called after each planner call and may end the episode before the stack steps by
+    Call :meth:`step` until it returns a reason (or :meth:`advance` / :meth:`run`).
+    ``on_plan(ctx, plan)`` is called after each planner call and may end the episode before
+    the stack steps by
     returning a reason; ``on_step(state, command, plan, tau)`` sees each tick's torques
     before MuJoCo steps (bench's observers). ``drive`` maps the scored command to the one
     given to the planner and the stack (tests make the robot do something else).

@@ -54,9 +54,20 @@ def is_reference(name: str) -> bool:
     return ":" in name
 
 
+_PLUGINS: dict[tuple[str, ...], tuple[str, ...]] = {}
+"""plugin_names per sys.path (reading every distribution's metadata costs ~10 ms a call, and
+every trial validates its planner's name)."""
+
+
 def plugin_names() -> tuple[str, ...]:
-    """Names of the installed ``stepbench.planners`` entry points."""
-    return tuple(sorted(ep.name for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)))
+    """Names of the installed ``stepbench.planners`` entry points (read once per sys.path)."""
+    key = tuple(sys.path)
+    names = _PLUGINS.get(key)
+    if names is None:
+        names = tuple(sorted(ep.name for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)))
+        _PLUGINS.clear()
+        _PLUGINS[key] = names
+    return names
 
 
 def planner_names() -> tuple[str, ...]:

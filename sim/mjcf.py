@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from functools import cache
 
 import mujoco
 import numpy as np
@@ -36,8 +37,10 @@ class ContactParams:
     impratio: float = 1.0
 
 
+@cache
 def _clean_urdf(desc: RobotDescription) -> str:
-    """URDF text with visuals and foot collisions removed and absolute mesh paths."""
+    """URDF text with visuals and foot collisions removed and absolute mesh paths (made once
+    per robot in a process: every trial's world is built from it)."""
     root = ET.parse(urdf_path(desc)).getroot()
     feet = set(foot_names(desc))
     base = str(robots_dir())
