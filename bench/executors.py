@@ -266,7 +266,7 @@ class LocalExecutor:
                         if len(slots) >= self.workers:
                             break
                         slot = self._started(slots)
-                    taken = {s.terrain for s in slots if s.task is not None}
+                    taken = {s.terrain for s in slots if s.task is not None and s.terrain}
                     task = pending.take(slot.terrain, taken)
                     try:
                         slot.conn.send(task)

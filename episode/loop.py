@@ -108,10 +108,9 @@ class Episode:
 
     Call :meth:`step` until it returns a reason (or :meth:`advance` / :meth:`run`).
     ``on_plan(ctx, plan)`` is called after each planner call and may end the episode before
-    the stack steps by
-    returning a reason; ``on_step(state, command, plan, tau)`` sees each tick's torques
-    before MuJoCo steps (bench's observers). ``drive`` maps the scored command to the one
-    given to the planner and the stack (tests make the robot do something else).
+    the stack steps by returning a reason; ``on_step(state, command, plan, tau)`` sees each
+    tick's torques before MuJoCo steps (bench's observers). ``drive`` maps the scored command
+    to the one given to the planner and the stack (tests make the robot do something else).
     """
 
     def __init__(
