@@ -25,6 +25,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from multiprocessing import forkserver
 from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
 
@@ -213,6 +214,27 @@ TRIALS_PER_WORKER = 64
 trials' peaks (glibc returns little of it) stays bounded."""
 
 
+def _forkserver() -> Any:
+    """The forkserver context of the local workers, its preload set."""
+    for var in _THREAD_VARS:  # one BLAS thread per worker; inherited by the forkserver
+        os.environ.setdefault(var, "1")
+    ctx = mp.get_context("forkserver")
+    # SB3 brings torch (3-13 s to import): paid once in the server, not per trial; and
+    # bench.warm_server runs a short trial per planner there: no trial pays first calls.
+    ctx.set_forkserver_preload(
+        ["bench.executors", "bench.trial", "policies.residual", "stable_baselines3",
+         "bench.warm_server"]
+    )  # fmt: skip
+    return ctx
+
+
+def start_local_server() -> None:
+    """Start the local workers' forkserver now (it imports and warms up on its own core,
+    ~6 s, while this process goes on: bench.runner checks the checkpoint meanwhile)."""
+    _forkserver()
+    forkserver.ensure_running()
+
+
 class LocalExecutor:
     """`workers` concurrent trials in worker processes that each run one trial after another.
 
@@ -233,20 +255,7 @@ class LocalExecutor:
         if address is not None:
             raise ConfigError("--address is for --executor ray only")
         self.workers = workers
-        for var in _THREAD_VARS:  # one BLAS thread per worker; inherited by the forkserver
-            os.environ.setdefault(var, "1")
-        self._ctx = mp.get_context("forkserver")
-        # SB3 brings torch (3-13 s to import): paid once in the server, not per trial; and
-        # bench.warm_server runs a short trial per planner there: no trial pays first calls.
-        self._ctx.set_forkserver_preload(
-            [
-                "bench.executors",
-                "bench.trial",
-                "policies.residual",
-                "stable_baselines3",
-                "bench.warm_server",
-            ]
-        )
+        self._ctx = _forkserver()
 
     def _start(self) -> _Slot:
         parent, child = self._ctx.Pipe(duplex=True)

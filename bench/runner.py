@@ -21,7 +21,14 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from bench.executors import EXECUTORS, HOOK_ENV, TrialTask, make_executor, parse_hook
+from bench.executors import (
+    EXECUTORS,
+    HOOK_ENV,
+    TrialTask,
+    make_executor,
+    parse_hook,
+    start_local_server,
+)
 from bench.grid import GridConfig, build_grid
 from bench.manifest import (
     MANIFEST,
@@ -32,6 +39,7 @@ from bench.manifest import (
 )
 from bench.schema import NAMES, CsvAppender, SchemaError, header, read_lines, write_lines
 from bench.stability import MetricsConfig
+from planners import LEARNED_PLANNERS
 from sim.exceptions import ConfigError
 
 CSV_NAME = "trials.csv"
@@ -134,7 +142,7 @@ def check_learned_planners(grid: GridConfig) -> None:
     checkpoint (missing, unreadable, hashes or observation / action spaces that do not
     match) raises a one-line ConfigError before anything runs instead of making every trial
     a `crashed` row."""
-    from planners import LEARNED_PLANNERS, make_planner
+    from planners import make_planner
 
     opts = {"checkpoint": grid.checkpoint} if grid.checkpoint else {}
     for name in grid.planners:
@@ -167,6 +175,8 @@ def run_grid(grid_cfg: GridConfig, run: RunConfig) -> RunResult:
     out = Path(run.out)
     csv_path = out / CSV_NAME
     _check_writable(out)
+    if run.executor == "local" and any(p in LEARNED_PLANNERS for p in grid.planners):
+        start_local_server()  # its imports and warm-up overlap the checkpoint's load
     check_learned_planners(grid)  # loads the checkpoint: after the cheap checks
     run_info = {
         "workers": run.workers,
