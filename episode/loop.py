@@ -294,8 +294,10 @@ class Episode:
             or stack.detector.detected is not None
             or stack.wbc._override is not None
             or world.friction_patch is not None
-            or self.faults.events
         ):
+            return 0
+        quiet = self.faults.quiet_until()  # the faults leave the ticks before it alone
+        if not self.state.t < quiet:
             return 0
         every, s_tick = stack.cfg.mpc_every, stack._tick
         if s_tick % every == 0:
@@ -314,7 +316,7 @@ class Episode:
             self, stack, stack.detector, world, self.course, checks, plan_mpc.forces_horizon,
             stack.wbc._tau_max, stack.counters, cmd.vx, cmd.vy, cmd.yaw_rate, world.dt,
             self.n_ticks, lim.solver_failure_ticks,
-            self.follower is not None and self.follower.done, n,
+            self.follower is not None and self.follower.done, quiet, n,
         )  # fmt: skip
         if status == 2:  # the next tick's WBC failed: its fallback, then the rest of it
             state, plan = self.state, self.plan

@@ -292,6 +292,21 @@ class FaultInjector:
         for ice in self._ice:
             world.set_friction_patch(ice.patch)
 
+    def quiet_until(self) -> float:
+        """The time [s] before which `apply` returns the torques as they are and changes
+        nothing (no joint fault engaged, no push being applied, no friction patch waiting for
+        a foot, the events still to come later); -inf where it acts now."""
+        if self._joints or self._push is not None:
+            return -math.inf
+        until = math.inf
+        for ev in self.events:
+            if ev.name in self.onsets:
+                continue
+            if isinstance(ev, Ice):
+                return -math.inf
+            until = min(until, ev.time - _EPS)
+        return until
+
     def apply(self, world: World, state: RobotState, tau: np.ndarray) -> np.ndarray:
         """The torques (12, canonical) actually applied this tick; sets / clears pushes."""
         if not self.events:

@@ -9,9 +9,9 @@
 // Every Python attribute a tick of `Episode.step` writes is written here too, tick by tick,
 // so an observer called back sees the episode, the stack, its detector, the world and the
 // course as the Python path leaves them. The caller (Episode._stretch) hands over only ticks
-// the compiled parts cover: no planner call, no MPC solve, no off-course test, no fault
-// event, no friction patch, the stack's nominal mode; a tick the detector judges, or whose
-// whole-body QP fails, comes back to it.
+// the compiled parts cover: no planner call, no MPC solve, no off-course test, no friction
+// patch, the stack's nominal mode, before the next fault event (FaultInjector.quiet_until);
+// a tick the detector judges, or whose whole-body QP fails, comes back to it.
 #include <chrono>
 #include <cmath>
 
@@ -84,14 +84,16 @@ struct CourseState {
 // ends (its reason set) or a tick needs the Python path. The objects are the episode's own,
 // passed in once per call (nothing is kept: a compiled object holding the episode would make
 // a cycle Python's collector cannot see). Returns (ticks done, status): status 0 all done or
-// the episode ended; 1: the detector judges the next tick (nothing of it was done); 2: the
+// the episode ended; 1: the next tick is the Python path's (the detector judges it, or the
+// faults act on it: at or after `quiet_until`; nothing of it was done); 2: the
 // next tick's whole-body QP failed (its stack part is done; the caller records the fallback
 // and finishes the tick).
 py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::object& det,
                     const py::object& world, const py::object& course, const py::object& checks_o,
                     const py::object& forces_horizon, const py::object& wbc_tau_max,
                     const py::object& counters, double vx, double vy, double yaw_rate,
-                    double dt, long n_ticks, long solver_failure_ticks, bool path_done, long n) {
+                    double dt, long n_ticks, long solver_failure_ticks, bool path_done,
+                    double quiet_until, long n) {
   const Names& nm = names();
   NominalTick& fast = stack.attr("_fast").cast<NominalTick&>();
   WorldStep& ws = world.attr("_native").cast<WorldStep&>();
@@ -137,6 +139,8 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
   }
   bool first = true;
   for (long i = 0; i < n; ++i) {
+    // FaultInjector.apply leaves the torques alone before quiet_until; after it, Python
+    if (!(get_float(state.ptr(), nm.t) < quiet_until)) return py::make_tuple(i, 1);
     // LocomotionStack.step: the compiled nominal tick, no MPC solve due
     auto t0 = std::chrono::steady_clock::now();
     const py::object out = fast.tick(state, fh, vx, vy, yaw_rate, have, feet_only, running,

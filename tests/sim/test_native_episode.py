@@ -72,13 +72,15 @@ def _both(spec: TrialSpec, stack_cfg: StackConfig | None = None, suite: bool = F
         ("raibert", "rough", 0.3, 0, 3.0, "success"),
         ("quadsdk", "stairs", 0.5, 1, 2.5, None),
         ("raibert", "stones", 0.5, 0, 3.0, "fall"),
+        ("raibert", "flat", 0.5, 1, 5.0, None),  # two pushes: the ticks between them compiled
     ],
 )
 def test_trials_and_what_observers_see_are_the_step_loops(
     planner, terrain, difficulty, seed, duration, outcome, same_rows
 ):
-    """A walk, a climb and a fall with the suite's observers: the same rows, and at every
-    tick the same episode, stack, detector, world and course; most ticks compiled."""
+    """A walk, a climb, a fall and a pushed walk with the suite's observers: the same rows,
+    and at every tick the same episode, stack, detector, world and course; most ticks
+    compiled."""
     spec = TrialSpec(
         planner=planner, terrain=terrain, difficulty=difficulty, seed=seed, duration=duration
     )
@@ -89,6 +91,8 @@ def test_trials_and_what_observers_see_are_the_step_loops(
     assert n_b == 0 and n_a > 0.5 * ticks  # the planner's ticks (1 in 5) take the Python path
     if outcome is not None:
         assert a["outcome"] == outcome
+    if terrain == "flat":
+        assert a["faults_occurred"] == 0 and "push2" in (a["disturbance_desc"] or "")
 
 
 def test_a_failing_wbc_is_finished_by_the_python_path(same_rows):
