@@ -36,6 +36,7 @@ Truncation: ``episode_time`` or the field edge (as the benchmark's "course compl
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -84,7 +85,16 @@ def min_foot_distance(feet_xy: np.ndarray) -> float:
     """Smallest planar distance between two of the feet (n, 2) [m]."""
     d = feet_xy[:, None, :] - feet_xy[None, :, :]
     dist = np.hypot(d[..., 0], d[..., 1])
-    return float(dist[np.triu_indices(len(feet_xy), 1)].min())
+    return float(dist[_pairs(len(feet_xy))].min())
+
+
+@functools.cache
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """np.triu_indices(n, 1), made once (it costs more than the distances themselves)."""
+    rows, cols = np.triu_indices(n, 1)
+    rows.setflags(write=False)
+    cols.setflags(write=False)
+    return rows, cols
 
 
 # --------------------------------------------------------------------------- environment

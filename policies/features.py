@@ -33,7 +33,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -130,6 +130,20 @@ def goal_direction(state: RobotState, command: Command, min_speed: float = 1e-3)
     return v / n
 
 
+def _patches(terrain: Any, nominal: np.ndarray, half: float, n: int, yaw: float) -> np.ndarray:
+    """(4, n, n) height patches around the nominal footholds: the terrain's `patches` in one
+    query where it has it (sim.terrain.Heightfield), else `patch` leg by leg."""
+    many = getattr(terrain, "patches", None)
+    if many is not None:
+        return np.asarray(many(nominal[:, 0:2], half, n, yaw), dtype=float)
+    return np.stack(
+        [
+            np.asarray(terrain.patch(float(p[0]), float(p[1]), half, n, yaw), dtype=float)
+            for p in nominal
+        ]
+    )
+
+
 def observe(
     ctx: PlanContext,
     nominal: np.ndarray,
@@ -158,11 +172,14 @@ def observe(
             if cells is None:
                 raise ConfigError("observe: ObsConfig.cells needs the teacher (cells=...)")
             view = cell_view(cells, ctx, np.asarray(nominal)[:, 0:2], cfg.cell_grid())
+        rel = np.clip(
+            _patches(ctx.terrain, np.asarray(nominal), half, cfg.patch_n, yaw)
+            - ground[:, None, None],
+            -cfg.patch_clip,
+            cfg.patch_clip,
+        )
         for leg in range(4):
-            x, y = float(nominal[leg, 0]), float(nominal[leg, 1])
-            patch = np.asarray(ctx.terrain.patch(x, y, half, cfg.patch_n, yaw), dtype=float)
-            rel = np.clip(patch - ground[leg], -cfg.patch_clip, cfg.patch_clip)
-            parts.append(rel.ravel())
+            parts.append(rel[leg].ravel())
             if view is not None:
                 parts.append(view.safe[leg].astype(float))
                 parts.append(view.feasible[leg].astype(float))

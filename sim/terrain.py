@@ -14,6 +14,7 @@ Terrain families (flat, rough, slopes, stairs, stones, gaps) live in
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import struct
@@ -45,6 +46,15 @@ def _validate_heights(heights: ArrayLike, resolution: float) -> FloatArray:
     if not (math.isfinite(resolution) and resolution > 0.0):
         raise ConfigError(f"resolution must be a finite number > 0 [m], got {resolution}")
     return arr
+
+
+@functools.lru_cache(maxsize=16)
+def _offsets(half_size: float, n: int) -> FloatArray:
+    """np.linspace(-half_size, half_size, n) (0 for n = 1), made once per size: a patch's
+    grid offsets along its axes."""
+    s = np.linspace(-half_size, half_size, n) if n > 1 else np.zeros(1)
+    s.setflags(write=False)
+    return s
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,10 +287,23 @@ class Heightfield:
         """
         if n < 1:
             raise ConfigError(f"patch needs n >= 1, got {n}")
-        s = np.linspace(-half_size, half_size, n) if n > 1 else np.zeros(1)
+        s = _offsets(float(half_size), n)
         c, sn = math.cos(yaw), math.sin(yaw)
         lx = s[None, :]
         ly = s[:, None]
+        return self.height(x + c * lx - sn * ly, y + sn * lx + c * ly)
+
+    def patches(self, xy: ArrayLike, half_size: float, n: int, yaw: float = 0.0) -> FloatArray:
+        """`patch` around each point of ``xy`` (k, 2): (k, n, n), in one height query (the
+        same arithmetic per point as k calls of `patch`)."""
+        if n < 1:
+            raise ConfigError(f"patch needs n >= 1, got {n}")
+        pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        s = _offsets(float(half_size), n)
+        c, sn = math.cos(yaw), math.sin(yaw)
+        lx = s[None, :]
+        ly = s[:, None]
+        x, y = pts[:, 0, None, None], pts[:, 1, None, None]
         return self.height(x + c * lx - sn * ly, y + sn * lx + c * ly)
 
     # ------------------------------------------------------------------ MuJoCo
