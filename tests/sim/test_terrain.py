@@ -128,6 +128,22 @@ def test_patch_shape_and_centre() -> None:
     assert p[4, 8] == pytest.approx(hf.height(2.31 + 0.3 * c, 0.17 + 0.3 * s), abs=1e-12)
 
 
+def test_patches_are_the_patches_of_each_point_bit_for_bit() -> None:
+    """Heightfield.patches (the policy's four legs in one query) is `patch` point by point,
+    for rotated grids, points off the field and a single-vertex grid."""
+    hf = make_terrain("rough", 1.0, 5)
+    rng = np.random.default_rng(3)
+    xy = np.column_stack([rng.uniform(-1.0, 12.0, 6), rng.uniform(-3.0, 3.0, 6)])
+    for half, n, yaw in ((0.24, 13, 0.7), (0.3, 9, -2.9), (0.1, 1, 0.2)):
+        many = hf.patches(xy, half, n, yaw)
+        assert many.shape == (6, n, n)
+        for k, (x, y) in enumerate(xy):
+            one = hf.patch(float(x), float(y), half, n, yaw)
+            assert one.tobytes() == many[k].tobytes()
+    with pytest.raises(ConfigError, match="n >= 1"):
+        hf.patches(xy, 0.2, 0)
+
+
 def test_normal_on_slope_and_unit_length() -> None:
     hf = make_terrain("slopes", 1.0, 0)
     theta = math.radians(36.0)
