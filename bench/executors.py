@@ -242,11 +242,13 @@ class LocalExecutor:
     start costs a fork, not an import) and talk through a Pipe, so no pool can break
     (ProcessPoolExecutor's BrokenProcessPool fails every pending trial). A worker runs trials
     in turn: a trial reads no state an earlier one leaves behind but the caches a warm-up
-    trial leaves (bench.warm: compiled code, loaded models, the MPC's contact patterns), so
-    it changes no result and saves the fork and the first touches of a process (~0.1 s a
-    trial). A worker that crashes, exits or runs past the timeout is killed and its trial is a
-    row; a trial that raises ends its worker; the next trial starts in a fresh one, as it does
-    after TRIALS_PER_WORKER trials.
+    trial leaves (bench.warm: compiled code, loaded models, the MPC's contact patterns) and
+    the caches of frozen inputs (a terrain, its traversability map), so it changes no result
+    and saves the fork and the first touches of a process (~0.1 s a trial); a worker takes
+    one terrain's trials in a row (`_Pending`) to make that terrain once. A worker that
+    crashes, exits or runs past the timeout is killed and its trial is a row; a trial that
+    raises ends its worker; the next trial starts in a fresh one, as it does after
+    TRIALS_PER_WORKER trials.
     """
 
     def __init__(self, workers: int = 1, address: str | None = None) -> None:

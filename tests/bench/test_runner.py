@@ -423,3 +423,36 @@ def test_a_trial_leaves_nothing_alive_behind(planner, monkeypatch):
     assert row["outcome"] != "crashed" and len(made) == 3
     gc.collect()
     assert [r() for r in made] == [None, None, None]
+
+
+def test_workers_take_one_terrains_trials_in_a_row():
+    """bench.executors._Pending: a worker goes on with the terrain it ran last, else takes the
+    first terrain no other worker is on, else helps with the first one left; a task handed
+    back is first of its terrain again; every task is handed out once."""
+    from bench.executors import TrialTask, _Pending, terrain_key
+
+    specs = build_grid(
+        GridConfig(terrains=("rough", "stairs"), difficulties=(0.5,), seeds=2, duration=1.0)
+    )
+    tasks = [TrialTask(i, s) for i, s in enumerate(specs)]
+    per_terrain = len({s.planner for s in specs})
+    assert per_terrain == 3 and len(tasks) == 4 * per_terrain
+    pending = _Pending(tasks)
+    first = pending.take(None, set())
+    assert first is tasks[0]
+    k0 = terrain_key(first.spec)
+    other = pending.take(None, {k0})  # a second worker: the next terrain
+    k1 = terrain_key(other.spec)
+    assert k1 != k0 and other is tasks[per_terrain]
+    got = [pending.take(k0, {k1}) for _ in range(per_terrain - 1)]
+    assert [terrain_key(t.spec) for t in got] == [k0] * (per_terrain - 1)
+    pending.put_back(got[-1])
+    assert pending.take(k0, {k1}) is got[-1]
+    # the first worker's terrain is done: it takes the first terrain nobody is on
+    nxt = pending.take(k0, {k1})
+    assert terrain_key(nxt.spec) not in (k0, k1)
+    rest = []
+    while pending:
+        rest.append(pending.take(None, {terrain_key(nxt.spec)}))
+    handed = [first, other, *got, nxt, *rest]
+    assert sorted(t.index for t in handed) == list(range(len(tasks)))
