@@ -274,7 +274,9 @@ class Episode:
     def _stretch(self, left: int) -> int:
         """Run up to `left` ticks from this one through sim.native's `run_ticks`, stopping
         before the next planner call, MPC solve or off-course test; the ticks done (0: the next
-        tick needs the Python path). A tick whose whole-body QP fails is finished here."""
+        tick needs the Python path). A tick whose whole-body QP fails is finished here. What
+        the loop reads of the stack, detector, world and course is read once per stretch (an
+        observer that changed it mid-stretch would be seen from the next one; none does)."""
         module = sim_native.module()
         tick, stack, world = self.tick, self.stack, self.world
         if (
