@@ -55,15 +55,6 @@ void set(PyObject* obj, PyObject* attr, PyObject* value) {  // steals `value`
 
 void set_float(PyObject* obj, PyObject* attr, double v) { set(obj, attr, PyFloat_FromDouble(v)); }
 
-double get_float(PyObject* obj, PyObject* attr) {
-  PyObject* v = PyObject_GetAttr(obj, attr);
-  if (v == nullptr) throw py::error_already_set();
-  const double out = PyFloat_AsDouble(v);
-  Py_DECREF(v);
-  if (out == -1.0 && PyErr_Occurred()) throw py::error_already_set();
-  return out;
-}
-
 // Wall time [s] of the stretches' parts, summed over the process (bench.perf's breakdown):
 // the stack's tick with its bookkeeping, the world's step, its state readout; and the ticks.
 struct StretchClock {
@@ -139,8 +130,13 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
   }
   bool first = true;
   for (long i = 0; i < n; ++i) {
-    // FaultInjector.apply leaves the torques alone before quiet_until; after it, Python
-    if (!(get_float(state.ptr(), nm.t) < quiet_until)) return py::make_tuple(i, 1);
+    // the tick's time, read once; FaultInjector.apply leaves the torques alone before
+    // quiet_until, after it the tick is the Python path's
+    const auto t_obj = py::reinterpret_steal<py::object>(PyObject_GetAttr(state.ptr(), nm.t));
+    if (!t_obj) throw py::error_already_set();
+    const double t = PyFloat_AsDouble(t_obj.ptr());
+    if (t == -1.0 && PyErr_Occurred()) throw py::error_already_set();
+    if (!(t < quiet_until)) return py::make_tuple(i, 1);
     // LocomotionStack.step: the compiled nominal tick, no MPC solve due
     auto t0 = std::chrono::steady_clock::now();
     const py::object out = fast.tick(state, fh, vx, vy, yaw_rate, have, feet_only, running,
@@ -149,7 +145,6 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
     if (out.is_none()) return py::make_tuple(i, 2);
     // LocomotionStack._after_fast
     PyObject* s = state.ptr();
-    const double t = get_float(s, nm.t);
     if (first) {
       Py_INCREF(footholds.ptr());
       set(st, nm.footholds, footholds.ptr());
@@ -182,7 +177,8 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
     PyObject* fo = feet_only ? Py_True : Py_False;
     Py_INCREF(fo);
     set(dt_o, nm.feet_only, fo);
-    set(dt_o, nm.det_t, PyObject_GetAttr(s, nm.t));
+    Py_INCREF(t_obj.ptr());
+    set(dt_o, nm.det_t, t_obj.ptr());
     g_clock.stack += seconds_since(t0);
     // the observers (Episode.on_step), before MuJoCo steps
     if (observe) on_step(state, command, plan, out);
