@@ -206,6 +206,11 @@ class Episode:
     def step(self) -> str:
         """One simulation tick; "" while the episode goes on, else the reason it ended.
         Raises PlannerError when the planner raises or returns an invalid plan."""
+        return self._head() or self._tail()
+
+    def _head(self) -> str:
+        """The start of a tick: the end of the episode, else on a planner tick the follower's
+        command and the plan (`on_plan` may end the episode); the reason or ""."""
         if self.reason:
             return self.reason
         if self.tick >= self.n_ticks:
@@ -233,7 +238,12 @@ class Episode:
                 if reason:
                     self.reason = reason
                     return reason
-        plan = self.plan
+        return ""
+
+    def _tail(self) -> str:
+        """The rest of a tick whose `_head` was done: the stack's torques, then `_finish`."""
+        tick, state, plan = self.tick, self.state, self.plan
+        assert plan is not None
         return self._finish(tick, state, plan, self.stack.step(state, plan.footholds, self.driven))
 
     def _finish(self, tick: int, state: RobotState, plan: FootholdPlan, tau: np.ndarray) -> str:
@@ -253,14 +263,14 @@ class Episode:
     def advance(self, n: int) -> str:
         """Up to `n` ticks, fewer where the episode ends: its reason ("" while it goes on).
 
-        The same as :meth:`step` called `n` times, bit for bit; the ticks between two planner
-        calls run in one compiled call (`_stretch`) where sim.native is built and they need
-        nothing but the compiled parts."""
+        The same as :meth:`step` called `n` times, bit for bit; a planner call's tick and the
+        ticks up to the next one run in one compiled call (`_stretch`) where sim.native is
+        built and they need nothing but the compiled parts (the plan is made here first)."""
         left = n
-        while left > 0 and not self.reason:
+        while left > 0 and not self._head():
             done = self._stretch(left)
-            if done == 0:  # a tick of the Python path: a planner call, an MPC solve, ...
-                self.step()
+            if done == 0:  # a tick of the Python path: a fault, the detector's judgement, ...
+                self._tail()
                 done = 1
             left -= done
         return self.reason
@@ -272,20 +282,15 @@ class Episode:
         return self.reason
 
     def _stretch(self, left: int) -> int:
-        """Run up to `left` ticks from this one through sim.native's `run_ticks`, stopping
-        before the next planner call, MPC solve or off-course test; the ticks done (0: the next
-        tick needs the Python path). A tick whose whole-body QP fails is finished here. What
-        the loop reads of the stack, detector, world and course is read once per stretch (an
-        observer that changed it mid-stretch would be seen from the next one; none does)."""
+        """Run up to `left` ticks from this one (its `_head` done) through sim.native's
+        `run_ticks`, stopping before the next planner call; the ticks done (0: this tick needs
+        the Python path). A tick whose whole-body QP fails is finished here. What the loop
+        reads of the stack, detector, world and course is read once per stretch (an observer
+        that changed it mid-stretch would be seen from the next one; none does), the stack's
+        plan again after each MPC solve."""
         module = sim_native.module()
         tick, stack, world = self.tick, self.stack, self.world
-        if (
-            module is None
-            or not self.compiled_stretches
-            or self.reason
-            or self.plan is None
-            or tick % PLAN_EVERY == 0
-        ):
+        if module is None or not self.compiled_stretches or self.reason or self.plan is None:
             return 0
         plan_mpc = stack._plan
         if (
@@ -301,15 +306,8 @@ class Episode:
         quiet = self.faults.quiet_until()  # the faults leave the ticks before it alone
         if not self.state.t < quiet:
             return 0
-        every, s_tick = stack.cfg.mpc_every, stack._tick
-        if s_tick % every == 0:
-            return 0
         lim = self.limits
-        n = min(left, PLAN_EVERY - tick % PLAN_EVERY, every - s_tick % every, self.n_ticks - tick)
-        if lim.max_cross_track is not None:  # the off-course test's ticks take the Python path
-            if tick % lim.course_every == 0:
-                return 0
-            n = min(n, lim.course_every - tick % lim.course_every)
+        n = min(left, PLAN_EVERY - tick % PLAN_EVERY, self.n_ticks - tick)
         checks = self._checks()
         if checks is None or n <= 0:
             return 0
@@ -318,7 +316,8 @@ class Episode:
             self, stack, stack.detector, world, self.course, checks, plan_mpc.forces_horizon,
             stack.wbc._tau_max, stack.counters, cmd.vx, cmd.vy, cmd.yaw_rate, world.dt,
             self.n_ticks, lim.solver_failure_ticks,
-            self.follower is not None and self.follower.done, quiet, n,
+            self.follower is not None and self.follower.done, quiet, stack.cfg.mpc_every,
+            lim.course_every, lim.max_cross_track is not None, n,
         )  # fmt: skip
         if status == 2:  # the next tick's WBC failed: its fallback, then the rest of it
             state, plan = self.state, self.plan

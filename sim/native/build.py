@@ -56,6 +56,7 @@ HEADERS = (
     HERE / "checks.hpp",
 )
 DEFINES = (
+    "NDEBUG",
     "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",
     "BOOST_MPL_LIMIT_LIST_SIZE=30",
     "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
@@ -202,7 +203,8 @@ def build(name: str, force: bool = False) -> Path:
     """Build module `name` (unless newer than its source); its path. Each source is compiled
     on its own, in parallel, and its object kept: a change recompiles only what it touches."""
     out = module_path(name)
-    newest = max(f.stat().st_mtime for f in (*SOURCES[name], *HEADERS))
+    # this file too: its flags and defines go into every object
+    newest = max(f.stat().st_mtime for f in (*SOURCES[name], *HEADERS, Path(__file__)))
     stamp = stamp_path(name)
     current = json.dumps(versions(), sort_keys=True)
     fresh = out.is_file() and out.stat().st_mtime >= newest

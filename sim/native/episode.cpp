@@ -1,17 +1,20 @@
-// episode.loop.Episode's ticks between two planner calls in one compiled call, bit for bit
-// `Episode.step` called tick after tick (sim/native/README.md): the stack's compiled nominal
-// tick (tick.hpp) and its bookkeeping (LocomotionStack._after_fast), the observers' on_step
-// (a call back into Python), the world's step and state (world.hpp), the commanded course's
-// advance (CommandCourse.advance: the same float arithmetic, libm's cos / sin as Python's
-// math module calls them, a new vertex by the course's own method) and the terminations
-// (Episode._check, with checks.hpp's fall and field tests).
+// episode.loop.Episode's ticks from a planner call up to the next one in one compiled call,
+// bit for bit `Episode.step` called tick after tick (sim/native/README.md): the stack's
+// compiled nominal tick (tick.hpp) with, on an MPC tick, the stack's own `_solve_mpc` called
+// back between the tick's two halves (LocomotionStack.step), its bookkeeping
+// (LocomotionStack._after_fast), the observers' on_step (a call back into Python), the
+// world's step and state (world.hpp), the commanded course's advance (CommandCourse.advance:
+// the same float arithmetic, libm's cos / sin as Python's math module calls them, a new
+// vertex by the course's own method) and the terminations (Episode._check, with checks.hpp's
+// fall and field tests and the episode's own `off_course` called back on its ticks).
 //
 // Every Python attribute a tick of `Episode.step` writes is written here too, tick by tick,
 // so an observer called back sees the episode, the stack, its detector, the world and the
-// course as the Python path leaves them. The caller (Episode._stretch) hands over only ticks
-// the compiled parts cover: no planner call, no MPC solve, no off-course test, no friction
-// patch, the stack's nominal mode, before the next fault event (FaultInjector.quiet_until);
-// a tick the detector judges, or whose whole-body QP fails, comes back to it.
+// course as the Python path leaves them. The caller (Episode._stretch) makes the tick's plan
+// (Episode._head) and hands over only ticks the compiled parts cover: no planner call after
+// the first, no friction patch, the stack's nominal mode, before the next fault event
+// (FaultInjector.quiet_until); a tick the detector judges, or whose whole-body QP fails,
+// comes back to it.
 #include <chrono>
 #include <cmath>
 
@@ -38,7 +41,9 @@ struct Names {
            *diverged = name("diverged"), *impulse = name("terrain_impulse"), *x = name("_x"),
            *y = name("_y"), *yaw = name("_yaw"), *arc = name("_arc"),
            *since = name("_since_vertex"), *expected = name("expected_m"),
-           *add_vertex = name("_add_vertex");
+           *add_vertex = name("_add_vertex"), *solve_mpc = name("_solve_mpc"),
+           *plan = name("_plan"), *plan_tick = name("_plan_tick"), *mpc_bad = name("_mpc_bad"),
+           *forces_horizon = name("forces_horizon"), *off_course = name("off_course");
 };
 
 const Names& names() {
@@ -54,6 +59,19 @@ void set(PyObject* obj, PyObject* attr, PyObject* value) {  // steals `value`
 }
 
 void set_float(PyObject* obj, PyObject* attr, double v) { set(obj, attr, PyFloat_FromDouble(v)); }
+
+py::object get(PyObject* obj, PyObject* attr) {
+  PyObject* v = PyObject_GetAttr(obj, attr);
+  if (v == nullptr) throw py::error_already_set();
+  return py::reinterpret_steal<py::object>(v);
+}
+
+long get_long(PyObject* obj, PyObject* attr) {
+  const py::object v = get(obj, attr);
+  const long x = PyLong_AsLong(v.ptr());
+  if (x == -1 && PyErr_Occurred()) throw py::error_already_set();
+  return x;
+}
 
 // Wall time [s] of the stretches' parts, summed over the process (bench.perf's breakdown):
 // the stack's tick with its bookkeeping, the world's step, its state readout; and the ticks.
@@ -72,7 +90,9 @@ struct CourseState {
 }  // namespace
 
 // Ticks of `ep` (an episode.loop.Episode) from its current one: at most `n`, fewer where it
-// ends (its reason set) or a tick needs the Python path. The objects are the episode's own,
+// ends (its reason set) or a tick needs the Python path. The stack's MPC is due on its ticks
+// that are a multiple of `mpc_every`; the episode's off-course test runs after the ticks that
+// are a multiple of `course_every` (`off_course_on`: Limits.max_cross_track is set). The objects are the episode's own,
 // passed in once per call (nothing is kept: a compiled object holding the episode would make
 // a cycle Python's collector cannot see). Returns (ticks done, status): status 0 all done or
 // the episode ended; 1: the next tick is the Python path's (the detector judges it, or the
@@ -84,7 +104,8 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
                     const py::object& forces_horizon, const py::object& wbc_tau_max,
                     const py::object& counters, double vx, double vy, double yaw_rate,
                     double dt, long n_ticks, long solver_failure_ticks, bool path_done,
-                    double quiet_until, long n) {
+                    double quiet_until, long mpc_every, long course_every, bool off_course_on,
+                    long n) {
   const Names& nm = names();
   NominalTick& fast = stack.attr("_fast").cast<NominalTick&>();
   WorldStep& ws = world.attr("_native").cast<WorldStep&>();
@@ -94,6 +115,7 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
   PyObject* const dt_o = det.ptr();
   PyObject* const w = world.ptr();
   const py::object plan = ep.attr("plan");
+  py::object horizon = forces_horizon;  // the stack's MPC plan's (a new one after a solve)
   const py::object footholds = plan.attr("footholds");
   const DIn fh = footholds.cast<DIn>();
   const DIn tau_max = wbc_tau_max.cast<DIn>();
@@ -106,7 +128,7 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
   const bool running = det.attr("_running").cast<bool>();
   long stack_tick = stack.attr("_tick").cast<long>();
   long since_plan = stack_tick - stack.attr("_plan_tick").cast<long>();
-  const long mpc_bad = stack.attr("_mpc_bad").cast<long>();
+  long mpc_bad = stack.attr("_mpc_bad").cast<long>();
   long tick = ep.attr("tick").cast<long>();
   const bool track_load = world.attr("_track_load").cast<bool>();
   double impulse[4] = {0.0, 0.0, 0.0, 0.0};
@@ -137,11 +159,21 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
     const double t = PyFloat_AsDouble(t_obj.ptr());
     if (t == -1.0 && PyErr_Occurred()) throw py::error_already_set();
     if (!(t < quiet_until)) return py::make_tuple(i, 1);
-    // LocomotionStack.step: the compiled nominal tick, no MPC solve due
+    // LocomotionStack.step: the compiled nominal tick; on an MPC tick its first half, the
+    // stack's _solve_mpc on the inputs it gives, then the second half with the new plan
     auto t0 = std::chrono::steady_clock::now();
-    const py::object out = fast.tick(state, fh, vx, vy, yaw_rate, have, feet_only, running,
-                                     false, forces_horizon, since_plan, mpc_bad, tau_max);
+    const bool mpc_due = stack_tick % mpc_every == 0;
+    py::object out = fast.tick(state, fh, vx, vy, yaw_rate, have, feet_only, running, mpc_due,
+                               horizon, since_plan, mpc_bad, tau_max);
     if (PyBool_Check(out.ptr())) return py::make_tuple(i, 1);
+    if (mpc_due) {
+      get(st, nm.solve_mpc)(*out);
+      const py::object sol = get(st, nm.plan);  // never None again once a plan was made
+      horizon = sol.is_none() ? py::none() : get(sol.ptr(), nm.forces_horizon);
+      since_plan = stack_tick - get_long(st, nm.plan_tick);
+      mpc_bad = get_long(st, nm.mpc_bad);
+      out = fast.finish(horizon, since_plan, mpc_bad, tau_max);
+    }
     if (out.is_none()) return py::make_tuple(i, 2);
     // LocomotionStack._after_fast
     PyObject* s = state.ptr();
@@ -241,6 +273,9 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
         reason = "solver_failure";
       } else if (path_done) {
         reason = "path_done";
+      } else if (off_course_on && (tick - 1) % course_every == 0 &&
+                 get(e, nm.off_course)(state).cast<bool>()) {
+        reason = "off_course";
       } else if (flags & 2) {
         reason = "field_edge";
       } else if (tick >= n_ticks) {
@@ -257,7 +292,7 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
 
 void bind_episode(py::module_& mod) {
   mod.def("run_ticks", &run_ticks,
-          "Episode's ticks between two planner calls in one call (episode.loop.Episode._stretch).");
+          "Episode's ticks up to the next planner call in one call (episode.loop.Episode._stretch).");
   mod.def(
       "stretch_clock",
       [] { return py::make_tuple(g_clock.stack, g_clock.world, g_clock.state, g_clock.ticks); },

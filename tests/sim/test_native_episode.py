@@ -1,7 +1,9 @@
-"""sim.native/episode.cpp (`run_ticks`, the episode's ticks between two planner calls in one
-compiled call) against `Episode.step` tick by tick, bit for bit: whole trials' rows (walking,
-falling, a failing WBC, a path, the suite's observers on), what an observer sees of the
-episode, stack, detector, world and course at every tick, and which ticks it takes."""
+"""sim.native/episode.cpp (`run_ticks`, the episode's ticks from a planner call up to the next
+in one compiled call, the MPC's solves and the off-course tests called back) against
+`Episode.step` tick by tick, bit for bit: whole trials' rows (walking, falling, a failing WBC,
+a failing MPC, going off course, a path, the suite's observers on), what an observer sees of
+the episode, stack, its MPC plan, detector, world and course at every tick, and which ticks it
+takes."""
 
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from bench.stability import suite_observers
 from bench.trial import run_trial
 from controllers.stack import StackConfig
 from sim import native
+from sim.state import Command
 
 pytestmark = pytest.mark.skipif(not native.available(), reason="sim.native is not built")
 
@@ -32,6 +35,7 @@ class Seen:
     def on_step(self, ctx, state, cmd, plan, tau) -> None:
         ep, stack, world = ctx.episode, ctx.stack, ctx.world
         det, course = stack.detector, ctx.course
+        sol, counters = stack._plan, stack.counters
         self.rows.append(
             (
                 ep.tick, ep.state is state, state.t, stack._tick, stack._wbc_bad,
@@ -41,6 +45,9 @@ class Seen:
                 None if course is None else (course._x, course._y, course._yaw, course._arc,
                                              course._since_vertex, course.expected_m, course._n),
                 tuple(tau), plan.footholds.tobytes(),
+                None if sol is None else (sol.forces_horizon.tobytes(), sol.states_pred.tobytes()),
+                stack._plan_tick, stack._mpc_bad, counters.mpc_solves, counters.mpc_fail,
+                len(counters.mpc_ms),
             )
         )  # fmt: skip
 
@@ -48,8 +55,15 @@ class Seen:
         return {}
 
 
-def _both(spec: TrialSpec, stack_cfg: StackConfig | None = None, suite: bool = False):
-    """(row, observed, compiled ticks) with the compiled stretches, then the same without."""
+def _both(
+    spec: TrialSpec,
+    stack_cfg: StackConfig | None = None,
+    suite: bool = False,
+    drive: Any = None,
+    patch: Any = None,
+):
+    """(row, observed, compiled ticks) with the compiled stretches, then the same without;
+    `patch(ctx)` is called on each trial's context before it runs."""
     out = []
     for compiled in (True, False):
         seen = Seen()
@@ -58,10 +72,12 @@ def _both(spec: TrialSpec, stack_cfg: StackConfig | None = None, suite: bool = F
         def setup(ctx, compiled=compiled) -> None:
             ctx.episode.compiled_stretches = compiled
             ctx.world.track_terrain_load(True)  # the impulse is written back tick by tick
+            if patch is not None:
+                patch(ctx)
 
         observers = [*(suite_observers() if suite else ()), seen]
         cfg = {} if stack_cfg is None else {"stack_cfg": stack_cfg}
-        row = run_trial(spec, observers=observers, setup=setup, **cfg)
+        row = run_trial(spec, observers=observers, setup=setup, drive=drive, **cfg)
         out.append((row, seen.rows, native.module().stretch_clock()[3] - ticks0))
     return out
 
@@ -88,7 +104,9 @@ def test_trials_and_what_observers_see_are_the_step_loops(
     same_rows(a, b)
     assert seen_a == seen_b
     ticks = len(seen_a)
-    assert n_b == 0 and n_a > 0.5 * ticks  # the planner's ticks (1 in 5) take the Python path
+    # all but the first tick, those the fault detector judges (a foot-only contact just
+    # began, as when falling over stones) and those the pushes act on
+    assert n_b == 0 and n_a > 0.75 * ticks
     if outcome is not None:
         assert a["outcome"] == outcome
     if terrain == "flat":
@@ -108,6 +126,39 @@ def test_a_failing_wbc_is_finished_by_the_python_path(same_rows):
     assert a["outcome"] == "solver_failure" and a["wbc_fail"] > 0
 
 
+def test_failing_mpc_solves_inside_a_stretch_are_the_step_loops(same_rows):
+    """Every third MPC solve reported failed (the stack keeps its last plan, counts the
+    fallback ticks, then splits the weight statically): the same counts, plans and rows."""
+
+    def patch(ctx) -> None:
+        stack = ctx.stack
+        solve, calls = stack.mpc.solve, [0]
+
+        def failing(*args):
+            sol = solve(*args)
+            calls[0] += 1
+            return dataclasses.replace(sol, ok=False) if calls[0] % 3 == 0 else sol
+
+        stack.mpc.solve = failing
+
+    cfg = StackConfig(mpc_hold=1)
+    spec = TrialSpec(planner="raibert", terrain="rough", difficulty=0.2, seed=1, duration=2.5)
+    (a, seen_a, n_a), (b, seen_b, _) = _both(spec, cfg, patch=patch)
+    same_rows(a, b)
+    assert seen_a == seen_b and n_a > 0.9 * len(seen_a)
+    assert a["mpc_fail"] > 5 and a["fallback_ticks"] > 0
+
+
+def test_going_off_course_is_the_step_loops(same_rows):
+    """Driven sideways under a forward command: the off-course test (called back after every
+    fifth tick) ends both the same way on the same tick."""
+    spec = TrialSpec(terrain="flat", duration=4.0, vx=0.5)
+    (a, seen_a, n_a), (b, seen_b, _) = _both(spec, drive=lambda c: Command(0.0, 0.5, 0.0))
+    same_rows(a, b)
+    assert seen_a == seen_b and n_a > 0.9 * len(seen_a)
+    assert a["outcome"] == "off_course"
+
+
 def test_a_path_trial_is_the_step_loops(same_rows):
     """A path trial (the follower's command between planner calls, no commanded course)."""
     spec = TrialSpec(planner="raibert", terrain="flat", seed=3, duration=3.0, path="square")
@@ -121,7 +172,6 @@ def test_advance_is_step_called_n_times():
     from bench.trial import terrain_for
     from episode.loop import Episode
     from planners import make_planner
-    from sim.state import Command
 
     spec = TrialSpec(terrain="rough", difficulty=0.3, seed=0, duration=1.0)
     eps = [
