@@ -220,36 +220,31 @@ class LocomotionStack:
         """Joint torques (12, canonical order) [N m] for this tick.
 
         The fault detector watches every tick (it only reads); once it declares a calf failed
-        the stack switches to its three-legged mode (`_step_three_legs`) for good."""
-        fast = self._fast
-        if (
-            fast is not None
-            and self.three is None
-            and self.detector.detected is None
-            and self.wbc._override is None
-        ):
-            det, plan = self.detector, self._plan
-            mpc_due = self._tick % self.cfg.mpc_every == 0 or plan is None
-            out = fast.tick(
-                state, footholds, command.vx, command.vy, command.yaw_rate, det._have,
-                det._feet_only, det._running, mpc_due,
-                None if plan is None else plan.forces_horizon, self._tick - self._plan_tick,
-                self._mpc_bad, self.wbc._tau_max,
-            )  # fmt: skip
-            if out is not False:
-                if mpc_due:  # the MPC's inputs: solve, then the rest of the tick
-                    self._solve_mpc(*out)
-                    plan = self._plan
-                    out = fast.finish(
-                        None if plan is None else plan.forces_horizon,
-                        self._tick - self._plan_tick, self._mpc_bad, self.wbc._tau_max,
-                    )  # fmt: skip
-                return self._after_fast(state, footholds, out)
+        the stack switches to its three-legged mode (`_step_three_legs`) for good. In the
+        nominal mode the compiled tick (`_fast`) does the tick; a tick the fault detector
+        judges (a contact other than a foot at either end, a run of fault ticks, a large
+        residual) is judged here, and unless it finds a fault the compiled tick does the rest."""
+        compiled = self._compiled()
+        if compiled:
+            tau = self._fast_step(state, footholds, command, self.detector._have)
+            if tau is not None:
+                return tau
+        return self._judged(state, footholds, command, compiled)
+
+    def _judged(
+        self, state: RobotState, footholds: np.ndarray, command: Command, compiled: bool
+    ) -> np.ndarray:
+        """`step` from the fault detector's judgement of the tick on (`compiled`: the compiled
+        tick left it to the detector)."""
         feet_only = not state.nonfoot_contact
         fault = self.detector.observe(state.v_pin, state.foot_force, feet_only)
         self._footholds = footholds
         if fault is not None and self.three is None and self._enter_three_legs(state, fault):
             self.counters.fault_detected_t = fault.time
+        if compiled and self._compiled():  # judged, no fault: the rest of the tick compiled
+            tau = self._fast_step(state, footholds, command, False)
+            assert tau is not None  # without the detector's part it never defers
+            return tau
         if self.three is not None:
             tau = self._step_three_legs(state, footholds, command)
         else:
@@ -260,6 +255,40 @@ class LocomotionStack:
             Mj, hj, Jc = self.wbc.joint_terms(state.v_pin)
             self.detector.record(state.t, state.v_pin, Mj, hj, Jc, tau, feet_only, state.q)
         return tau
+
+    def _compiled(self) -> bool:
+        """Whether the compiled nominal tick does this tick (nominal mode, no fault, the WBC's
+        own solve)."""
+        return (
+            self._fast is not None
+            and self.three is None
+            and self.detector.detected is None
+            and self.wbc._override is None
+        )
+
+    def _fast_step(
+        self, state: RobotState, footholds: np.ndarray, command: Command, have: bool
+    ) -> np.ndarray | None:
+        """The compiled nominal tick with its MPC solve when due and the bookkeeping; None
+        when the fault detector judges this tick (`have`: it has a recorded tick to judge
+        from; False leaves its part out)."""
+        fast, det, plan = self._fast, self.detector, self._plan
+        mpc_due = self._tick % self.cfg.mpc_every == 0 or plan is None
+        out = fast.tick(
+            state, footholds, command.vx, command.vy, command.yaw_rate, have, det._feet_only,
+            det._running, mpc_due, None if plan is None else plan.forces_horizon,
+            self._tick - self._plan_tick, self._mpc_bad, self.wbc._tau_max,
+        )  # fmt: skip
+        if out is False:
+            return None
+        if mpc_due:  # the MPC's inputs: solve, then the rest of the tick
+            self._solve_mpc(*out)
+            plan = self._plan
+            out = fast.finish(
+                None if plan is None else plan.forces_horizon,
+                self._tick - self._plan_tick, self._mpc_bad, self.wbc._tau_max,
+            )  # fmt: skip
+        return self._after_fast(state, footholds, out)
 
     def _after_fast(
         self, state: RobotState, footholds: np.ndarray, tau: np.ndarray | None

@@ -284,10 +284,11 @@ class Episode:
     def _stretch(self, left: int) -> int:
         """Run up to `left` ticks from this one (its `_head` done) through sim.native's
         `run_ticks`, stopping before the next planner call; the ticks done (0: this tick needs
-        the Python path). A tick whose whole-body QP fails is finished here. What the loop
+        the Python path). MPC solves and the fault detector's judgements are the stack's own
+        Python, called back; a tick whose whole-body QP fails is finished here. What the loop
         reads of the stack, detector, world and course is read once per stretch (an observer
         that changed it mid-stretch would be seen from the next one; none does), the stack's
-        plan again after each MPC solve."""
+        plan and the detector's flags again after each call back."""
         module = sim_native.module()
         tick, stack, world = self.tick, self.stack, self.world
         if module is None or not self.compiled_stretches or self.reason or self.plan is None:

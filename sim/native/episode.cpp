@@ -1,7 +1,8 @@
 // episode.loop.Episode's ticks from a planner call up to the next one in one compiled call,
 // bit for bit `Episode.step` called tick after tick (sim/native/README.md): the stack's
 // compiled nominal tick (tick.hpp) with, on an MPC tick, the stack's own `_solve_mpc` called
-// back between the tick's two halves (LocomotionStack.step), its bookkeeping
+// back between the tick's two halves, and on a tick the fault detector judges the rest of the
+// stack's step called back (LocomotionStack.step and _judged), its bookkeeping
 // (LocomotionStack._after_fast), the observers' on_step (a call back into Python), the
 // world's step and state (world.hpp), the commanded course's advance (CommandCourse.advance:
 // the same float arithmetic, libm's cos / sin as Python's math module calls them, a new
@@ -13,8 +14,8 @@
 // course as the Python path leaves them. The caller (Episode._stretch) makes the tick's plan
 // (Episode._head) and hands over only ticks the compiled parts cover: no planner call after
 // the first, no friction patch, the stack's nominal mode, before the next fault event
-// (FaultInjector.quiet_until); a tick the detector judges, or whose whole-body QP fails,
-// comes back to it.
+// (FaultInjector.quiet_until); a tick whose whole-body QP fails comes back to it, and after a
+// fault the detector found the stretch ends.
 #include <chrono>
 #include <cmath>
 
@@ -43,7 +44,8 @@ struct Names {
            *since = name("_since_vertex"), *expected = name("expected_m"),
            *add_vertex = name("_add_vertex"), *solve_mpc = name("_solve_mpc"),
            *plan = name("_plan"), *plan_tick = name("_plan_tick"), *mpc_bad = name("_mpc_bad"),
-           *forces_horizon = name("forces_horizon"), *off_course = name("off_course");
+           *forces_horizon = name("forces_horizon"), *off_course = name("off_course"),
+           *judged = name("_judged"), *compiled = name("_compiled"), *running = name("_running");
 };
 
 const Names& names() {
@@ -95,8 +97,8 @@ struct CourseState {
 // are a multiple of `course_every` (`off_course_on`: Limits.max_cross_track is set). The objects are the episode's own,
 // passed in once per call (nothing is kept: a compiled object holding the episode would make
 // a cycle Python's collector cannot see). Returns (ticks done, status): status 0 all done or
-// the episode ended; 1: the next tick is the Python path's (the detector judges it, or the
-// faults act on it: at or after `quiet_until`; nothing of it was done); 2: the
+// the episode ended (or the stack left its compiled mode); 1: the next tick is the Python
+// path's (the faults act on it: at or after `quiet_until`; nothing of it was done); 2: the
 // next tick's whole-body QP failed (its stack part is done; the caller records the fallback
 // and finishes the tick).
 py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::object& det,
@@ -120,12 +122,13 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
   const DIn fh = footholds.cast<DIn>();
   const DIn tau_max = wbc_tau_max.cast<DIn>();
   const py::object command = ep.attr("command");
+  const py::object driven = ep.attr("driven");
   const py::object on_step = ep.attr("on_step");
   const bool observe = !on_step.is_none();
   py::object state = ep.attr("state");
   bool have = det.attr("_have").cast<bool>();
   bool feet_only = det.attr("_feet_only").cast<bool>();
-  const bool running = det.attr("_running").cast<bool>();
+  bool running = det.attr("_running").cast<bool>();
   long stack_tick = stack.attr("_tick").cast<long>();
   long since_plan = stack_tick - stack.attr("_plan_tick").cast<long>();
   long mpc_bad = stack.attr("_mpc_bad").cast<long>();
@@ -165,53 +168,72 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
     const bool mpc_due = stack_tick % mpc_every == 0;
     py::object out = fast.tick(state, fh, vx, vy, yaw_rate, have, feet_only, running, mpc_due,
                                horizon, since_plan, mpc_bad, tau_max);
-    if (PyBool_Check(out.ptr())) return py::make_tuple(i, 1);
-    if (mpc_due) {
-      get(st, nm.solve_mpc)(*out);
-      const py::object sol = get(st, nm.plan);  // never None again once a plan was made
-      horizon = sol.is_none() ? py::none() : get(sol.ptr(), nm.forces_horizon);
+    PyObject* s = state.ptr();
+    bool stay = true;  // the next tick is the compiled one's too
+    long failing = 0;  // the stack's failing ticks after this one (a compiled tick solved)
+    if (PyBool_Check(out.ptr())) {
+      // the fault detector judges this tick: the rest of LocomotionStack.step is the stack's
+      // own (its compiled tick again where the detector found nothing), then what it changed
+      out = get(st, nm.judged)(state, footholds, driven, true);
+      stay = get(st, nm.compiled)().cast<bool>();
+      stack_tick = get_long(st, nm.stack_tick);
       since_plan = stack_tick - get_long(st, nm.plan_tick);
       mpc_bad = get_long(st, nm.mpc_bad);
-      out = fast.finish(horizon, since_plan, mpc_bad, tau_max);
+      const py::object sol = get(st, nm.plan);
+      horizon = sol.is_none() ? py::none() : get(sol.ptr(), nm.forces_horizon);
+      have = get(dt_o, nm.have).cast<bool>();
+      feet_only = get(dt_o, nm.feet_only).cast<bool>();
+      running = get(dt_o, nm.running).cast<bool>();
+      failing = get_long(st, nm.wbc_bad);
+      first = true;  // the next compiled tick writes the stack's and detector's flags again
+      g_clock.stack += seconds_since(t0);
+    } else {
+      if (mpc_due) {
+        get(st, nm.solve_mpc)(*out);
+        const py::object sol = get(st, nm.plan);  // never None again once a plan was made
+        horizon = sol.is_none() ? py::none() : get(sol.ptr(), nm.forces_horizon);
+        since_plan = stack_tick - get_long(st, nm.plan_tick);
+        mpc_bad = get_long(st, nm.mpc_bad);
+        out = fast.finish(horizon, since_plan, mpc_bad, tau_max);
+      }
+      if (out.is_none()) return py::make_tuple(i, 2);
+      // LocomotionStack._after_fast
+      if (first) {
+        Py_INCREF(footholds.ptr());
+        set(st, nm.footholds, footholds.ptr());
+        set(st, nm.wbc_bad, PyLong_FromLong(0));
+        Py_INCREF(Py_True);
+        set(dt_o, nm.have, Py_True);
+        first = false;
+      }
+      if (mpc_bad) {
+        PyObject* c = PyObject_GetAttr(counters.ptr(), nm.fallback);
+        if (c == nullptr) throw py::error_already_set();
+        PyObject* one = PyLong_FromLong(1);
+        PyObject* sum = PyNumber_Add(c, one);
+        Py_DECREF(c);
+        Py_XDECREF(one);
+        set(counters.ptr(), nm.fallback, sum);
+      }
+      ++stack_tick;
+      ++since_plan;
+      set(st, nm.stack_tick, PyLong_FromLong(stack_tick));
+      Py_INCREF(out.ptr());
+      set(st, nm.last_tau, out.ptr());
+      PyObject* nonfoot = PyObject_GetAttr(s, nm.nonfoot);
+      if (nonfoot == nullptr) throw py::error_already_set();
+      const int nf = PyObject_IsTrue(nonfoot);
+      Py_DECREF(nonfoot);
+      if (nf < 0) throw py::error_already_set();
+      feet_only = nf == 0;
+      have = true;
+      PyObject* fo = feet_only ? Py_True : Py_False;
+      Py_INCREF(fo);
+      set(dt_o, nm.feet_only, fo);
+      Py_INCREF(t_obj.ptr());
+      set(dt_o, nm.det_t, t_obj.ptr());
+      g_clock.stack += seconds_since(t0);
     }
-    if (out.is_none()) return py::make_tuple(i, 2);
-    // LocomotionStack._after_fast
-    PyObject* s = state.ptr();
-    if (first) {
-      Py_INCREF(footholds.ptr());
-      set(st, nm.footholds, footholds.ptr());
-      set(st, nm.wbc_bad, PyLong_FromLong(0));
-      Py_INCREF(Py_True);
-      set(dt_o, nm.have, Py_True);
-      first = false;
-    }
-    if (mpc_bad) {
-      PyObject* c = PyObject_GetAttr(counters.ptr(), nm.fallback);
-      if (c == nullptr) throw py::error_already_set();
-      PyObject* one = PyLong_FromLong(1);
-      PyObject* sum = PyNumber_Add(c, one);
-      Py_DECREF(c);
-      Py_XDECREF(one);
-      set(counters.ptr(), nm.fallback, sum);
-    }
-    ++stack_tick;
-    ++since_plan;
-    set(st, nm.stack_tick, PyLong_FromLong(stack_tick));
-    Py_INCREF(out.ptr());
-    set(st, nm.last_tau, out.ptr());
-    PyObject* nonfoot = PyObject_GetAttr(s, nm.nonfoot);
-    if (nonfoot == nullptr) throw py::error_already_set();
-    const int nf = PyObject_IsTrue(nonfoot);
-    Py_DECREF(nonfoot);
-    if (nf < 0) throw py::error_already_set();
-    feet_only = nf == 0;
-    have = true;
-    PyObject* fo = feet_only ? Py_True : Py_False;
-    Py_INCREF(fo);
-    set(dt_o, nm.feet_only, fo);
-    Py_INCREF(t_obj.ptr());
-    set(dt_o, nm.det_t, t_obj.ptr());
-    g_clock.stack += seconds_since(t0);
     // the observers (Episode.on_step), before MuJoCo steps
     if (observe) on_step(state, command, plan, out);
     // World.step (its compiled path)
@@ -269,7 +291,7 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
       const int flags = checks.check(state);
       if (flags & 1) {
         reason = "fall";
-      } else if (0 >= solver_failure_ticks) {  // the stack's failing ticks: 0, it solved
+      } else if (failing >= solver_failure_ticks) {
         reason = "solver_failure";
       } else if (path_done) {
         reason = "path_done";
@@ -286,6 +308,7 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
       set(e, nm.reason, PyUnicode_FromString(reason));
       return py::make_tuple(i + 1, 0);
     }
+    if (!stay) return py::make_tuple(i + 1, 0);  // a fault found: the Python path's from now
   }
   return py::make_tuple(n, 0);
 }

@@ -16,6 +16,7 @@ import pytest
 from bench.spec import TrialSpec
 from bench.stability import suite_observers
 from bench.trial import run_trial
+from controllers.fault_detect import DetectorConfig
 from controllers.stack import StackConfig
 from sim import native
 from sim.state import Command
@@ -104,9 +105,9 @@ def test_trials_and_what_observers_see_are_the_step_loops(
     same_rows(a, b)
     assert seen_a == seen_b
     ticks = len(seen_a)
-    # all but the first tick, those the fault detector judges (a foot-only contact just
-    # began, as when falling over stones) and those the pushes act on
-    assert n_b == 0 and n_a > 0.75 * ticks
+    # all but the first tick and those the pushes act on (the ticks the fault detector
+    # judges call the stack back from the compiled loop, as when falling over stones)
+    assert n_b == 0 and n_a > 0.9 * ticks
     if outcome is not None:
         assert a["outcome"] == outcome
     if terrain == "flat":
@@ -147,6 +148,24 @@ def test_failing_mpc_solves_inside_a_stretch_are_the_step_loops(same_rows):
     same_rows(a, b)
     assert seen_a == seen_b and n_a > 0.9 * len(seen_a)
     assert a["mpc_fail"] > 5 and a["fallback_ticks"] > 0
+
+
+def test_a_fault_the_detector_finds_inside_a_stretch_is_the_step_loops(same_rows):
+    """A detector made jumpy (a 0.5 N m residual, two ticks) finds a fault on a healthy walk
+    while judging a tick of a compiled stretch: the three-legged mode starts on the same tick
+    and the Python path takes over from the next, as in the step loop."""
+    cfg = StackConfig(detector=DetectorConfig(r_min=0.5, max_capacity=10.0, persist=2))
+    spec = TrialSpec(planner="raibert", terrain="rough", difficulty=0.3, seed=1, duration=3.0)
+    stacks: list[Any] = []
+    (a, seen_a, n_a), (b, seen_b, _) = _both(spec, cfg, patch=lambda ctx: stacks.append(ctx.stack))
+    same_rows(a, b)
+    assert seen_a == seen_b
+    compiled, stepped = stacks
+    assert compiled.detector.detected == stepped.detector.detected is not None
+    assert compiled.three is not None and stepped.three is not None
+    t_found = compiled.counters.fault_detected_t
+    assert t_found == stepped.counters.fault_detected_t
+    assert 0.5 * len(seen_a) < n_a < len(seen_a) - 50  # up to the fault, then the Python path
 
 
 def test_going_off_course_is_the_step_loops(same_rows):
