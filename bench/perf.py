@@ -409,6 +409,19 @@ def measure(duration: float = 4.0) -> dict[str, Any]:
         rec.install(ctx.stack, ctx.world)
 
     row = run_trial(spec, stack_cfg=stack_cfg, setup=instrument)
+    # The WBC's inputs: the compiled nominal tick does its WBC tick inside, so they are taken
+    # from a second run of the same trial through the stack's Python path (the same compiled
+    # WBC tick, called from Python), spread over the whole trial.
+    through_python = _Recorder()
+
+    def python_path(ctx) -> None:
+        ctx.episode.compiled_stretches = False
+        ctx.stack._fast = None
+        through_python.install(ctx.stack, ctx.world)
+
+    run_trial(spec, stack_cfg=stack_cfg, setup=python_path)
+    every = max(1, len(through_python.wbc_inputs) // WBC_REPLAY_TICKS)
+    rec.wbc_inputs = through_python.wbc_inputs[::every]
     stack: LocomotionStack = holder["stack"]
     inertia, _ = body_inertia(stack.robot)
     mpc = _time_mpc(stack_cfg, rec, stack.mass, inertia)

@@ -60,19 +60,20 @@ def _rows(spec: TrialSpec, stack_cfg: StackConfig | None = None, observers=()):
 
 
 @pytest.mark.parametrize(
-    ("planner", "terrain", "seed", "duration", "share"),
-    [("quadsdk", "stairs", 1, 2.5, 0.85), ("raibert", "stones", 0, 3.0, 0.6)],
+    ("planner", "terrain", "seed", "duration"),
+    [("quadsdk", "stairs", 1, 2.5), ("raibert", "stones", 0, 3.0)],
 )
-def test_trials_are_the_python_paths_rows(planner, terrain, seed, duration, share, same_rows):
+def test_trials_are_the_python_paths_rows(planner, terrain, seed, duration, same_rows):
     """Trials with the suite's observers (a walk up stairs, a fall on stepping stones): the
     same rows, with the compiled tick on every tick (the MPC's in two calls around the
-    solve) but those the detector judges (many, while the robot falls)."""
+    solve; a tick the detector judges, many while the robot falls, after its judgement in
+    Python, in a second call without the detector's part)."""
     spec = TrialSpec(planner=planner, terrain=terrain, difficulty=0.5, seed=seed, duration=duration)
     fast, slow, n_fast, n_all, n_mpc = _rows(spec, observers=suite_observers())
     same_rows(fast, slow)
-    assert n_fast > share * n_all
+    assert n_fast == n_all
     mpc_ticks = -(-n_all // StackConfig().mpc_every)
-    assert share * mpc_ticks < n_mpc <= mpc_ticks
+    assert 0.85 * mpc_ticks < n_mpc <= mpc_ticks
     if terrain == "stones":
         assert fast["outcome"] == "fall"
 
