@@ -215,7 +215,8 @@ def breakdown(spec: TrialSpec, stack_cfg: StackConfig) -> dict[str, Any]:
     native_world = holder["world"]._native
     if native_world is not None:  # the compiled step clocks its own mj_step2 + mj_step1
         s["physics"] += native_world.physics_s
-    # the compiled stretches between planner calls clock their stack ticks, steps and states
+    # the compiled stretches (a planner tick and those up to the next) clock their stack
+    # ticks, steps and states
     parts = zip(("stack", "world_step", "state"), holder["stretch0"], _stretch_clock(), strict=True)
     for key, a, b in parts:
         s[key] += b - a

@@ -18,8 +18,9 @@ episode ends normally (``ENDINGS``). ``bench.trial`` scores a trial from them,
 ``policies.env`` turns them into gym terminations and truncations.
 
 ``Episode.advance(n)`` is ``step`` called n times, bit for bit; where sim.native is built it
-runs the ticks between two planner calls in one compiled call each (sim/native/episode.cpp),
-calling the observers back tick by tick.
+makes a planner tick's plan here and runs that tick and the ones up to the next planner call
+in one compiled call (sim/native/episode.cpp), calling the observers back tick by tick and
+the stack's MPC solve, its fault detector's judgement and the off-course test where due.
 """
 
 from __future__ import annotations
@@ -185,8 +186,9 @@ class Episode:
         self._native_checks: tuple[tuple[Heightfield, Limits], Any] | None = None
         """The compiled fall and field tests of a terrain and limits (`_checks`)."""
         self.compiled_stretches = True
-        """Run the ticks between planner calls in one compiled call each (`advance`); tools
-        that hook the stack's or the world's methods per tick switch it off."""
+        """Run a planner call's tick and the ticks up to the next in one compiled call each
+        (`advance`); tools that hook the stack's or the world's methods per tick switch it
+        off."""
 
     # -- the loop ------------------------------------------------------------------------------
     def context(self) -> PlanContext:
