@@ -229,19 +229,16 @@ class LocomotionStack:
             tau = self._fast_step(state, footholds, command, self.detector._have)
             if tau is not None:
                 return tau
-        return self._judged(state, footholds, command, compiled)
+        return self._judged(state, footholds, command)
 
-    def _judged(
-        self, state: RobotState, footholds: np.ndarray, command: Command, compiled: bool
-    ) -> np.ndarray:
-        """`step` from the fault detector's judgement of the tick on (`compiled`: the compiled
-        tick left it to the detector)."""
+    def _judged(self, state: RobotState, footholds: np.ndarray, command: Command) -> np.ndarray:
+        """`step` from the fault detector's judgement of the tick on."""
         feet_only = not state.nonfoot_contact
         fault = self.detector.observe(state.v_pin, state.foot_force, feet_only)
         self._footholds = footholds
         if fault is not None and self.three is None and self._enter_three_legs(state, fault):
             self.counters.fault_detected_t = fault.time
-        if compiled and self._compiled():  # judged, no fault: the rest of the tick compiled
+        if self._compiled():  # judged, no fault: the rest of the tick compiled
             tau = self._fast_step(state, footholds, command, False)
             assert tau is not None  # without the detector's part it never defers
             return tau

@@ -63,7 +63,8 @@ DEFINES = (
     "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
     "BOOST_FUSION_INVOKE_MAX_ARITY=12",
 )
-"""Pinocchio's interface definitions (its CMake targets' INTERFACE_COMPILE_DEFINITIONS)."""
+"""NDEBUG (Eigen's and Pinocchio's assertions off: they check, they compute nothing) and
+Pinocchio's interface definitions (its CMake targets' INTERFACE_COMPILE_DEFINITIONS)."""
 FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-ffp-contract=off", "-fvisibility=hidden")
 
 

@@ -153,6 +153,13 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
                      course.attr("_arc").cast<double>(),
                      course.attr("_since_vertex").cast<double>()};
   }
+  // the stack's MPC plan, as a call back into the stack left it
+  auto read_plan = [&]() {
+    const py::object sol = get(st, nm.plan);  // never None again once a plan was made
+    horizon = sol.is_none() ? py::none() : get(sol.ptr(), nm.forces_horizon);
+    since_plan = stack_tick - get_long(st, nm.plan_tick);
+    mpc_bad = get_long(st, nm.mpc_bad);
+  };
   bool first = true;
   for (long i = 0; i < n; ++i) {
     // the tick's time, read once; FaultInjector.apply leaves the torques alone before
@@ -174,13 +181,10 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
     if (PyBool_Check(out.ptr())) {
       // the fault detector judges this tick: the rest of LocomotionStack.step is the stack's
       // own (its compiled tick again where the detector found nothing), then what it changed
-      out = get(st, nm.judged)(state, footholds, driven, true);
+      out = get(st, nm.judged)(state, footholds, driven);
       stay = get(st, nm.compiled)().cast<bool>();
       stack_tick = get_long(st, nm.stack_tick);
-      since_plan = stack_tick - get_long(st, nm.plan_tick);
-      mpc_bad = get_long(st, nm.mpc_bad);
-      const py::object sol = get(st, nm.plan);
-      horizon = sol.is_none() ? py::none() : get(sol.ptr(), nm.forces_horizon);
+      read_plan();
       have = get(dt_o, nm.have).cast<bool>();
       feet_only = get(dt_o, nm.feet_only).cast<bool>();
       running = get(dt_o, nm.running).cast<bool>();
@@ -190,10 +194,7 @@ py::tuple run_ticks(const py::object& ep, const py::object& stack, const py::obj
     } else {
       if (mpc_due) {
         get(st, nm.solve_mpc)(*out);
-        const py::object sol = get(st, nm.plan);  // never None again once a plan was made
-        horizon = sol.is_none() ? py::none() : get(sol.ptr(), nm.forces_horizon);
-        since_plan = stack_tick - get_long(st, nm.plan_tick);
-        mpc_bad = get_long(st, nm.mpc_bad);
+        read_plan();
         out = fast.finish(horizon, since_plan, mpc_bad, tau_max);
       }
       if (out.is_none()) return py::make_tuple(i, 2);
