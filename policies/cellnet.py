@@ -20,14 +20,23 @@ legs (a one-hot of the leg among its inputs); the critic is an MLP on the whole 
 
 ``CellPolicy`` is an SB3 ``ActorCriticPolicy`` (PPO saves and loads it by import path with its
 ``policy_kwargs``).
+
+``factored`` computes the same function with the same parameters in fewer operations, for
+training: the common inputs' four channels are constant over a leg's cells, so their share of
+the 3 x 3 layer is a per-leg vector per kernel tap, summed over the taps that land inside the
+grid (``taps``), and only the leg's maps go through the convolution (3 of its 7 input
+channels), in channels-last layout; the 1 x 1 layers are matrix products over (cells,
+channels). The float rounding differs (a score differs by ~1e-8 of its size), so a checkpoint
+keeps the form it was trained with (its ``policy_kwargs``; residual_v6 predates it: plain).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
@@ -72,6 +81,7 @@ class CellExtractor(nn.Module):
         width: int,
         vf_arch: list[int],
         activation_fn: type[nn.Module],
+        factored: bool = False,
     ) -> None:
         super().__init__()
         k = cell_n * cell_n
@@ -118,6 +128,12 @@ class CellExtractor(nn.Module):
         PPO loss differentiates the mean)."""
         self.register_buffer("leg_id", torch.eye(N_LEGS))
         self.register_buffer("outward", torch.tensor(_OUTWARD))
+        self.factored = factored
+        """Compute the convolution factored (module docstring): same function, other rounding."""
+        inside = F.pad(torch.ones(cell_n, cell_n), (1, 1, 1, 1))
+        taps = [inside[i : i + cell_n, j : j + cell_n] for i in range(3) for j in range(3)]
+        self.register_buffer("taps", torch.stack(taps, dim=-1).reshape(-1, 9), persistent=False)
+        """(K, 9): 1 where the 3 x 3 kernel's tap (row-major) reads a cell inside the grid."""
         self.value_net = nn.Sequential(*_mlp([feature_dim, *vf_arch], activation_fn))
         self.latent_dim_pi = 3 * N_LEGS
         self.latent_dim_vf = vf_arch[-1] if vf_arch else feature_dim
@@ -128,8 +144,8 @@ class CellExtractor(nn.Module):
         common = x[:, : self.n_common].unsqueeze(1).expand(b, N_LEGS, self.n_common)
         leg = torch.cat([common, self.leg_id.unsqueeze(0).expand(b, N_LEGS, N_LEGS)], dim=-1)
         maps = x[:, self.n_common :].reshape(b * N_LEGS, self.n_channels, n, n)
-        film = self.film(leg).reshape(b * N_LEGS, 4, 1, 1).expand(-1, -1, n, n)
-        s = self.conv(torch.cat([maps, film], dim=1)).reshape(b, N_LEGS, n * n)
+        film = self.film(leg).reshape(b * N_LEGS, 4)
+        s = self._conv(maps, film).reshape(b, N_LEGS, n * n)
         if self.has_masks:
             safe = maps[:, 1].reshape(b, N_LEGS, n * n)
             both = safe * maps[:, 2].reshape(b, N_LEGS, n * n)
@@ -137,6 +153,27 @@ class CellExtractor(nn.Module):
         pref = self.prefer[0] * self.cx + self.prefer[1] * self.outward[:, None] * self.cy
         s = s - self.dist_cost * self.dist + pref.unsqueeze(0)
         return s.masked_fill(self.outside, -1e4), leg
+
+    def _conv(self, maps: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
+        """The convolution's score (B*4, K) of each leg's maps (B*4, C, n, n) and common
+        channels (B*4, 4), plain or ``factored``."""
+        n = self.cell_n
+        if not self.factored:
+            common = film.reshape(-1, 4, 1, 1).expand(-1, -1, n, n)
+            return self.conv(torch.cat([maps, common], dim=1)).reshape(-1, n * n)
+        first, mid, last = (cast(nn.Conv2d, self.conv[i]) for i in (0, 2, 4))
+        c, w = self.n_channels, first.out_channels
+        h = F.conv2d(
+            maps.contiguous(memory_format=torch.channels_last),
+            first.weight[:, :c],
+            first.bias,
+            padding=1,
+        )
+        h = h.permute(0, 2, 3, 1).reshape(-1, n * n, w)  # (B*4, K, w), a view of channels-last
+        per_tap = first.weight[:, c:].permute(1, 2, 3, 0).reshape(4, 9 * w)
+        h = torch.relu(h + self.taps @ (film @ per_tap).reshape(-1, 9, w))
+        h = torch.relu(F.linear(h, mid.weight.reshape(w, w), mid.bias))
+        return F.linear(h, last.weight.reshape(1, w), last.bias).reshape(-1, n * n)
 
     def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
         s, leg = self.scores(x)
@@ -171,6 +208,7 @@ class CellPolicy(ActorCriticPolicy):
         scale_xy: float = 0.25,
         deadband: float = 0.08,
         width: int = 16,
+        factored: bool = False,
         **kwargs: Any,
     ):
         self.cell_kwargs = dict(
@@ -182,6 +220,7 @@ class CellPolicy(ActorCriticPolicy):
             scale_xy=scale_xy,
             deadband=deadband,
             width=width,
+            factored=factored,
         )
         super().__init__(*args, **kwargs)
 

@@ -126,6 +126,14 @@ def collect(
     return np.concatenate(xs), np.concatenate(ys), np.concatenate(ms), stats
 
 
+def set_torch_threads(n: int) -> None:
+    """torch's intra-op thread count (a no-op when it is ``n`` already)."""
+    import torch
+
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+
+
 def fit(
     policy: Any,
     obs: np.ndarray,
@@ -172,6 +180,7 @@ def pretrain(
     cfg: ImitationConfig,
     seed: int,
     log: Callable[[str], None] = print,
+    threads: int | None = None,
 ) -> ImitationLog:
     """DAgger warm start of PPO ``model`` on the environments under VecNormalize ``vecnorm``
     (see the module docstring). Updates the model's policy and ``vecnorm.obs_rms``."""
@@ -202,6 +211,8 @@ def pretrain(
             cfg.explore_std,
             on_obs=vecnorm.obs_rms.update if r == 0 and vecnorm.norm_obs else None,
         )
+        rollout_threads = torch.get_num_threads()
+        set_torch_threads(threads or rollout_threads)  # the environments wait until the fit
         if r > 0:  # how far the student's own actions were from the teacher's labels
             err = mask * (np.clip(student(obs), -1, 1) - labels) ** 2
             stats["student_mse"] = float(err.sum() / max(mask.sum(), 1.0))
@@ -214,6 +225,7 @@ def pretrain(
         X = np.concatenate(xs)
         Y = np.concatenate(ys)
         loss = fit(model.policy, vecnorm.normalize_obs(X), Y, cfg, rng, np.concatenate(ms))
+        set_torch_threads(rollout_threads)
         row = {
             "round": r,
             "runs": "teacher" if r == 0 else "student",
@@ -239,4 +251,5 @@ __all__ = [
     "collect",
     "fit",
     "pretrain",
+    "set_torch_threads",
 ]

@@ -3,7 +3,7 @@
     python -m policies.train [--total-steps 1250000] [--seed 0] \
         [--out policies/checkpoints/residual_v4] [--n-envs N] [--resume] [--blind] \
         [--imitation-steps 120000] [--imitation-rounds 6] [--warm-start DIR] \
-        [--guidance-epochs 2] [--critic-warmup 3]
+        [--guidance-epochs 2] [--critic-warmup 3] [--factored-actor] [--learner-threads 2]
 
 A fresh run first imitates policies.teacher by DAgger (policies.imitation, ``--imitation-steps``
 environment steps in ``--imitation-rounds`` rounds; 0: PPO from scratch); the warm-started
@@ -15,11 +15,15 @@ each later one (both 0: plain PPO).
 Parallel environments (SubprocVecEnv, n_envs = os.cpu_count() by default) under VecMonitor
 and VecNormalize; the PPO hyperparameters default to seed 000's (rollout 2048 steps in all,
 i.e. 2048 // n_envs per env, minibatch 256, 8 epochs, gamma 0.985, lambda 0.95, clip 0.2,
-entropy 0.01). TensorBoard logs, periodic checkpoints and the learning curve go to
-``--run-dir`` (default runs/<out name>, git-ignored); ``--resume`` continues from its latest
-checkpoint. The final policy, its VecNormalize statistics, the learning curve and a manifest
-(command, steps, wall time, seed, the seed ranges of sim.seeds, git commit, sha256 of every
-file) are written to ``--out``.
+entropy 0.01). The learner runs with one torch thread unless ``--learner-threads`` (its
+updates only: the environments wait then); ``--factored-actor`` computes the cell actor's
+convolution factored (policies.cellnet). Both change the float rounding, so residual_v6
+(trained without) is reproduced only without them; with both, ``make train``'s command ran
+18.9 min instead of 27.1 here (docs/training.md). TensorBoard logs, periodic checkpoints
+and the learning curve go to ``--run-dir`` (default runs/<out name>, git-ignored);
+``--resume`` continues from its latest checkpoint. The final policy, its VecNormalize
+statistics, the learning curve and a manifest (command, steps, wall time, seed, the seed
+ranges of sim.seeds, git commit, sha256 of every file) are written to ``--out``.
 """
 
 from __future__ import annotations
@@ -104,6 +108,7 @@ def policy_spec(cfg: TrainConfig, env_cfg: EnvConfig) -> tuple[Any, dict[str, An
             radius=grid.radius,
             scale_xy=env_cfg.action.scale_xy,
             deadband=env_cfg.action.deadband,
+            factored=cfg.factored_actor,
         )
         return CellPolicy, kwargs
     from policies.legnet import PerLegPolicy
@@ -154,11 +159,22 @@ class TrainConfig:
     checkpoint_every: int = 20_000
     """Environment steps between periodic checkpoints."""
     torch_threads: int = 1
-    """torch threads in the learner (the environments use the other cores)."""
+    """torch threads in the learner while the environments step (they use the other cores)."""
+    learner_threads: int = 1
+    """torch threads while the learner updates (the DAgger fits, the guidance's fit and PPO's
+    update: the environments wait then). Another count changes the float rounding, and so
+    the weights (residual_v6: 1)."""
+    factored_actor: bool = False
+    """The cell actor's convolution computed factored (policies.cellnet): the same function
+    in fewer operations, another rounding (residual_v6: plain)."""
 
     def __post_init__(self) -> None:
         if self.total_steps < 1 or self.n_envs < 1 or self.batch_size < 2:
             raise ConfigError("TrainConfig: total_steps, n_envs >= 1 and batch_size >= 2")
+        if self.torch_threads < 1 or self.learner_threads < 1:
+            raise ConfigError("TrainConfig: torch_threads and learner_threads >= 1")
+        if self.factored_actor and self.policy != "cells":
+            raise ConfigError("TrainConfig: factored_actor needs policy 'cells'")
         if self.policy not in POLICIES:
             raise ConfigError(
                 f"unknown policy {self.policy!r}; valid policies: {', '.join(POLICIES)}"
@@ -311,7 +327,9 @@ def train(
                 "files": start.get("files"),
             }
         elif cfg.imitation.steps > 0:
-            imitation = pretrain(model, vecnorm, cfg.imitation, cfg.seed, log=_log)
+            imitation = pretrain(
+                model, vecnorm, cfg.imitation, cfg.seed, log=_log, threads=cfg.learner_threads
+            )
             state["imitation"] = dataclasses.asdict(imitation)
             im_manifest = {
                 "command": command,
@@ -338,6 +356,7 @@ def train(
                 rollout,
                 cfg.guidance,
                 cfg.seed,
+                threads=(cfg.torch_threads, cfg.learner_threads),
             ),
             tb_log_name="ppo",
             reset_num_timesteps=not resume,
@@ -471,6 +490,17 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="first rollouts that train only the value network",
     )
     p.add_argument("--policy", default=d.policy, help=f"actor: {', '.join(POLICIES)}")
+    p.add_argument(
+        "--learner-threads",
+        type=int,
+        default=d.learner_threads,
+        help="torch threads while the learner updates (the environments wait)",
+    )
+    p.add_argument(
+        "--factored-actor",
+        action="store_true",
+        help="the cell actor's convolution factored (same function, other rounding, faster)",
+    )
     p.add_argument("--episode-time", type=float, default=EnvConfig().episode_time)
     p.add_argument("--blind", action="store_true", help="no heightmap patches")
     p.add_argument(
@@ -500,6 +530,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             ),
             guidance=GuidanceConfig(epochs=a.guidance_epochs, critic_warmup=a.critic_warmup),
             policy=a.policy,
+            learner_threads=a.learner_threads,
+            factored_actor=a.factored_actor,
         )
         obs = ObsConfig(terrain=False) if a.blind else EnvConfig().obs
         env_cfg = EnvConfig(obs=obs, episode_time=a.episode_time, pushes=a.pushes)

@@ -14,6 +14,7 @@ import numpy as np
 
 from policies.env import REWARD_TERMS
 from policies.guided import GuidanceConfig, make_guidance
+from policies.imitation import set_torch_threads
 from policies.residual import CURVE_FILE, MODEL_FILE, VECNORM_FILE
 from sim.exceptions import ConfigError
 
@@ -53,10 +54,27 @@ def make_callbacks(
     rollout: int,
     guidance: GuidanceConfig | None = None,
     seed: int = 0,
+    threads: tuple[int, int] = (1, 1),
 ) -> list[Any]:
-    """The training run's SB3 callbacks: curriculum progress, reward-term logging and the
-    learning curve, periodic checkpoints, DAgger guidance (if active), a progress bar."""
+    """The training run's SB3 callbacks: torch's thread count (``threads``: while the
+    environments step, while the learner updates), curriculum progress, reward-term logging
+    and the learning curve, periodic checkpoints, DAgger guidance (if active), a progress
+    bar."""
     from stable_baselines3.common.callbacks import BaseCallback
+
+    class Threads(BaseCallback):
+        """torch's threads: ``threads[0]`` for a rollout's forward passes, ``threads[1]``
+        from its end (the guidance's fit, which comes after this callback, and PPO's
+        update)."""
+
+        def _on_rollout_start(self) -> None:
+            set_torch_threads(threads[0])
+
+        def _on_rollout_end(self) -> None:
+            set_torch_threads(threads[1])
+
+        def _on_step(self) -> bool:
+            return True
 
     class Curriculum(BaseCallback):
         """Tell every environment the training progress before each rollout."""
@@ -151,7 +169,7 @@ def make_callbacks(
         def _on_training_end(self) -> None:
             self.bar.close()
 
-    cbs = [Curriculum(), Terms(), Checkpoints()]
+    cbs = [Threads(), Curriculum(), Terms(), Checkpoints()]
     if guidance is not None and guidance.active:
         cbs.append(make_guidance(guidance, seed))
     return cbs + [Progress()] if progress_bar else cbs

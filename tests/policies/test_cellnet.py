@@ -185,3 +185,70 @@ def test_a_loaded_checkpoint_acts_with_the_best_cell_unless_its_manifest_says_me
     assert not load_policy(tmp_path / "mean").model.policy.mlp_extractor.hard
     with pytest.raises(ConfigError, match="valid: best, mean"):
         load_policy(tmp_path / "argmin")
+
+
+def test_the_factored_convolution_is_the_same_function_and_gradient():
+    """``factored`` (the common channels' share of the 3 x 3 layer summed over the taps that
+    land inside the grid) gives the plain network's scores and parameter gradients, edge
+    cells included, on a network with every layer non-zero; its module state is the plain
+    one's (a checkpoint of either form loads into the other)."""
+    torch.manual_seed(3)
+    plain = _extractor()
+    _, kw = policy_spec(TrainConfig(), ENV)
+    keys = ("n_common", "n_channels", "cell_n", "cell_res", "radius", "scale_xy", "deadband")
+    fact = CellExtractor(
+        OBS.size,
+        **{k: kw[k] for k in keys},
+        width=16,
+        vf_arch=[8],
+        activation_fn=torch.nn.Tanh,
+        factored=True,
+    )
+    with torch.no_grad():
+        for p in plain.conv.parameters():
+            p.normal_(std=0.5)
+        plain.safe_gain.fill_(0.0)  # the convolution's own scores decide
+        plain.feasible_gain.fill_(0.0)
+        plain.dist_cost.fill_(0.5)
+    assert set(fact.state_dict()) == set(plain.state_dict())
+    fact.load_state_dict(plain.state_dict())
+    x = torch.randn(6, OBS.size)
+    s_plain, _ = plain.scores(x)
+    s_fact, _ = fact.scores(x)
+    inside = ~plain.outside
+    n = GRID.cfg.n
+    edge = torch.zeros(n, n, dtype=torch.bool)
+    edge[[0, -1], :] = edge[:, [0, -1]] = True
+    assert s_plain[..., inside].abs().max() > 1.0  # not a trivially zero score
+    torch.testing.assert_close(s_fact, s_plain, rtol=1e-5, atol=1e-4)
+    # the common channels' share at an edge cell differs from an inner cell's: the taps matter
+    common = plain.film(torch.randn(1, N_COMMON + 4)).reshape(1, 4)
+    zero_maps = torch.zeros(1, OBS.channels, n, n)
+    share = plain._conv(zero_maps, common).reshape(n, n)
+    assert (share[edge] - share[n // 2, n // 2]).abs().max() > 1e-3
+    torch.testing.assert_close(fact._conv(zero_maps, common).reshape(n, n), share)
+    for net in (plain, fact):
+        net.zero_grad()
+        (net.forward_actor(x) ** 2).sum().backward()
+    for (name, a), (_, b) in zip(plain.named_parameters(), fact.named_parameters(), strict=True):
+        if a.grad is not None:
+            torch.testing.assert_close(b.grad, a.grad, rtol=1e-4, atol=1e-5, msg=name)
+
+
+def test_a_factored_policy_is_saved_and_loaded_factored(tmp_path):
+    cls, kwargs = policy_spec(TrainConfig(vf_arch=(16,), factored_actor=True), ENV)
+    assert kwargs["factored"] is True
+    venv = DummyVecEnv([lambda: ResidualFootstepEnv(ENV)])
+    model = PPO(cls, venv, n_steps=16, batch_size=16, seed=0, device="cpu", policy_kwargs=kwargs)
+    assert model.policy.mlp_extractor.factored
+    model.save(tmp_path / "m.zip")
+    assert PPO.load(tmp_path / "m.zip", device="cpu").policy.mlp_extractor.factored
+    assert not _model().policy.mlp_extractor.factored  # the default (residual_v6's form)
+
+
+@pytest.mark.parametrize(
+    "bad", [{"learner_threads": 0}, {"torch_threads": 0}, {"factored_actor": True, "policy": "mlp"}]
+)
+def test_train_config_rejects_bad_thread_counts_and_a_factored_mlp(bad):
+    with pytest.raises(ConfigError):
+        TrainConfig(**bad)

@@ -1,6 +1,7 @@
 """Teacher-guided PPO (policies.guided) and the warm start of PPO from a checkpoint."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -122,3 +123,39 @@ def test_missing_warm_start_is_a_clear_error_before_anything_is_written(tmp_path
             warm_start=tmp_path / "nothing",
         )  # fmt: skip
     assert not (tmp_path / "run").exists() and not (tmp_path / "out").exists()
+
+
+def test_the_learner_updates_with_its_own_thread_count():
+    """make_callbacks' ``threads``: the rollout's forward passes run with the first count,
+    PPO's update (after the rollout's end) with the second, and the next rollout with the
+    first again."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from policies.train_callbacks import make_callbacks
+
+    seen: dict[str, set[int]] = {"rollout": set(), "update": set()}
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            seen["rollout"].add(torch.get_num_threads())
+            return True
+
+    env = EnvConfig(episode_time=0.3)
+    model = PPO("MlpPolicy", DummyVecEnv([lambda: ResidualFootstepEnv(env)]), n_steps=8,
+                batch_size=8, n_epochs=1, seed=0, device="cpu")  # fmt: skip
+    update = model.train
+
+    def train() -> None:
+        seen["update"].add(torch.get_num_threads())
+        update()
+
+    model.train = train  # type: ignore[method-assign]
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        cbs = make_callbacks(24, Path("unused"), 10**9, 0.0, False, 8, threads=(1, 2))
+        cbs = [c for c in cbs if type(c).__name__ in ("Threads", "Curriculum")] + [Record()]
+        model.learn(total_timesteps=24, callback=cbs)
+    finally:
+        torch.set_num_threads(before)
+    assert seen == {"rollout": {1}, "update": {2}}
