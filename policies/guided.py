@@ -85,7 +85,7 @@ def make_guidance(cfg: GuidanceConfig, seed: int) -> Any:
                 self.training_env.env_method("set_labels", True)
             # the parameters that train at all (policies.legnet's identity head does not)
             self.trainable = [p for p in actor_parameters(self.model.policy) if p.requires_grad]
-            self._freeze(cfg.critic_warmup > 0)
+            self._freeze(self.rollouts < cfg.critic_warmup)  # a resumed run may be past it
 
         def _freeze(self, frozen: bool) -> None:
             for p in self.trainable:

@@ -159,3 +159,25 @@ def test_the_learner_updates_with_its_own_thread_count():
     finally:
         torch.set_num_threads(before)
     assert seen == {"rollout": {1}, "update": {2}}
+
+
+def test_a_run_resumed_past_its_critic_warmup_trains_its_actor(tmp_path):
+    """--resume after the warm-up rollouts: the guidance's fit and PPO update the actor (the
+    callback froze it on every start, so a resumed run's fit found nothing to train)."""
+    base = dict(n_steps=64, batch_size=32, n_envs=1, checkpoint_every=64)
+    env_cfg = EnvConfig(episode_time=1.0)
+    guide = GuidanceConfig(epochs=1, critic_warmup=1, replay=2)
+    im = ImitationConfig(steps=16, rounds=1, epochs=1, batch_size=16)
+    cfg = TrainConfig(total_steps=192, imitation=im, guidance=guide, **base)
+    run = tmp_path / "run"
+    train(cfg, env_cfg, tmp_path / "a", run, command="one", progress_bar=False)
+    last = sorted((run / "checkpoints").glob("step_*"))[-1]
+    before = PPO.load(last / "model.zip").policy.state_dict()
+    more = TrainConfig(total_steps=320, imitation=im, guidance=guide, **base)
+    out = train(more, env_cfg, tmp_path / "b", run, resume=True, command="two",
+                progress_bar=False)  # fmt: skip
+    after = PPO.load(out / "model.zip").policy.state_dict()
+    actor = [n for n in before if n.startswith("mlp_extractor.") and "value_net" not in n]
+    assert actor
+    assert not all(torch.equal(before[n], after[n]) for n in actor)
+    assert json.loads((out / "manifest.json").read_text())["resumed_with"] == ["two"]
