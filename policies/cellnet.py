@@ -82,8 +82,11 @@ class CellExtractor(nn.Module):
         vf_arch: list[int],
         activation_fn: type[nn.Module],
         factored: bool = False,
+        temperature: float = 1.0,
     ) -> None:
         super().__init__()
+        if not temperature > 0.0:
+            raise ValueError(f"CellExtractor: temperature must be > 0, got {temperature}")
         k = cell_n * cell_n
         if n_common + N_LEGS * n_channels * k != feature_dim:
             raise ValueError(
@@ -129,6 +132,13 @@ class CellExtractor(nn.Module):
         self.register_buffer("leg_id", torch.eye(N_LEGS))
         self.register_buffer("outward", torch.tensor(_OUTWARD))
         self.factored = factored
+        self.temperature = float(temperature)
+        """The softmax mean's temperature over the scores (1: residual_v6's). The scores'
+        own scale (PRIOR: a cell of distance is 50) saturates the softmax at 1, so the mean
+        that DAgger and PPO differentiate is the best cell on ~97 % of the legs and their
+        gradients reach the choice only near ties (docs/training.md); a higher temperature
+        keeps mass on the neighbouring cells while training. The deployed best cell does
+        not depend on it."""
         """Compute the convolution factored (module docstring): same function, other rounding."""
         inside = F.pad(torch.ones(cell_n, cell_n), (1, 1, 1, 1))
         taps = [inside[i : i + cell_n, j : j + cell_n] for i in range(3) for j in range(3)]
@@ -180,7 +190,8 @@ class CellExtractor(nn.Module):
         if self.hard:
             xy = self.cell_act[s.argmax(dim=-1)]  # (B, 4, 2)
         else:
-            xy = torch.softmax(s, dim=-1) @ self.cell_act  # (B, 4, 2)
+            soft = s if self.temperature == 1.0 else s / self.temperature
+            xy = torch.softmax(soft, dim=-1) @ self.cell_act  # (B, 4, 2)
         z = self.z_head(leg)
         return torch.cat([xy, z], dim=-1).reshape(x.shape[0], 3 * N_LEGS)
 
@@ -209,6 +220,7 @@ class CellPolicy(ActorCriticPolicy):
         deadband: float = 0.08,
         width: int = 16,
         factored: bool = False,
+        temperature: float = 1.0,
         **kwargs: Any,
     ):
         self.cell_kwargs = dict(
@@ -221,6 +233,7 @@ class CellPolicy(ActorCriticPolicy):
             deadband=deadband,
             width=width,
             factored=factored,
+            temperature=temperature,
         )
         super().__init__(*args, **kwargs)
 

@@ -17,9 +17,9 @@ every leg). Printed as one JSON object:
   two (by more than 1e-6); ``moved_base`` / ``moved_later``: those each moves at all;
 - for LATER's cell actor (policies.cellnet), the score margin of each leg's best cell over
   its second (``margin_median``, ``margin_p10``, the shares below 1 and 5) and the share of
-  legs whose best cell has a softmax probability below 0.99 (``soft_share``): where the
-  softmax mean that PPO differentiates is not the best cell already, so that a policy
-  gradient reaches the decision at all.
+  legs whose best cell has a softmax probability below 0.99 at the actor's training
+  temperature (``soft_share``): where the softmax mean that PPO differentiates is not the
+  best cell already, so that a policy gradient reaches the decision at all.
 """
 
 from __future__ import annotations
@@ -117,7 +117,9 @@ def cell_margins(policy: ResidualPolicy, states: Sequence[np.ndarray]) -> dict[s
     x = policy.vecnorm.normalize_obs(np.asarray(states, dtype=np.float32))
     with torch.no_grad():
         s, _ = ex.scores(torch.as_tensor(x))
-    gap, pmax = score_margins(s.reshape(-1, s.shape[-1]).numpy())
+    scores = s.reshape(-1, s.shape[-1]).numpy()
+    gap, _ = score_margins(scores)
+    _, pmax = score_margins(scores / float(getattr(ex, "temperature", 1.0)))
     return {
         "margin_median": round(float(np.median(gap)), 2),
         "margin_p10": round(float(np.quantile(gap, 0.1)), 2),

@@ -109,6 +109,7 @@ def policy_spec(cfg: TrainConfig, env_cfg: EnvConfig) -> tuple[Any, dict[str, An
             scale_xy=env_cfg.action.scale_xy,
             deadband=env_cfg.action.deadband,
             factored=cfg.factored_actor,
+            temperature=cfg.cell_temperature,
         )
         return CellPolicy, kwargs
     from policies.legnet import PerLegPolicy
@@ -164,6 +165,9 @@ class TrainConfig:
     """torch threads while the learner updates (the DAgger fits, the guidance's fit and PPO's
     update: the environments wait then). Another count changes the float rounding, and so
     the weights (residual_v6: 1)."""
+    cell_temperature: float = 1.0
+    """The cell actor's softmax temperature while training (policies.cellnet; 1: residual_v6's,
+    whose scores saturate the softmax)."""
     factored_actor: bool = False
     """The cell actor's convolution computed factored (policies.cellnet): the same function
     in fewer operations, another rounding (residual_v6: plain)."""
@@ -173,6 +177,10 @@ class TrainConfig:
             raise ConfigError("TrainConfig: total_steps, n_envs >= 1 and batch_size >= 2")
         if self.torch_threads < 1 or self.learner_threads < 1:
             raise ConfigError("TrainConfig: torch_threads and learner_threads >= 1")
+        if not self.cell_temperature > 0.0:
+            raise ConfigError(
+                f"TrainConfig: cell_temperature must be > 0, got {self.cell_temperature}"
+            )
         if self.factored_actor and self.policy != "cells":
             raise ConfigError("TrainConfig: factored_actor needs policy 'cells'")
         if self.policy not in POLICIES:
@@ -497,6 +505,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="torch threads while the learner updates (the environments wait)",
     )
     p.add_argument(
+        "--cell-temperature",
+        type=float,
+        default=d.cell_temperature,
+        help="the cell actor's softmax temperature while training (1: residual_v6's)",
+    )
+    p.add_argument(
         "--factored-actor",
         action="store_true",
         help="the cell actor's convolution factored (same function, other rounding, faster)",
@@ -532,6 +546,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             policy=a.policy,
             learner_threads=a.learner_threads,
             factored_actor=a.factored_actor,
+            cell_temperature=a.cell_temperature,
         )
         obs = ObsConfig(terrain=False) if a.blind else EnvConfig().obs
         env_cfg = EnvConfig(obs=obs, episode_time=a.episode_time, pushes=a.pushes)

@@ -252,3 +252,40 @@ def test_a_factored_policy_is_saved_and_loaded_factored(tmp_path):
 def test_train_config_rejects_bad_thread_counts_and_a_factored_mlp(bad):
     with pytest.raises(ConfigError):
         TrainConfig(**bad)
+
+
+def test_a_temperature_lets_the_mean_s_gradient_reach_a_saturated_choice():
+    """At temperature 1 the initial scores' margins (a cell of distance is 50) saturate the
+    softmax: on most legs the best cell has all the mass, so the mean that DAgger and PPO
+    differentiate passes no gradient to the choice (d mean / d s_k = p_k (a_k - mean) / T);
+    at 25 most legs keep mass on other cells. The best cell is the same."""
+    x, _ = _stones(np.random.default_rng(4), 64)
+    net = _extractor()
+    with torch.no_grad():
+        s, _ = net.scores(torch.as_tensor(x))
+    soft = {}
+    for t in (1.0, 25.0):
+        p = torch.softmax(s / t, dim=-1)
+        soft[t] = float((p.amax(dim=-1) < 0.99).float().mean())
+    assert soft[1.0] < 0.2 and soft[25.0] > 0.5, soft  # (on visited states: 3 %, docs)
+    net.temperature = 25.0
+    with torch.no_grad():
+        mean = net.forward_actor(torch.as_tensor(x)).reshape(64, 4, 3)[..., 0:2]
+        want = torch.softmax(s / 25.0, dim=-1) @ net.cell_act
+        net.hard = True
+        hard = net.forward_actor(torch.as_tensor(x)).reshape(64, 4, 3)[..., 0:2]
+    torch.testing.assert_close(mean, want)
+    torch.testing.assert_close(hard, net.cell_act[s.argmax(dim=-1)])
+    with pytest.raises(ValueError):
+        CellExtractor(OBS.size, **_cell_kw(), width=16, vf_arch=[8],
+                      activation_fn=torch.nn.Tanh, temperature=0.0)  # fmt: skip
+    with pytest.raises(ConfigError):
+        TrainConfig(cell_temperature=-1.0)
+    _, kw = policy_spec(TrainConfig(cell_temperature=25.0), ENV)
+    assert kw["temperature"] == 25.0
+
+
+def _cell_kw() -> dict:
+    _, kw = policy_spec(TrainConfig(), ENV)
+    keys = ("n_common", "n_channels", "cell_n", "cell_res", "radius", "scale_xy", "deadband")
+    return {k: kw[k] for k in keys}
