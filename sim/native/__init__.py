@@ -54,13 +54,23 @@ def module() -> ModuleType | None:
     return _native
 
 
+LIBM = ("cos", "sin", "hypot", "arctan")
+"""numpy's functions of float64 arrays that compiled parts call as libm's: the body
+reference calls all four (and falls back to numpy's hypot and arctan where they differ)."""
+PLANNER_LIBM = ("cos", "sin", "hypot")
+"""The ones the planners' and guards' compiled parts call (`bound`): no arctan, whose numpy
+loop is vectorised on AVX-512 CPUs (9 of 4096 arguments differ there in the last bit)."""
+
+
 @cache
-@cache
-def libm_is_numpys() -> bool:
-    """Whether numpy's cos, sin, hypot and arctan of float64 arrays are libm's on this CPU,
-    which the compiled planners' parts and the body reference call (numpy may vectorise them,
+def libm_is_numpys(names: tuple[str, ...] = LIBM) -> bool:
+    """Whether numpy's ``names`` (of `LIBM`) of float64 arrays are libm's on this CPU, which
+    the compiled planners' parts and the body reference call (numpy may vectorise them,
     e.g. with AVX-512): compared on 4096 random arguments each, once per process; False when
     the module is not built."""
+    unknown = set(names) - set(LIBM)
+    if unknown:
+        raise ValueError(f"libm_is_numpys: unknown {sorted(unknown)}; valid: {', '.join(LIBM)}")
     module_ = module()
     if module_ is None:
         return False
@@ -70,12 +80,9 @@ def libm_is_numpys() -> bool:
     a = rng.uniform(-10.0, 10.0, 4096)
     b = rng.normal(0.0, 1.0, 4096) * 10.0 ** rng.integers(-6, 2, 4096)
     c, s, h, t = module_.libm(a, b)
-    return bool(
-        np.array_equal(np.cos(a), c)
-        and np.array_equal(np.sin(a), s)
-        and np.array_equal(np.hypot(a, b), h)
-        and np.array_equal(np.arctan(b), t)
-    )
+    ours = {"cos": (np.cos(a), c), "sin": (np.sin(a), s), "hypot": (np.hypot(a, b), h),
+            "arctan": (np.arctan(b), t)}  # fmt: skip
+    return all(np.array_equal(*ours[name]) for name in names)
 
 
 def bound(
@@ -83,12 +90,12 @@ def bound(
 ) -> tuple[object, Any]:
     """`current` when it was made for `key` (a terrain, a map), else (key, make(module)): a
     compiled object bound to one terrain; None in its place where the module is not built or
-    numpy's cos / sin / hypot are not libm's (`libm_is_numpys`: the planners' compiled parts
-    call libm)."""
+    numpy's cos / sin / hypot are not libm's (`libm_is_numpys(PLANNER_LIBM)`: the planners'
+    compiled parts call libm)."""
     if current is not None and current[0] is key:
         return current
     mod = module()
-    return (key, make(mod) if mod is not None and libm_is_numpys() else None)
+    return (key, make(mod) if mod is not None and libm_is_numpys(PLANNER_LIBM) else None)
 
 
 def available() -> bool:
@@ -96,4 +103,4 @@ def available() -> bool:
     return module() is not None
 
 
-__all__ = ["available", "bound", "libm_is_numpys", "module", "numpy_blas"]
+__all__ = ["LIBM", "PLANNER_LIBM", "available", "bound", "libm_is_numpys", "module", "numpy_blas"]

@@ -57,7 +57,7 @@ def _same(a, b) -> bool:
 
 @pytest.mark.parametrize(("terrain", "planner"), [("stones", "quadsdk"), ("stairs", "raibert")])
 def test_apply_matches_python(plan_contexts, terrain, planner):
-    assert native.libm_is_numpys()
+    assert native.libm_is_numpys(native.PLANNER_LIBM)
     ctxs = _contexts(plan_contexts, terrain, planner)
     nat, py = SafetyGuards("go2"), SafetyGuards("go2", native=False)
     rng = np.random.default_rng(3)
@@ -109,3 +109,15 @@ def test_feasible_matches_python(plan_contexts, terrain, planner):
             assert a.dtype == b.dtype and a.shape == b.shape and (a == b).all()
             seen += (int(a.sum()), int((~a).sum()))
     assert (seen > 100).all(), seen  # both answers, many times
+
+
+def test_libm_check_is_per_function():
+    """The planners' compiled parts need numpy's cos, sin and hypot to be libm's, not its
+    arctan (vectorised on AVX-512 CPUs, where it differs in the last bit): the check over all
+    four is the conjunction of the per-function ones; an unknown name is refused."""
+    each = {name: native.libm_is_numpys((name,)) for name in native.LIBM}
+    assert native.libm_is_numpys() == all(each.values())
+    assert native.libm_is_numpys(native.PLANNER_LIBM) == all(each[n] for n in native.PLANNER_LIBM)
+    assert "arctan" not in native.PLANNER_LIBM
+    with pytest.raises(ValueError, match="valid: cos, sin, hypot, arctan"):
+        native.libm_is_numpys(("tan",))

@@ -26,7 +26,7 @@ pytestmark = pytest.mark.skipif(not native.available(), reason="sim.native is no
     ],
 )
 def test_nominal_matches_python(plan_contexts, spec):
-    assert native.libm_is_numpys()
+    assert native.libm_is_numpys(native.PLANNER_LIBM)
     ctxs = plan_contexts(spec)
     nat, py = RaibertPlanner(), RaibertPlanner(native=False)
     rng = np.random.default_rng(5)
