@@ -54,6 +54,13 @@ _OUTWARD = (1.0, -1.0, 1.0, -1.0)
 """+1 where heading +y points away from the body (FL, RL)."""
 
 
+def annealed_temperature(start: float, end: float, progress: float) -> float:
+    """The softmax temperature at a run's ``progress`` in [0, 1] (clipped), geometric from
+    ``start`` to ``end``: each equal share of the run divides it by the same factor."""
+    p = min(max(float(progress), 0.0), 1.0)
+    return float(start * (end / start) ** p)
+
+
 def cell_actions(n: int, res: float, scale_xy: float, deadband: float) -> np.ndarray:
     """(n*n, 2) the action (heading x, y) that moves a foot onto each cell, row-major."""
     s = (np.arange(n) - n // 2) * res
@@ -263,4 +270,4 @@ class CellPolicy(ActorCriticPolicy):
         return data
 
 
-__all__ = ["CellExtractor", "CellPolicy", "cell_actions"]
+__all__ = ["CellExtractor", "CellPolicy", "annealed_temperature", "cell_actions"]

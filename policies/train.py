@@ -168,6 +168,10 @@ class TrainConfig:
     cell_temperature: float = 1.0
     """The cell actor's softmax temperature while training (policies.cellnet; 1: residual_v6's,
     whose scores saturate the softmax)."""
+    cell_temperature_final: float | None = None
+    """Anneal the temperature geometrically from ``cell_temperature`` (DAgger's warm start and
+    PPO's first rollout) to this at the run's end, set before each rollout
+    (policies.cellnet.annealed_temperature); None: constant."""
     factored_actor: bool = False
     """The cell actor's convolution computed factored (policies.cellnet): the same function
     in fewer operations, another rounding (residual_v6: plain)."""
@@ -177,10 +181,12 @@ class TrainConfig:
             raise ConfigError("TrainConfig: total_steps, n_envs >= 1 and batch_size >= 2")
         if self.torch_threads < 1 or self.learner_threads < 1:
             raise ConfigError("TrainConfig: torch_threads and learner_threads >= 1")
-        if not self.cell_temperature > 0.0:
-            raise ConfigError(
-                f"TrainConfig: cell_temperature must be > 0, got {self.cell_temperature}"
-            )
+        for name in ("cell_temperature", "cell_temperature_final"):
+            t = getattr(self, name)
+            if t is not None and not t > 0.0:
+                raise ConfigError(f"TrainConfig: {name} must be > 0, got {t}")
+        if self.cell_temperature_final is not None and self.policy != "cells":
+            raise ConfigError("TrainConfig: cell_temperature_final needs policy 'cells'")
         if self.factored_actor and self.policy != "cells":
             raise ConfigError("TrainConfig: factored_actor needs policy 'cells'")
         if self.policy not in POLICIES:
@@ -365,6 +371,11 @@ def train(
                 cfg.guidance,
                 cfg.seed,
                 threads=(cfg.torch_threads, cfg.learner_threads),
+                temperature=(
+                    None
+                    if cfg.cell_temperature_final is None
+                    else (cfg.cell_temperature, cfg.cell_temperature_final)
+                ),
             ),
             tb_log_name="ppo",
             reset_num_timesteps=not resume,
@@ -511,6 +522,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="the cell actor's softmax temperature while training (1: residual_v6's)",
     )
     p.add_argument(
+        "--cell-temperature-final",
+        type=float,
+        default=d.cell_temperature_final,
+        help="anneal the temperature geometrically to this at the run's end (default: constant)",
+    )
+    p.add_argument(
         "--factored-actor",
         action="store_true",
         help="the cell actor's convolution factored (same function, other rounding, faster)",
@@ -547,6 +564,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             learner_threads=a.learner_threads,
             factored_actor=a.factored_actor,
             cell_temperature=a.cell_temperature,
+            cell_temperature_final=a.cell_temperature_final,
         )
         obs = ObsConfig(terrain=False) if a.blind else EnvConfig().obs
         env_cfg = EnvConfig(obs=obs, episode_time=a.episode_time, pushes=a.pushes)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from policies.cellnet import annealed_temperature
 from policies.env import REWARD_TERMS
 from policies.guided import GuidanceConfig, make_guidance
 from policies.imitation import set_torch_threads
@@ -55,11 +56,13 @@ def make_callbacks(
     guidance: GuidanceConfig | None = None,
     seed: int = 0,
     threads: tuple[int, int] = (1, 1),
+    temperature: tuple[float, float] | None = None,
 ) -> list[Any]:
     """The training run's SB3 callbacks: torch's thread count (``threads``: while the
-    environments step, while the learner updates), curriculum progress, reward-term logging
-    and the learning curve, periodic checkpoints, DAgger guidance (if active), a progress
-    bar."""
+    environments step, while the learner updates), the cell actor's annealed softmax
+    temperature (``temperature``: at the start, at the end; None: left as built), curriculum
+    progress, reward-term logging and the learning curve, periodic checkpoints, DAgger
+    guidance (if active), a progress bar."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Threads(BaseCallback):
@@ -72,6 +75,21 @@ def make_callbacks(
 
         def _on_rollout_end(self) -> None:
             set_torch_threads(threads[1])
+
+        def _on_step(self) -> bool:
+            return True
+
+    class Temperature(BaseCallback):
+        """The cell actor's temperature for the coming rollout and its update (the PPO ratio's
+        old and new log-probabilities are at the same temperature), from the run's progress,
+        so a resumed run continues the schedule."""
+
+        def _on_rollout_start(self) -> None:
+            assert temperature is not None
+            t = annealed_temperature(*temperature, self.num_timesteps / total)
+            extractor: Any = self.model.policy.mlp_extractor  # a CellExtractor
+            extractor.temperature = t
+            self.logger.record("train/cell_temperature", t)
 
         def _on_step(self) -> bool:
             return True
@@ -169,7 +187,13 @@ def make_callbacks(
         def _on_training_end(self) -> None:
             self.bar.close()
 
-    cbs = [Threads(), Curriculum(), Terms(), Checkpoints()]
+    cbs = [
+        Threads(),
+        *([Temperature()] if temperature else []),
+        Curriculum(),
+        Terms(),
+        Checkpoints(),
+    ]
     if guidance is not None and guidance.active:
         cbs.append(make_guidance(guidance, seed))
     return cbs + [Progress()] if progress_bar else cbs

@@ -2,6 +2,7 @@
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from policies.cellnet import CellExtractor, cell_actions
+from policies.cellnet import CellExtractor, annealed_temperature, cell_actions
 from policies.cells import CellGrid
 from policies.env import EnvConfig, ResidualFootstepEnv
 from policies.residual import DEFAULT_CHECKPOINT, load_policy
@@ -283,6 +284,44 @@ def test_a_temperature_lets_the_mean_s_gradient_reach_a_saturated_choice():
         TrainConfig(cell_temperature=-1.0)
     _, kw = policy_spec(TrainConfig(cell_temperature=25.0), ENV)
     assert kw["temperature"] == 25.0
+
+
+def test_the_temperature_anneals_geometrically_rollout_by_rollout():
+    """--cell-temperature 25 --cell-temperature-final 1: each rollout (and the update after it)
+    runs at one temperature, 25 at the start and 25 ** (1 - progress) after; a temperature
+    for an actor without cells, or one <= 0, is refused."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from policies.train_callbacks import make_callbacks
+
+    assert annealed_temperature(25.0, 1.0, 0.0) == 25.0
+    assert annealed_temperature(25.0, 1.0, 0.5) == pytest.approx(5.0)
+    assert annealed_temperature(25.0, 1.0, 1.0) == pytest.approx(1.0)
+    assert annealed_temperature(25.0, 1.0, 2.0) == pytest.approx(1.0)  # clipped (a longer resume)
+    cfg = TrainConfig(vf_arch=(16,), cell_temperature=25.0, cell_temperature_final=1.0)
+    cls, kwargs = policy_spec(cfg, ENV)
+    venv = DummyVecEnv([lambda: ResidualFootstepEnv(ENV)])
+    model = PPO(cls, venv, n_steps=8, batch_size=8, n_epochs=1, seed=0, device="cpu",
+                policy_kwargs=kwargs)  # fmt: skip
+    ex = model.policy.mlp_extractor
+    assert ex.temperature == 25.0  # DAgger's warm start runs at the start's
+    seen: list[tuple[int, float]] = []
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            seen.append((self.num_timesteps, ex.temperature))
+            return True
+
+    cbs = make_callbacks(32, Path("unused"), 10**9, 0.0, False, 8, temperature=(25.0, 1.0))
+    assert [type(c).__name__ for c in cbs][:2] == ["Threads", "Temperature"]
+    model.learn(total_timesteps=32, callback=[cbs[1], Record()])
+    want = {step: 25.0 ** (1.0 - 8 * ((step - 1) // 8) / 32) for step in range(1, 33)}
+    assert [s for s, _ in seen] == list(range(1, 33))
+    assert [t for _, t in seen] == pytest.approx([want[s] for s, _ in seen])
+    assert len({t for _, t in seen}) == 4
+    for bad in ({"cell_temperature_final": 0.0}, {"cell_temperature_final": 1.0, "policy": "mlp"}):
+        with pytest.raises(ConfigError):
+            TrainConfig(**bad)
 
 
 def _cell_kw() -> dict:
