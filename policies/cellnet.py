@@ -40,6 +40,8 @@ import torch.nn.functional as F
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
 
+from policies.cellcat import CellCategorical
+from policies.cellcat import imitation_loss as cell_imitation_loss
 from policies.legnet import _mlp
 
 N_LEGS = 4
@@ -90,6 +92,7 @@ class CellExtractor(nn.Module):
         activation_fn: type[nn.Module],
         factored: bool = False,
         temperature: float = 1.0,
+        categorical: bool = False,
     ) -> None:
         super().__init__()
         if not temperature > 0.0:
@@ -147,6 +150,10 @@ class CellExtractor(nn.Module):
         keeps mass on the neighbouring cells while training. The deployed best cell does
         not depend on it."""
         """Compute the convolution factored (module docstring): same function, other rounding."""
+        self.categorical = categorical
+        """Training's actor output is the cells' scores and the z means (B, 4 K + 4) for a
+        categorical choice of cell (policies.cellcat), not the softmax mean; ``hard`` (the
+        mode, deployed) is the same in both forms."""
         inside = F.pad(torch.ones(cell_n, cell_n), (1, 1, 1, 1))
         taps = [inside[i : i + cell_n, j : j + cell_n] for i in range(3) for j in range(3)]
         self.register_buffer("taps", torch.stack(taps, dim=-1).reshape(-1, 9), persistent=False)
@@ -194,6 +201,9 @@ class CellExtractor(nn.Module):
 
     def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
         s, leg = self.scores(x)
+        if self.categorical and not self.hard:
+            z = self.z_head(leg).reshape(x.shape[0], N_LEGS)
+            return torch.cat([s.reshape(x.shape[0], -1), z], dim=-1)
         if self.hard:
             xy = self.cell_act[s.argmax(dim=-1)]  # (B, 4, 2)
         else:
@@ -228,6 +238,7 @@ class CellPolicy(ActorCriticPolicy):
         width: int = 16,
         factored: bool = False,
         temperature: float = 1.0,
+        categorical: bool = False,
         **kwargs: Any,
     ):
         self.cell_kwargs = dict(
@@ -241,7 +252,11 @@ class CellPolicy(ActorCriticPolicy):
             width=width,
             factored=factored,
             temperature=temperature,
+            categorical=categorical,
         )
+        self.categorical = categorical
+        """PPO samples a cell per leg (policies.cellcat.CellCategorical), not a Gaussian
+        around the softmax mean."""
         super().__init__(*args, **kwargs)
 
     def _build_mlp_extractor(self) -> None:
@@ -263,6 +278,43 @@ class CellPolicy(ActorCriticPolicy):
                 layer.weight.zero_()
                 layer.bias.zero_()
         self.action_net.requires_grad_(False)
+        self.gaussian = self.action_dist
+        """The Gaussian around the actor's output: the distribution of the plain form, and of
+        the categorical form's ``hard`` output (its mode, 12-D)."""
+        if self.categorical:
+            ex = self.mlp_extractor
+            self.action_dist = CellCategorical(ex.cell_act, ~ex.outside)
+
+    def _get_action_dist_from_latent(
+        self, latent_pi: torch.Tensor, temperature: float | None = None
+    ) -> Any:
+        """The Gaussian around the actor's output, or (categorical, not ``hard``) the cells'
+        categorical at ``temperature`` (None: the extractor's)."""
+        if not self.categorical or latent_pi.shape[-1] == 3 * N_LEGS:
+            mean = self.action_net(latent_pi)
+            return self.gaussian.proba_distribution(mean, self.log_std)  # type: ignore[attr-defined]
+        ex = self.mlp_extractor
+        k = ex.cell_n**2
+        scores = latent_pi[:, : N_LEGS * k].reshape(-1, N_LEGS, k)
+        dist = self.action_dist
+        assert isinstance(dist, CellCategorical)
+        t = ex.temperature if temperature is None else temperature
+        return dist.proba_distribution(scores, latent_pi[:, N_LEGS * k :], self.log_std[2::3], t)
+
+    def imitation_loss(
+        self, obs: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor
+    ) -> torch.Tensor:
+        """DAgger's loss of the categorical form (policies.imitation.fit): the labels' cells'
+        cross-entropy (policies.cellcat.imitation_loss) at the scores' own scale (temperature
+        1), whatever the temperature PPO samples at: the fit is of the deployed choice (at a
+        high temperature the cross-entropy wants the scores' gains multiplied, which Adam's
+        steps on gains of 50-450 do not give, and fitting the rest reorders cells)."""
+        if not self.categorical:
+            raise TypeError("CellPolicy.imitation_loss is the categorical form's")
+        features = self.extract_features(obs, self.pi_features_extractor)
+        latent = self.mlp_extractor.forward_actor(features)
+        dist = self._get_action_dist_from_latent(latent, temperature=1.0)
+        return cell_imitation_loss(dist, labels, weights)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

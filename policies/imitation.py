@@ -143,7 +143,8 @@ def fit(
     mask: np.ndarray | None = None,
 ) -> float:
     """Fit the Gaussian mean of the SB3 ActorCriticPolicy ``policy`` to ``labels`` on the
-    (normalised) ``obs`` by weighted MSE (``label_weight``); returns the final epoch's mean
+    (normalised) ``obs`` by weighted MSE (``label_weight``), or a categorical cell actor's
+    cells by their weighted cross-entropy (policies.cellcat); returns the final epoch's mean
     weighted loss. ``mask`` (N, 12) multiplies the weights (0: the entry is ignored)."""
     import torch
 
@@ -162,9 +163,12 @@ def fit(
         total = 0.0
         for k in range(0, n, cfg.batch_size):
             idx = order[k : k + cfg.batch_size]
-            mean = policy.get_distribution(x[idx]).distribution.mean
             wi = w[idx]
-            loss = torch.sum(wi * (mean - y[idx]) ** 2) / torch.clamp(torch.sum(wi), min=1e-6)
+            if getattr(policy, "categorical", False):  # policies.cellcat: the cells' CE
+                loss = policy.imitation_loss(x[idx], y[idx], wi)
+            else:
+                mean = policy.get_distribution(x[idx]).distribution.mean
+                loss = torch.sum(wi * (mean - y[idx]) ** 2) / torch.clamp(torch.sum(wi), min=1e-6)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -198,7 +202,7 @@ def pretrain(
     def student(obs: np.ndarray) -> np.ndarray:
         x = torch.as_tensor(vecnorm.normalize_obs(obs), dtype=torch.float32)
         with torch.no_grad():
-            return model.policy.get_distribution(x).distribution.mean.numpy()
+            return model.policy.get_distribution(x).mode().numpy()  # a Gaussian's: its mean
 
     for r in range(cfg.rounds):
         t0 = time.perf_counter()

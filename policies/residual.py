@@ -223,8 +223,10 @@ class ResidualPolicy:
         from stable_baselines3.common.distributions import DiagGaussianDistribution
 
         policy = self.model.policy
+        # a categorical cell actor (policies.cellcat) deployed ``hard`` outputs its mode
+        hard_cells = getattr(policy, "categorical", False) and policy.mlp_extractor.hard
         if not (
-            isinstance(policy.action_dist, DiagGaussianDistribution)
+            (isinstance(policy.action_dist, DiagGaussianDistribution) or hard_cells)
             and not policy.squash_output
             and not policy.training
             and x.dtype == np.float32

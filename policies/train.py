@@ -82,6 +82,8 @@ from sim.provenance import REPO, git_info
 
 POLICIES = ("cells", "per_leg", "mlp")
 """Actor architectures (TrainConfig.policy)."""
+CELL_ACTIONS = ("mean", "categorical")
+"""The cell actor's training-time action (TrainConfig.cell_action)."""
 
 
 def policy_spec(cfg: TrainConfig, env_cfg: EnvConfig) -> tuple[Any, dict[str, Any]]:
@@ -110,6 +112,7 @@ def policy_spec(cfg: TrainConfig, env_cfg: EnvConfig) -> tuple[Any, dict[str, An
             deadband=env_cfg.action.deadband,
             factored=cfg.factored_actor,
             temperature=cfg.cell_temperature,
+            categorical=cfg.cell_action == "categorical",
         )
         return CellPolicy, kwargs
     from policies.legnet import PerLegPolicy
@@ -172,6 +175,10 @@ class TrainConfig:
     """Anneal the temperature geometrically from ``cell_temperature`` (DAgger's warm start and
     PPO's first rollout) to this at the run's end, set before each rollout
     (policies.cellnet.annealed_temperature); None: constant."""
+    cell_action: str = "mean"
+    """The cell actor's action while training (`CELL_ACTIONS`): "mean", a Gaussian around the
+    softmax mean of its cells (residual_v6's), or "categorical", a cell sampled per leg from
+    the softmax (policies.cellcat; DAgger's loss then the cells' cross-entropy)."""
     factored_actor: bool = False
     """The cell actor's convolution computed factored (policies.cellnet): the same function
     in fewer operations, another rounding (residual_v6: plain)."""
@@ -185,6 +192,12 @@ class TrainConfig:
             t = getattr(self, name)
             if t is not None and not t > 0.0:
                 raise ConfigError(f"TrainConfig: {name} must be > 0, got {t}")
+        if self.cell_action not in CELL_ACTIONS:
+            raise ConfigError(
+                f"unknown cell action {self.cell_action!r}; valid: {', '.join(CELL_ACTIONS)}"
+            )
+        if self.cell_action != "mean" and self.policy != "cells":
+            raise ConfigError("TrainConfig: cell_action needs policy 'cells'")
         if self.cell_temperature_final is not None and self.policy != "cells":
             raise ConfigError("TrainConfig: cell_temperature_final needs policy 'cells'")
         if self.factored_actor and self.policy != "cells":
@@ -522,6 +535,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="the cell actor's softmax temperature while training (1: residual_v6's)",
     )
     p.add_argument(
+        "--cell-action",
+        choices=CELL_ACTIONS,
+        default=d.cell_action,
+        help="the cell actor's action while training: the softmax mean (residual_v6's) or a "
+        "categorical cell per leg (policies.cellcat)",
+    )
+    p.add_argument(
         "--cell-temperature-final",
         type=float,
         default=d.cell_temperature_final,
@@ -565,6 +585,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             factored_actor=a.factored_actor,
             cell_temperature=a.cell_temperature,
             cell_temperature_final=a.cell_temperature_final,
+            cell_action=a.cell_action,
         )
         obs = ObsConfig(terrain=False) if a.blind else EnvConfig().obs
         env_cfg = EnvConfig(obs=obs, episode_time=a.episode_time, pushes=a.pushes)
