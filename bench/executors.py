@@ -32,6 +32,7 @@ from typing import Any, Protocol
 from bench.schema import complete_row, failure_row
 from bench.spec import TrialSpec
 from bench.stability import MetricsConfig, suite_observers
+from sim.blas import PINNED
 from sim.exceptions import ConfigError
 
 HOOK_ENV = "STEPBENCH_TEST_HOOK"
@@ -405,8 +406,9 @@ class RayExecutor:
         if not ray.is_initialized():
             _check_reachable(address)
             kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-            # Ray's workers may load numpy before our packages: hand them the BLAS kernel
-            pinned = {v: os.environ[v] for v in ("OPENBLAS_CORETYPE",) if v in os.environ}
+            # Ray's workers may load numpy before our packages: hand them the BLAS kernel and
+            # the SIMD levels (sim.blas)
+            pinned = {v: os.environ[v] for v in PINNED if v in os.environ}
             if pinned:
                 kw["runtime_env"] = {"env_vars": pinned}
             if address is None:

@@ -21,6 +21,7 @@ from typing import Any
 
 from bench.spec import DEFAULT_ROBOT
 from sim.blas import core as blas_core
+from sim.blas import numpy_simd
 from sim.exceptions import ConfigError
 from sim.provenance import file_sha256, git_info
 
@@ -125,6 +126,7 @@ def build_manifest(
         "git": git_info(),
         "packages": package_versions(),
         "blas_core": blas_core(),
+        "numpy_simd": numpy_simd(),
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "cpu": cpu_info(),
@@ -153,7 +155,8 @@ def read_manifest(directory: Path) -> dict[str, Any] | None:
 def version_mismatches(manifest: dict[str, Any]) -> list[str]:
     """One line per package whose version in `manifest["packages"]` differs from the one
     installed now (e.g. "mujoco: results made with 4.0.1, running 4.1.0"), and one if the
-    OpenBLAS kernel does (sim.blas); [] when all agree or the manifest records none."""
+    OpenBLAS kernel or numpy's SIMD levels do (sim.blas); [] when all agree or the manifest
+    records none."""
     recorded = manifest.get("packages") or {}
     out = []
     for name in sorted(recorded):
@@ -169,6 +172,12 @@ def version_mismatches(manifest: dict[str, Any]) -> list[str]:
         out.append(
             f"OpenBLAS kernel: results made with {then_core}, running {now_core} "
             "(export OPENBLAS_CORETYPE=" + then_core + ", see sim.blas)"
+        )
+    then_simd, now_simd = manifest.get("numpy_simd"), numpy_simd()
+    if then_simd is not None and now_simd and list(then_simd) != now_simd:
+        out.append(
+            f"numpy SIMD: results made with {' '.join(then_simd) or 'baseline'}, running "
+            f"{' '.join(now_simd)} (import one of stepbench's packages before numpy, see sim.blas)"
         )
     return out
 

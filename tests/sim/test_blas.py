@@ -32,3 +32,41 @@ def test_numpy_first_keeps_the_cpu_s_kernel_and_the_manifest_says_so():
     ).stdout.splitlines()
     assert out[0]  # the kernel numpy picked for this CPU, named
     assert "OpenBLAS kernel: results made with NoSuchCore, running " + out[0] in out[1]
+
+
+AVX512 = X86 and "avx512f" in open("/proc/cpuinfo").read()
+
+
+@pytest.mark.skipif(not X86, reason="the SIMD levels are pinned on x86-64 only")
+def test_numpy_runs_its_avx2_loops_whose_arctan_and_exp_are_libm_s():
+    """Under the pin numpy dispatches no further than X86_V3 on any CPU; its arctan and exp
+    are then libm's (on an AVX-512 CPU its own AVX-512 loops differ in the last bit)."""
+    import math
+
+    import numpy as np
+
+    assert blas.numpy_simd() == list(blas.NUMPY_SIMD)
+    for name, value in blas.PINNED.items():
+        assert os.environ.get(name) == value
+    rng = np.random.default_rng(0)
+    b = rng.normal(0.0, 1.0, 20000) * 10.0 ** rng.integers(-6, 2, 20000)
+    e = rng.uniform(-40.0, 5.0, 20000)
+    assert np.array_equal(np.arctan(b), [math.atan(v) for v in b])
+    assert np.array_equal(np.exp(e), [math.exp(v) for v in e])
+
+
+@pytest.mark.skipif(not AVX512, reason="needs an AVX-512 CPU to see numpy's own dispatch")
+def test_numpy_first_on_an_avx512_cpu_runs_its_avx512_loops_and_the_manifest_says_so():
+    env = {k: v for k, v in os.environ.items() if k not in blas.PINNED}
+    code = (
+        "import numpy\n"
+        "from bench.manifest import version_mismatches\n"
+        "from sim import blas\n"
+        "print(' '.join(blas.numpy_simd()))\n"
+        "print(version_mismatches({'numpy_simd': ['X86_V3']}))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    assert "X86_V4" in out[0].split()
+    assert "numpy SIMD: results made with X86_V3, running " + out[0] in out[1]
