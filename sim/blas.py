@@ -54,8 +54,10 @@ def numpy_simd() -> list[str]:
     """numpy's SIMD dispatch levels in use in this process (e.g. ["X86_V3"] under the pin,
     ["X86_V3", "X86_V4", "AVX512_ICL"] on an AVX-512 CPU without it); [] where numpy does
     not say."""
+    import importlib
+
     try:
-        from numpy._core import _multiarray_umath as umath
+        umath = importlib.import_module("numpy._core._multiarray_umath")
     except ImportError:
         return []
     features = getattr(umath, "__cpu_features__", {})
