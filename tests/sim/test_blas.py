@@ -17,19 +17,25 @@ def test_this_process_runs_the_pinned_kernel():
     assert blas.core() == os.environ.get("OPENBLAS_CORETYPE") == blas.KERNEL
 
 
-@pytest.mark.skipif(not X86, reason="the kernel is pinned on x86-64 only")
-def test_numpy_first_keeps_the_cpu_s_kernel_and_the_manifest_says_so():
-    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+def _numpy_first(unset: tuple[str, ...], what: str, manifest: str) -> list[str]:
+    """A fresh process without ``unset`` that imports numpy before our packages: it prints
+    ``what`` (a sim.blas expression) and the version_mismatches of ``manifest``."""
+    env = {k: v for k, v in os.environ.items() if k not in unset}
     code = (
         "import numpy\n"
         "from bench.manifest import version_mismatches\n"
         "from sim import blas\n"
-        "print(blas.core())\n"
-        "print(version_mismatches({'blas_core': 'NoSuchCore'}))\n"
+        f"print({what})\n"
+        f"print(version_mismatches({manifest}))\n"
     )
-    out = subprocess.run(
+    return subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     ).stdout.splitlines()
+
+
+@pytest.mark.skipif(not X86, reason="the kernel is pinned on x86-64 only")
+def test_numpy_first_keeps_the_cpu_s_kernel_and_the_manifest_says_so():
+    out = _numpy_first(("OPENBLAS_CORETYPE",), "blas.core()", "{'blas_core': 'NoSuchCore'}")
     assert out[0]  # the kernel numpy picked for this CPU, named
     assert "OpenBLAS kernel: results made with NoSuchCore, running " + out[0] in out[1]
 
@@ -57,16 +63,8 @@ def test_numpy_runs_its_avx2_loops_whose_arctan_and_exp_are_libm_s():
 
 @pytest.mark.skipif(not AVX512, reason="needs an AVX-512 CPU to see numpy's own dispatch")
 def test_numpy_first_on_an_avx512_cpu_runs_its_avx512_loops_and_the_manifest_says_so():
-    env = {k: v for k, v in os.environ.items() if k not in blas.PINNED}
-    code = (
-        "import numpy\n"
-        "from bench.manifest import version_mismatches\n"
-        "from sim import blas\n"
-        "print(' '.join(blas.numpy_simd()))\n"
-        "print(version_mismatches({'numpy_simd': ['X86_V3']}))\n"
+    out = _numpy_first(
+        tuple(blas.PINNED), "' '.join(blas.numpy_simd())", "{'numpy_simd': ['X86_V3']}"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
-    ).stdout.splitlines()
     assert "X86_V4" in out[0].split()
     assert "numpy SIMD: results made with X86_V3, running " + out[0] in out[1]
