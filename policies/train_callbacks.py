@@ -104,11 +104,15 @@ def make_callbacks(
             return True
 
     class Terms(BaseCallback):
-        """Log reward terms, terminations and residual size; append the learning curve."""
+        """Log reward terms, terminations and residual size; append the learning curve (its
+        ``wall_s`` counts the run's time before a resume too)."""
 
         def _on_training_start(self) -> None:
             self._reset()
             self.episodes = 0
+            state = run_dir / STATE_FILE
+            before = json.loads(state.read_text()) if state.is_file() else {}
+            self.wall_before = float(before.get("wall_s_before", 0.0))
 
         def _reset(self) -> None:
             self.sums: dict[str, float] = defaultdict(float)
@@ -134,7 +138,7 @@ def make_callbacks(
             n = max(self.n, 1)
             row: dict[str, Any] = {
                 "timesteps": self.num_timesteps,
-                "wall_s": round(time.perf_counter() - wall0, 2),
+                "wall_s": round(self.wall_before + time.perf_counter() - wall0, 2),
                 "episodes": self.episodes,
                 "progress": round(self.num_timesteps / total, 4),
                 "residual_norm_mean": self.sums["residual_norm"] / n,

@@ -181,3 +181,6 @@ def test_a_run_resumed_past_its_critic_warmup_trains_its_actor(tmp_path):
     assert actor
     assert not all(torch.equal(before[n], after[n]) for n in actor)
     assert json.loads((out / "manifest.json").read_text())["resumed_with"] == ["two"]
+    curve = np.genfromtxt(run / "learning_curve.csv", delimiter=",", names=True)
+    assert list(curve["timesteps"]) == [64, 128, 192, 256, 320]
+    assert np.all(np.diff(curve["wall_s"]) > 0)  # the resumed rows go on from the first run's
