@@ -536,10 +536,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     p.add_argument(
         "--cell-action",
-        choices=CELL_ACTIONS,
         default=d.cell_action,
-        help="the cell actor's action while training: the softmax mean (residual_v6's) or a "
-        "categorical cell per leg (policies.cellcat)",
+        help=f"the cell actor's action while training ({', '.join(CELL_ACTIONS)}): the "
+        "softmax mean (residual_v6's) or a categorical cell per leg (policies.cellcat)",
     )
     p.add_argument(
         "--cell-temperature-final",

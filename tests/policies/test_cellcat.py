@@ -185,3 +185,20 @@ def test_a_categorical_run_trains_end_to_end_and_deploys_its_best_cell(tmp_path)
         want = policy.model.policy.get_distribution(xt).mode().numpy()
     policy.model.policy.mlp_extractor.hard = True
     np.testing.assert_allclose(got, np.clip(want, -1, 1), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--cell-action", "argmax"], "valid: mean, categorical"),
+        (["--cell-temperature-final", "-1"], "cell_temperature_final must be > 0"),
+    ],
+)
+def test_the_training_command_refuses_a_bad_cell_action_in_one_line(tmp_path, capsys, argv, says):
+    from policies.train import main
+
+    out = tmp_path / "ckpt"
+    assert main([*argv, "--out", str(out), "--run-dir", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0]
+    assert not out.exists() and not (tmp_path / "run").exists()
