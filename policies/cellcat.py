@@ -25,7 +25,7 @@ import torch
 from stable_baselines3.common.distributions import Distribution
 from torch import nn
 
-N_LEGS = 4
+from policies.legnet import N_LEGS
 
 
 class CellCategorical(Distribution):

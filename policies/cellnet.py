@@ -42,9 +42,8 @@ from torch import nn
 
 from policies.cellcat import CellCategorical
 from policies.cellcat import imitation_loss as cell_imitation_loss
-from policies.legnet import _mlp
+from policies.legnet import N_LEGS, _mlp
 
-N_LEGS = 4
 PRIOR = {"safe": 300.0, "feasible": 150.0, "dist": 50.0, "forward": 0.5, "outward": 0.15}
 """Initial scores: with the convolution's output 0 (its last layer starts at zero), the
 softmax is the teacher's rule (policies.cells): a safe cell outscores an unsafe one by 300
