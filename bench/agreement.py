@@ -10,7 +10,10 @@ Reads ``trials.csv`` of a results directory (bench.compare's) and prints, as mar
    ("any") and those every planner walks ("all");
 3. every pair of planners on the trials both ran: only A walked : only B walked, the exact
    McNemar p (bench.stats.paired_success) and the disagreement, the share of trials on
-   which the two differ.
+   which the two differ;
+4. for a grid of several commands (``bench.compare --vx 0.49,0.5,0.51``: replicates of
+   each terrain seed), per planner the terrain seeds walked at exactly k of the m commands
+   and those whose outcome every command shares.
 
 A grid of near-identical planners on which the counts of (2) pile up at 0 and n says the
 trials decide the outcome; counts spread over 1 … n − 1 say small changes of the footholds
@@ -73,6 +76,30 @@ def pair_table(df: pd.DataFrame, planners: list[str]) -> pd.DataFrame:
     return t[["a", "b", "pairs", "a_only", "b_only", "p_mcnemar", "disagree"]]
 
 
+COMMAND_COLUMNS = ("vx", "vy", "yaw_rate")
+"""The pairing columns of a trial's command: a grid with several (bench.compare --vx 0.49,0.5)
+runs replicates of each terrain seed."""
+
+
+def replicate_table(df: pd.DataFrame, planners: list[str]) -> pd.DataFrame | None:
+    """Per planner (rows), the terrain seeds (trials up to the command) walked at exactly k
+    of the grid's m commands, k = 0 … m (columns), and "same": those whose outcome is the
+    same at every command (k = 0 or m). None for a grid of one command."""
+    keys = [c for c in PAIR_COLUMNS if c not in COMMAND_COLUMNS]
+    sub = df[df.planner.isin(planners)]
+    m = len(sub[list(COMMAND_COLUMNS)].drop_duplicates())
+    if m < 2:
+        return None
+    seed = sub[keys].astype(str).fillna("").agg("|".join, axis=1)
+    per = sub.assign(seed_key=seed).groupby(["planner", "seed_key"], sort=False).success
+    k = per.sum()[per.count() == m].astype(int)  # the seeds run at every command
+    table = pd.crosstab(k.index.get_level_values("planner"), k.to_numpy())
+    table = table.reindex(index=planners, columns=range(m + 1), fill_value=0)
+    table["same"] = table[0] + table[m]
+    table["seeds"] = table[list(range(m + 1))].sum(axis=1)
+    return table
+
+
 def _markdown(df: pd.DataFrame, index_name: str) -> str:
     cols = [str(c) for c in df.columns]
     lines = [f"| {index_name} | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 1)]
@@ -98,16 +125,23 @@ def report(df: pd.DataFrame, planners: list[str]) -> str:
     ).drop(columns="b_only")
     pairs = pairs.rename(columns={"a_only": "only a : only b"}).set_index("a")
     n = len(planners)
-    return "\n\n".join(
-        [
-            f"Successes of {n} planners on the {len(wide)} trials all of them ran:",
-            _markdown(succ.astype(int), "family"),
-            f"Trials walked by exactly k of the {n} planners:",
-            _markdown(counts.astype(int), "family"),
-            "Pairs (exact McNemar; disagree: share of the trials on which the two differ):",
-            _markdown(pairs, "a"),
+    parts = [
+        f"Successes of {n} planners on the {len(wide)} trials all of them ran:",
+        _markdown(succ.astype(int), "family"),
+        f"Trials walked by exactly k of the {n} planners:",
+        _markdown(counts.astype(int), "family"),
+        "Pairs (exact McNemar; disagree: share of the trials on which the two differ):",
+        _markdown(pairs, "a"),
+    ]
+    reps = replicate_table(df, planners)
+    if reps is not None:
+        m = max(c for c in reps.columns if isinstance(c, int))
+        parts += [
+            f"Terrain seeds walked at exactly k of the {m} commands (same: the outcome is the "
+            "same at every command):",
+            _markdown(reps.astype(int), "planner"),
         ]
-    )
+    return "\n\n".join(parts)
 
 
 def main(argv: list[str] | None = None) -> int:

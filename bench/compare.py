@@ -118,7 +118,13 @@ def parser() -> OneLineParser:
     p.add_argument("--seeds", type=int, default=DEFAULT_SEEDS, help="how many seeds")
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--duration", type=float, default=DEFAULT_DURATION, help="[s] per trial")
-    p.add_argument("--vx", type=float, default=0.5, help="[m/s]")
+    p.add_argument(
+        "--vx",
+        type=comma_list(float, "numbers"),
+        default=(0.5,),
+        help="[m/s]; a comma list runs every trial at each speed (e.g. 0.49,0.5,0.51: "
+        "replicates of each terrain seed, whose outcomes differ at high difficulty)",
+    )
     p.add_argument("--vy", type=float, default=0.0, help="[m/s]")
     p.add_argument("--yaw-rate", type=float, default=0.0, help="[rad/s]")
     p.add_argument("--path", default=None, help="reference path instead of a velocity")
@@ -156,7 +162,7 @@ def grid_from_args(a: argparse.Namespace) -> GridConfig:
         seeds=a.seeds,
         first_seed=a.first_seed,
         duration=a.duration,
-        commands=((a.vx, a.vy, a.yaw_rate),),
+        commands=tuple((vx, a.vy, a.yaw_rate) for vx in a.vx),
         path=a.path,
         gait=a.gait,
         terrain_file=a.terrain_file,

@@ -152,6 +152,8 @@ class GridConfig:
             raise ConfigError(f"unknown gait {self.gait!r}; valid gaits: {', '.join(GAIT_NAMES)}")
         if not self.commands and self.path is None:
             raise ConfigError("no velocity command given")
+        if len(set(map(tuple, self.commands))) != len(self.commands):
+            raise ConfigError(f"a velocity command is given twice: {list(self.commands)}")
         checkpoint = self.checkpoint
         if checkpoint is not None:
             if not Path(checkpoint).exists():

@@ -71,3 +71,23 @@ def test_cli_on_a_committed_grid_and_bad_input(capsys):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "quadsdk, residual" in err and "zz" in err
     assert agreement.main([str(ROOT / "results" / "no_such_grid")]) == 2
+
+
+def test_replicates_count_the_seeds_whose_outcome_every_command_shares():
+    """Two commands (vx 0.5, 0.45) of the stones grid: at 0.45 planner a walks seeds 0-2
+    (at 0.5: 0-5), b every seed (3-8), c none (0-1)."""
+    fast = _grid()
+    fast = fast[fast.terrain == "stones"]
+    slow = fast.copy()
+    slow["vx"] = 0.45
+    walk = {"a": range(0, 3), "b": range(0, 10), "c": range(0)}
+    slow["success"] = [s in walk[p] for s, p in zip(slow.seed, slow.planner, strict=True)]
+    fast = fast.assign(vx=0.5)
+    t = agreement.replicate_table(pd.concat([fast, slow]), ["a", "b", "c"])
+    assert t is not None
+    # a: 0-2 both, 3-5 one, 6-9 none; b: 3-8 both, the rest one; c: 0-1 one, 2-9 none
+    assert t.loc["a", [0, 1, 2, "same", "seeds"]].tolist() == [4, 3, 3, 7, 10]
+    assert t.loc["b", [0, 1, 2, "same"]].tolist() == [0, 4, 6, 6]
+    assert t.loc["c", [0, 1, 2, "same"]].tolist() == [8, 2, 0, 8]
+    assert agreement.replicate_table(fast, ["a", "b"]) is None  # one command
+    assert "exactly k of the 2 commands" in agreement.report(pd.concat([fast, slow]), ["a", "b"])

@@ -26,6 +26,21 @@ def test_every_planner_meets_the_same_trials_in_grid_order():
     assert build_grid(cfg) == specs
 
 
+def test_several_speeds_replicate_every_trial_paired_by_speed():
+    """bench.compare --vx 0.49,0.5,0.51: each terrain seed at each speed, every planner on
+    each; the trials of one speed are the one-speed grid's."""
+    from bench import compare
+
+    argv = ["--terrain", "gaps", "--difficulties", "0.75", "--seeds", "2", "--first-seed", "510"]
+    grid = compare.grid_from_args(compare.parser().parse_args([*argv, "--vx", "0.49,0.5,0.51"]))
+    specs = build_grid(grid.resolved())
+    assert grid.commands == ((0.49, 0.0, 0.0), (0.5, 0.0, 0.0), (0.51, 0.0, 0.0))
+    assert len(specs) == 2 * 3 * len(available_planners())
+    assert len({s.trial_id for s in specs}) == len(specs)
+    one = build_grid(compare.grid_from_args(compare.parser().parse_args(argv)).resolved())
+    assert [s for s in specs if s.vx == 0.5] == one  # the default speed's trials, unchanged
+
+
 def test_user_terrain_file_and_carried_fields(tmp_path):
     path = tmp_path / "hf.npy"
     np.save(path, np.zeros((50, 60)))
@@ -56,6 +71,7 @@ def test_user_terrain_file_and_carried_fields(tmp_path):
         ({"terrain_file": "/no/such.npy", "terrain_resolution": 0.04}, "no such file"),
         ({"path": "zigzag"}, "valid paths"),
         ({"difficulties": (0.5, 0.5)}, "twice"),
+        ({"commands": ((0.5, 0.0, 0.0), (0.5, 0.0, 0.0))}, "twice"),
     ],
 )
 def test_bad_input_names_the_valid_choices(kw, message):
