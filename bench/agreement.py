@@ -1,8 +1,9 @@
 """How much of a grid's outcome is the planner and how much is the trial: agreement tables.
 
-    python -m bench.agreement results/teacher_variants_075 [--planners a,b,...]
+    python -m bench.agreement results/teacher_variants_075 [MORE_DIRS ...] [--planners a,b,...]
 
-Reads ``trials.csv`` of a results directory (bench.compare's) and prints, as markdown:
+Reads ``trials.csv`` of one or more results directories (bench.compare's; several: grids of
+the same trials, each planner in one of them) and prints, as markdown:
 
 1. per family, the successes of each planner (columns in grid order);
 2. how many of the planners walk each trial: the number of trials walked by exactly k of
@@ -144,9 +145,25 @@ def report(df: pd.DataFrame, planners: list[str]) -> str:
     return "\n\n".join(parts)
 
 
+def combined(frames: list[pd.DataFrame], where: list[Path]) -> pd.DataFrame:
+    """The rows of several grids of the same trials; a planner may come from one only."""
+    seen: dict[str, Path] = {}
+    for df, path in zip(frames, where, strict=True):
+        for planner in planners_of(df):
+            if planner in seen:
+                raise ConfigError(f"planner {planner!r} is in both {seen[planner]} and {path}")
+            seen[planner] = path
+    return pd.concat(frames, ignore_index=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog="python -m bench.agreement", description=__doc__.split("\n")[0])
-    p.add_argument("results", type=Path, help="a results directory (or its trials.csv)")
+    p.add_argument(
+        "results",
+        type=Path,
+        nargs="+",
+        help="results directories (or their trials.csv) of the same trials, each planner in one",
+    )
     p.add_argument(
         "--planners",
         default=None,
@@ -154,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     a = p.parse_args(argv)
     try:
-        df = _load(a.results)
+        df = combined([_load(r) for r in a.results], a.results)
         df = df.assign(planner=df.planner.map(display_name))  # class names for references
         present = planners_of(df)
         planners = present if a.planners is None else [s for s in a.planners.split(",") if s]

@@ -80,7 +80,9 @@ def cpu_info() -> dict[str, Any]:
 
 def _default_checkpoint(grid: dict[str, Any]) -> dict[str, Any] | None:
     """The residual planner's committed default checkpoint, when the grid uses it."""
-    if grid.get("checkpoint") or "residual" not in grid.get("planners", ()):
+    from planners import LEARNED_PLANNERS
+
+    if grid.get("checkpoint") or not set(LEARNED_PLANNERS) & set(grid.get("planners", ())):
         return None
     try:
         from policies.residual import DEFAULT_CHECKPOINT

@@ -45,7 +45,13 @@ PLANNERS: dict[str, Callable[..., FootstepPlanner] | str] = {
     "residual": "policies.residual:planner_from_checkpoint",
 }
 """Built-in planners: a factory, or a ``module:attribute`` reference imported on first use."""
-LEARNED_PLANNERS = ("residual",)
+VARIANTS: dict[str, str] = {
+    "residual_100hz": "policies.residual:planner_every_plan",
+}
+"""Named variants of a built-in, valid wherever a planner is named but not in a grid's
+default set of planners (`PLANNERS`): ``residual_100hz``, the residual planner asking its
+policy at every planner call (policies.residual.planner_every_plan)."""
+LEARNED_PLANNERS = ("residual", "residual_100hz")
 """Planners that take a `checkpoint=` argument."""
 
 
@@ -72,7 +78,8 @@ def plugin_names() -> tuple[str, ...]:
 
 def planner_names() -> tuple[str, ...]:
     """Every planner name that resolves without a reference: built-ins, then plugins."""
-    return tuple(PLANNERS) + tuple(n for n in plugin_names() if n not in PLANNERS)
+    named = (*PLANNERS, *VARIANTS)
+    return named + tuple(n for n in plugin_names() if n not in named)
 
 
 def display_name(name: str) -> str:
@@ -132,6 +139,8 @@ def planner_factory(name: str) -> Callable[..., FootstepPlanner]:
     if name in PLANNERS:
         f = PLANNERS[name]
         return load_reference(f) if isinstance(f, str) else f
+    if name in VARIANTS:
+        return load_reference(VARIANTS[name])
     if is_reference(name):
         return load_reference(name)
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
@@ -175,6 +184,7 @@ def make_planner(name: str, **cfg: Any) -> FootstepPlanner:
 __all__ = [
     "ENTRY_POINT_GROUP",
     "LEARNED_PLANNERS",
+    "VARIANTS",
     "PLANNERS",
     "display_name",
     "is_reference",

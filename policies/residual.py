@@ -34,6 +34,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from episode.loop import PLAN_EVERY
 from planners.base import PlanContext
 from planners.raibert import RaibertPlanner
 from planners.residual import ResidualPlanner
@@ -41,6 +42,7 @@ from policies.env import ACTION_SPACE, EnvConfig, observation_space
 from policies.features import observe
 from policies.teacher import TeacherPlanner
 from sim.exceptions import ConfigError
+from sim.mjcf import ContactParams
 from sim.provenance import file_sha256
 
 FORMAT = "stepbench-residual-v1"
@@ -377,11 +379,14 @@ def deploy_of(directory: Path, manifest: dict[str, Any]) -> dict[str, bool]:
 
 
 # --------------------------------------------------------------------------- planner
-def planner_from_checkpoint(checkpoint: str | Path | None = None) -> ResidualPlanner:
+def planner_from_checkpoint(
+    checkpoint: str | Path | None = None, query_period: float | None = None
+) -> ResidualPlanner:
     """The residual planner of a checkpoint (None: the committed default): the Raibert prior,
     guards, action scaling, swing hold and policy period of the checkpoint's EnvConfig, so
     the planner runs what the policy was trained on, with the manifest's ``deploy``
-    switches (DEPLOY_FIELDS) on top. Raises ConfigError."""
+    switches (DEPLOY_FIELDS) on top. ``query_period`` [s] asks the policy that often
+    instead of once per its training period (see `planner_every_plan`). Raises ConfigError."""
     policy = load_policy(checkpoint)
     deploy = deploy_of(policy.directory, policy.manifest)
     cfg = dataclasses.replace(
@@ -389,12 +394,31 @@ def planner_from_checkpoint(checkpoint: str | Path | None = None) -> ResidualPla
         hazard_only=deploy.get("hazard_only", False),
         guard_moved_only=deploy.get("guard_moved_only", False),
     )
+    if query_period is not None:
+        cfg = dataclasses.replace(cfg, policy_dt=float(query_period))
     hazard = policy.unsafe if cfg.hazard_only else None
     return ResidualPlanner(RaibertPlanner(policy.env_cfg.prior), policy, cfg, hazard)
 
 
+PLAN_PERIOD = PLAN_EVERY * ContactParams().timestep
+"""Seconds between two planner calls of the episode loop (0.01 s: 100 Hz)."""
+
+
+def planner_every_plan(checkpoint: str | Path | None = None) -> ResidualPlanner:
+    """The planner ``residual_100hz``: a checkpoint's residual planner that asks its policy
+    at every planner call (`PLAN_PERIOD`) instead of once per training period (0.05 s) and
+    holding the action in between. The action is an offset from the Raibert foothold, which
+    moves with the body: held for 0.05 s at 0.5 m/s, a chosen cell drifts by up to 2.5 cm,
+    onto a rim it was chosen to avoid. Asked every 0.01 s, residual_v6 walks 95 of 240
+    validation trials at 0.75 (gaps, stones, rough, mixed at 0.49, 0.5 and 0.51 m/s; seeds
+    510-529) against 74 at its training period (53 : 32, p = 0.030) and quadsdk's 92
+    (docs/training.md, top). The policy, its training and its observations are unchanged."""
+    return planner_from_checkpoint(checkpoint, query_period=PLAN_PERIOD)
+
+
 __all__ = [
     "CELL_CHOICES",
+    "PLAN_PERIOD",
     "DEFAULT_CHECKPOINT",
     "DEFAULT_DEPLOY",
     "DEPLOY_FIELDS",
@@ -406,6 +430,7 @@ __all__ = [
     "deploy_of",
     "file_sha256",
     "load_policy",
+    "planner_every_plan",
     "planner_from_checkpoint",
     "read_manifest",
     "write_manifest",

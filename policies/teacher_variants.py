@@ -25,7 +25,8 @@ policies.teacher_variants:ClassName``. A planner alone is not what a student of 
 the residual planner composes the action with Raibert's footholds through its own guards, dead
 zone and swing hold. ``AsResidual`` subclasses run a teacher exactly so, its label as the
 policy (the training environment's label, ``policies.teacher.teacher_action``, asked every
-policy period): the student that imitates it without error.
+policy period, or at every planner call for the ``…100Hz`` ones): the student that imitates
+it without error.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from planners.raibert import RaibertConfig, RaibertPlanner
 from planners.residual import ResidualPlanner
 from planners.traversability import TraversabilityMap
 from policies.env_config import EnvConfig
+from policies.residual import PLAN_PERIOD
 from policies.teacher import TeacherPlanner, teacher_action
 
 
@@ -114,6 +116,9 @@ class AsResidual(ResidualPlanner):
     guard_moved_only), the teacher's label its policy. Subclasses name the teacher."""
 
     name = "as_residual"
+    query_period: float | None = None
+    """Ask the teacher this often [s] instead of once per the environment's policy period
+    (policies.residual.planner_every_plan: ``PLAN_PERIOD``, every planner call)."""
 
     def make_teacher(self, env: EnvConfig) -> FootstepPlanner:
         """The teacher (the training environment's own for the default)."""
@@ -124,6 +129,8 @@ class AsResidual(ResidualPlanner):
         self.teacher = self.make_teacher(env)
         self._action = env.action
         cfg = dataclasses.replace(env.residual(), guard_moved_only=True)
+        if self.query_period is not None:
+            cfg = dataclasses.replace(cfg, policy_dt=self.query_period)
         super().__init__(RaibertPlanner(env.prior), self._label, cfg)
 
     def reset(self, seed: int = 0) -> None:
@@ -160,6 +167,31 @@ class QuadSDKAroundRaibertNoHysteresisAsResidual(AsResidual):
         return QuadSDKAroundRaibert(QuadSDKConfig(prev_weight=0.0), prior=env.prior)
 
 
+class TeacherAsResidual100Hz(TeacherAsResidual):
+    """TeacherAsResidual asked at every planner call."""
+
+    name = "teacher_as_residual_100hz"
+    query_period = PLAN_PERIOD
+
+
+class QuadSDKAroundRaibertNoHysteresisAsResidual100Hz(QuadSDKAroundRaibertNoHysteresisAsResidual):
+    """QuadSDKAroundRaibertNoHysteresisAsResidual asked at every planner call."""
+
+    name = "quadsdk_around_raibert_no_hysteresis_as_residual_100hz"
+    query_period = PLAN_PERIOD
+
+
+class TeacherQuadSDKValidityAsResidual100Hz(AsResidual):
+    """TeacherQuadSDKValidity (the teacher's cells on Quad-SDK's map: the rule a cell student
+    of it starts from) as the residual, asked at every planner call."""
+
+    name = "teacher_quadsdk_validity_as_residual_100hz"
+    query_period = PLAN_PERIOD
+
+    def make_teacher(self, env: EnvConfig) -> FootstepPlanner:
+        return TeacherQuadSDKValidity(prior=env.prior, grid=env.obs.cell_grid())
+
+
 VARIANTS: dict[str, type] = {
     cls.name: cls
     for cls in (
@@ -172,6 +204,9 @@ VARIANTS: dict[str, type] = {
         TeacherAsResidual,
         QuadSDKAroundRaibertAsResidual,
         QuadSDKAroundRaibertNoHysteresisAsResidual,
+        TeacherAsResidual100Hz,
+        QuadSDKAroundRaibertNoHysteresisAsResidual100Hz,
+        TeacherQuadSDKValidityAsResidual100Hz,
     )
 }
 """The variants by name."""
@@ -181,11 +216,14 @@ __all__ = [
     "AsResidual",
     "QuadSDKAroundRaibertAsResidual",
     "QuadSDKAroundRaibertNoHysteresisAsResidual",
+    "QuadSDKAroundRaibertNoHysteresisAsResidual100Hz",
     "TeacherAsResidual",
+    "TeacherAsResidual100Hz",
     "QuadSDKAroundRaibert",
     "QuadSDKAroundRaibertGuardAll",
     "QuadSDKAroundRaibertNoHysteresis",
     "TeacherQuadSDKNominal",
     "TeacherQuadSDKValidity",
+    "TeacherQuadSDKValidityAsResidual100Hz",
     "TeacherWideRim",
 ]

@@ -91,3 +91,16 @@ def test_replicates_count_the_seeds_whose_outcome_every_command_shares():
     assert t.loc["c", [0, 1, 2, "same"]].tolist() == [8, 2, 0, 8]
     assert agreement.replicate_table(fast, ["a", "b"]) is None  # one command
     assert "exactly k of the 2 commands" in agreement.report(pd.concat([fast, slow]), ["a", "b"])
+
+
+def test_several_directories_join_and_a_planner_in_two_is_an_error(tmp_path, capsys):
+    src = pd.read_csv(ROOT / "results" / "validation_075" / "trials.csv", dtype=str)
+    for planner in ("quadsdk", "residual"):
+        d = tmp_path / planner
+        d.mkdir()
+        src[src.planner == planner].to_csv(d / "trials.csv", index=False)
+    assert agreement.main([str(tmp_path / "quadsdk"), str(tmp_path / "residual")]) == 0
+    assert "| quadsdk | residual | 140 | 21 : 11 |" in capsys.readouterr().out
+    v = str(ROOT / "results" / "validation_075")
+    assert agreement.main([v, str(tmp_path / "residual")]) == 2
+    assert "in both" in capsys.readouterr().err

@@ -77,3 +77,20 @@ def test_user_terrain_file_and_carried_fields(tmp_path):
 def test_bad_input_names_the_valid_choices(kw, message):
     with pytest.raises(ConfigError, match=message):
         build_grid(GridConfig(**kw))
+
+
+def test_a_named_variant_is_valid_but_not_in_the_default_grid():
+    """residual_100hz (planners.registry.VARIANTS) resolves wherever a planner is named and
+    takes a checkpoint, but a grid without --planners runs the built-ins only, so the
+    committed grids' configurations (and their --resume) are unchanged."""
+    from planners.registry import LEARNED_PLANNERS, VARIANTS, planner_names
+
+    assert "residual_100hz" in VARIANTS and "residual_100hz" in LEARNED_PLANNERS
+    assert "residual_100hz" in planner_names()
+    assert "residual_100hz" not in available_planners()
+    assert GridConfig().resolved().planners == available_planners()
+    grid = GridConfig(
+        planners=("residual_100hz", "quadsdk"), terrains=("flat",), difficulties=(0.0,), seeds=1
+    )
+    specs = build_grid(grid.resolved())
+    assert [s.planner for s in specs] == ["residual_100hz", "quadsdk"]

@@ -226,6 +226,33 @@ def test_the_deployed_residual_leaves_safe_ground_to_raibert():
         assert rows["residual"][col] == rows["raibert"][col]
 
 
+def test_residual_100hz_asks_its_policy_at_every_planner_call():
+    """The registered residual_100hz is the committed checkpoint's planner with the policy
+    asked every 0.01 s (every planner call) instead of every 0.05 s; nothing else differs."""
+    import dataclasses
+
+    from episode.loop import PLAN_EVERY
+    from policies.residual import PLAN_PERIOD
+
+    slow, fast = make_planner("residual"), make_planner("residual_100hz")
+    assert PLAN_PERIOD == pytest.approx(0.01)
+    assert fast.cfg == dataclasses.replace(slow.cfg, policy_dt=PLAN_PERIOD)
+    assert fast.policy.directory == slow.policy.directory == DEFAULT_CHECKPOINT
+    from episode import Episode
+    from planners.raibert import RaibertPlanner
+
+    env = ResidualFootstepEnv(EnvConfig(episode_time=1.0))
+    env.reset(seed=0, options={"terrain": "gaps", "difficulty": 0.6})
+    ep = Episode(env.terrain, RaibertPlanner(), seed=0, duration=1.0, command=env.command)
+    queries = {"slow": 0, "fast": 0}
+    for _ in range(10):  # 0.1 s of planner calls
+        ctx = ep.context()
+        queries["slow"] += slow.plan(ctx).counters["policy_queries"]
+        queries["fast"] += fast.plan(ctx).counters["policy_queries"]
+        ep.advance(PLAN_EVERY)
+    assert queries == {"slow": 2, "fast": 10}
+
+
 def _one_line_config_error(fn, match):
     with pytest.raises(ConfigError, match=match) as exc:
         fn()

@@ -61,3 +61,19 @@ def test_every_variant_plans_finite_footholds(name):
     assert planner.name == name
     plan = planner.plan(ctx)
     assert plan.footholds.shape == (4, 3) and np.all(np.isfinite(plan.footholds))
+
+
+def test_as_residual_runs_the_teacher_through_the_residual_planner():
+    """The student without imitation error: the default environment's residual planner (its
+    period, or every planner call for the 100Hz ones) whose action is the teacher's label."""
+    from planners.residual import ResidualPlanner
+
+    env, ctx = _ctx("gaps", 0.6)
+    slow, fast = tv.TeacherAsResidual(), tv.TeacherAsResidual100Hz()
+    assert isinstance(slow, ResidualPlanner) and isinstance(slow.teacher, TeacherPlanner)
+    assert slow.cfg.policy_dt == env.cfg.policy_dt and fast.cfg.policy_dt == pytest.approx(0.01)
+    assert slow.cfg.guard_moved_only and not slow.cfg.hazard_only
+    # its first plan is the teacher's label composed with Raibert's footholds
+    plan = slow.plan(ctx)
+    label = env.teacher_action()  # the environment's own teacher, same state
+    np.testing.assert_allclose(plan.residual[:, 0:2] != 0.0, label.reshape(4, 3)[:, 0:2] != 0.0)
