@@ -36,3 +36,13 @@ def test_committed_trial_replays_to_its_row(trial_id):
     recorded, replayed = replay(REFERENCE, trial_id)
     tol = 1e-6 if recorded["planner"] == "residual" else 0.0
     assert differences(recorded, replayed, tol) == []
+
+
+def test_a_committed_residual_100hz_trial_replays_to_its_row():
+    """The shortest simulated held-out trial of residual_100hz (planners.registry.VARIANTS)."""
+    heldout = REFERENCE.parent / "heldout_100hz"
+    df = read_csv(heldout / "trials.csv")
+    df = df[~df.outcome.isin(NOT_SIMULATED)].sort_values(["duration_s", "trial_id"])
+    recorded, replayed = replay(heldout, str(df.trial_id.iloc[0]))
+    assert recorded["planner"] == "residual_100hz"
+    assert differences(recorded, replayed, 1e-6) == []
