@@ -34,18 +34,22 @@ import pandas as pd
 from bench.compare import OneLineParser
 from bench.schema import PAIR_COLUMNS
 from bench.stats import paired_success, planners_of
-from bench.verdict import _load, _order
+from bench.verdict import family_order, load_trials
 from planners.registry import display_name
 from sim.exceptions import ConfigError, StepbenchError
+
+
+def _keys(df: pd.DataFrame, columns: list[str]) -> pd.Series:
+    """One string per row of ``columns`` joined: the pairing columns hold NaNs (no path, no
+    terrain file), which a pivot's or a groupby's index would drop."""
+    return df[columns].astype(str).fillna("").agg("|".join, axis=1)
 
 
 def common_trials(df: pd.DataFrame, planners: list[str]) -> pd.DataFrame:
     """Success (bool) per trial (rows: terrain and the trial's PAIR_COLUMNS joined) and
     planner (columns), the trials every one of ``planners`` ran."""
     sub = df[df.planner.isin(planners)]
-    # one string per trial: the pairing columns hold NaNs (no path, no terrain file), which
-    # a pivot's index would drop
-    trial = sub[list(PAIR_COLUMNS)].astype(str).fillna("").agg("|".join, axis=1)
+    trial = _keys(sub, list(PAIR_COLUMNS))
     wide = (
         sub.assign(trial=trial)
         .drop_duplicates(["terrain", "trial", "planner"])
@@ -91,7 +95,7 @@ def replicate_table(df: pd.DataFrame, planners: list[str]) -> pd.DataFrame | Non
     m = len(sub[list(COMMAND_COLUMNS)].drop_duplicates())
     if m < 2:
         return None
-    seed = sub[keys].astype(str).fillna("").agg("|".join, axis=1)
+    seed = _keys(sub, keys)
     per = sub.assign(seed_key=seed).groupby(["planner", "seed_key"], sort=False).success
     k = per.sum()[per.count() == m].astype(int)  # the seeds run at every command
     table = pd.crosstab(k.index.get_level_values("planner"), k.to_numpy())
@@ -114,7 +118,7 @@ def report(df: pd.DataFrame, planners: list[str]) -> str:
     wide = common_trials(df, planners)
     if wide.empty:
         raise ConfigError("no trial was run by every planner listed")
-    order = [t for t in _order(df) if t in set(wide.index.get_level_values("terrain"))]
+    order = [t for t in family_order(df) if t in set(wide.index.get_level_values("terrain"))]
     succ = wide.groupby(level="terrain").sum().reindex(order)
     succ.loc["all"] = succ.sum(axis=0)
     counts = walked_by_count(wide).reindex([*order, "all"])
@@ -171,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     a = p.parse_args(argv)
     try:
-        df = combined([_load(r) for r in a.results], a.results)
+        df = combined([load_trials(r) for r in a.results], a.results)
         df = df.assign(planner=df.planner.map(display_name))  # class names for references
         present = planners_of(df)
         planners = present if a.planners is None else [s for s in a.planners.split(",") if s]

@@ -33,7 +33,8 @@ ALPHA = 0.05
 """Significance level of the paired tests."""
 
 
-def _order(df: pd.DataFrame) -> list[str]:
+def family_order(df: pd.DataFrame) -> list[str]:
+    """The frame's families, the registry's first (sim.terrain_families.TERRAINS)."""
     from sim.terrain_families import TERRAINS
 
     present = list(dict.fromkeys(df.terrain))
@@ -51,7 +52,7 @@ def discordant(df: pd.DataFrame, a: str, b: str) -> tuple[int, int, float]:
 def success_table(df: pd.DataFrame, learned: str, before: pd.DataFrame | None = None) -> str:
     """Markdown: successes per family and planner, the learned planner's mean ‖a‖ [cm]."""
     planners = [p for p in dict.fromkeys(df.planner) if p != learned] + [learned]
-    fams = _order(df)
+    fams = family_order(df)
     head = [*planners, f"mean ‖a‖ of {learned}"]
     if before is not None:
         head[len(planners) - 1] = f"{learned} (before)"
@@ -96,7 +97,7 @@ def paired_table(df: pd.DataFrame, learned: str) -> str:
     for b in [p for p in dict.fromkeys(df.planner) if p != learned]:
         ao, bo, p = discordant(df, learned, b)
         sig, worse = [], []
-        for f in _order(df):
+        for f in family_order(df):
             fa, fb, fp = discordant(df[df.terrain == f], learned, b)
             if fp < ALPHA:
                 sig.append(f"{f} {fa} : {fb} (p = {fp:.2g})")
@@ -118,7 +119,8 @@ def with_baselines(df: pd.DataFrame, other: pd.DataFrame, learned: str) -> pd.Da
     return pd.concat([theirs, mine], ignore_index=True)
 
 
-def _load(path: Path) -> pd.DataFrame:
+def load_trials(path: Path) -> pd.DataFrame:
+    """A results directory's (or a file's) validated trials.csv. Raises ConfigError."""
     csv = path / "trials.csv" if path.is_dir() else path
     if not csv.is_file():
         raise ConfigError(f"no trials.csv at {path}")
@@ -139,13 +141,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     a = p.parse_args(argv)
     try:
-        df = _load(a.results)
+        df = load_trials(a.results)
         if a.baselines is not None:
-            df = with_baselines(df, _load(a.baselines), a.planner)
+            df = with_baselines(df, load_trials(a.baselines), a.planner)
         if a.planner not in set(df.planner):
             valid = ", ".join(dict.fromkeys(df.planner))
             raise ConfigError(f"planner {a.planner!r} not in {a.results}; valid: {valid}")
-        before = _load(a.before) if a.before is not None else None
+        before = load_trials(a.before) if a.before is not None else None
         if before is not None:
             keys = list(PAIR_COLUMNS)
             mine = df[df.planner == a.planner][keys]

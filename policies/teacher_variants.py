@@ -135,8 +135,7 @@ class AsResidual(ResidualPlanner):
 
     def reset(self, seed: int = 0) -> None:
         super().reset(seed)
-        if hasattr(self, "teacher"):
-            self.teacher.reset(seed)
+        self.teacher.reset(seed)
 
     def _label(self, ctx: PlanContext, nominal: np.ndarray) -> np.ndarray:
         plan: FootholdPlan = self.teacher.plan(ctx)
