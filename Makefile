@@ -45,7 +45,7 @@ three-leg: ## Lost-calf recovery figures: standing (4 legs x 10 seeds), trotting
 bench-smoke: ## Smoke benchmark: small grid, invariants checked (<= 5 min)
 	$(PY) -m bench.compare --smoke
 
-bench: ## Full reference benchmark: every planner x 7 families x 5 difficulties x 10 seeds
+bench: ## Full reference benchmark: raibert, quadsdk, residual_100hz x 7 families x 5 difficulties x 10 seeds
 	$(PY) -m bench.compare --terrain all --difficulties 0,0.25,0.5,0.75,1 --seeds 10 --duration 15 --out results/reference --resume
 
 heldout: ## The reference grid on held-out seeds 1000-1009 (never tuned or selected on)

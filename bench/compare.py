@@ -100,7 +100,9 @@ def parser() -> OneLineParser:
         "--planners",
         type=comma_list(str, "planner names"),
         default=(),
-        help="comma list (default: every registered planner); a name may be a plugin "
+        help="comma list (default: raibert,quadsdk,residual_100hz, planners.registry."
+        "DEFAULT_PLANNERS); a name may be a built-in (raibert, quadsdk, residual, "
+        "residual_100hz), a plugin "
         "(entry point stepbench.planners), package.module:ClassName or path/to/file.py:ClassName",
     )
     p.add_argument(

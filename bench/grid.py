@@ -63,10 +63,11 @@ def terrain_difficulties(terrain: str, difficulties: tuple[float, ...]) -> tuple
 
 
 def available_planners() -> tuple[str, ...]:
-    """Names in the planner registry now (import deferred: planners pull in the stack)."""
-    from planners import PLANNERS
+    """A grid's planners when it names none (planners.registry.DEFAULT_PLANNERS; import
+    deferred: planners pull in the stack)."""
+    from planners.registry import DEFAULT_PLANNERS
 
-    return tuple(PLANNERS)
+    return DEFAULT_PLANNERS
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """The benchmark's answer as markdown tables: successes per family, mean ‖a‖, paired tests.
 
-    python -m bench.verdict results/reference [--planner residual] [--before OLD_trials.csv]
+    python -m bench.verdict results/reference [--planner residual_100hz] [--before OLD_trials.csv]
     python -m bench.verdict NEW_RUN --baselines results/heldout   (a folder of one planner)
 
 Reads ``trials.csv`` of a results directory (bench.compare's) and prints, for the README:
@@ -27,6 +27,7 @@ import pandas as pd
 from bench.compare import OneLineParser
 from bench.schema import read_csv
 from bench.stats import PAIR_COLUMNS, mcnemar_exact, pair_frame
+from planners.registry import DEFAULT_LEARNED
 from sim.exceptions import ConfigError, StepbenchError
 
 ALPHA = 0.05
@@ -134,7 +135,11 @@ def load_trials(path: Path) -> pd.DataFrame:
 def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog="python -m bench.verdict", description=__doc__.split("\n")[0])
     p.add_argument("results", type=Path, help="a results directory (or its trials.csv)")
-    p.add_argument("--planner", default="residual", help="the learned planner (default residual)")
+    p.add_argument(
+        "--planner",
+        default=DEFAULT_LEARNED,
+        help=f"the learned planner (default {DEFAULT_LEARNED}, the default grid's)",
+    )
     p.add_argument("--before", type=Path, default=None, help="an earlier trials.csv to compare")
     p.add_argument(
         "--baselines", type=Path, default=None, help="the other planners' rows from here"

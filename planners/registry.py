@@ -5,7 +5,8 @@ each):
 
 - a built-in name: ``raibert``, ``quadsdk``, ``residual`` (``PLANNERS``; the residual
   planner's factory lives in policies and is imported only when it is asked for, so this
-  package never imports policies);
+  package never imports policies) or a variant of one (``VARIANTS``: ``residual_100hz``);
+  a grid runs ``DEFAULT_PLANNERS`` when it names none;
 - the name of an installed plugin: a distribution that declares an entry point in the
   ``stepbench.planners`` group, e.g. in its pyproject.toml::
 
@@ -48,11 +49,18 @@ PLANNERS: dict[str, Callable[..., FootstepPlanner] | str] = {
 VARIANTS: dict[str, str] = {
     "residual_100hz": "policies.residual:planner_every_plan",
 }
-"""Named variants of a built-in, valid wherever a planner is named but not in a grid's
-default set of planners (`PLANNERS`): ``residual_100hz``, the residual planner asking its
-policy at every planner call (policies.residual.planner_every_plan)."""
+"""Named variants of a built-in, valid wherever a planner is named: ``residual_100hz``, the
+residual planner asking its policy at every planner call (policies.residual.planner_every_plan)
+instead of once per the policy's training period."""
 LEARNED_PLANNERS = ("residual", "residual_100hz")
 """Planners that take a `checkpoint=` argument."""
+DEFAULT_PLANNERS = ("raibert", "quadsdk", "residual_100hz")
+"""A grid's planners when none are named (`make bench`, `make heldout`, `make calibrate`):
+the two baselines and the residual as it is shipped, asked at every planner call (chosen on
+validation seeds, docs/training.md). ``residual``, the same checkpoint asked once per its
+0.05 s training period, is run by naming it."""
+DEFAULT_LEARNED = next(p for p in DEFAULT_PLANNERS if p in LEARNED_PLANNERS)
+"""The learned planner of the default set (bench.verdict's default)."""
 
 
 def is_reference(name: str) -> bool:
@@ -185,6 +193,8 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "LEARNED_PLANNERS",
     "VARIANTS",
+    "DEFAULT_LEARNED",
+    "DEFAULT_PLANNERS",
     "PLANNERS",
     "display_name",
     "is_reference",

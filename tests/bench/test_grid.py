@@ -79,18 +79,20 @@ def test_bad_input_names_the_valid_choices(kw, message):
         build_grid(GridConfig(**kw))
 
 
-def test_a_named_variant_is_valid_but_not_in_the_default_grid():
-    """residual_100hz (planners.registry.VARIANTS) resolves wherever a planner is named and
-    takes a checkpoint, but a grid without --planners runs the built-ins only, so the
-    committed grids' configurations (and their --resume) are unchanged."""
-    from planners.registry import LEARNED_PLANNERS, VARIANTS, planner_names
+def test_the_default_grid_runs_the_shipped_residual_and_residual_stays_nameable():
+    """A grid without --planners runs the baselines and residual_100hz (the residual as
+    shipped, planners.registry.DEFAULT_PLANNERS); ``residual`` (the same checkpoint at its
+    training period) resolves by name and takes a checkpoint, as the committed grids that
+    name it need."""
+    from planners.registry import DEFAULT_LEARNED, LEARNED_PLANNERS, VARIANTS, planner_names
 
-    assert "residual_100hz" in VARIANTS and "residual_100hz" in LEARNED_PLANNERS
-    assert "residual_100hz" in planner_names()
-    assert "residual_100hz" not in available_planners()
+    assert available_planners() == ("raibert", "quadsdk", "residual_100hz")
+    assert DEFAULT_LEARNED == "residual_100hz"
+    assert "residual_100hz" in VARIANTS and set(LEARNED_PLANNERS) == {"residual", "residual_100hz"}
+    assert {"residual", "residual_100hz"} <= set(planner_names())
     assert GridConfig().resolved().planners == available_planners()
     grid = GridConfig(
-        planners=("residual_100hz", "quadsdk"), terrains=("flat",), difficulties=(0.0,), seeds=1
+        planners=("residual", "quadsdk"), terrains=("flat",), difficulties=(0.0,), seeds=1
     )
     specs = build_grid(grid.resolved())
-    assert [s.planner for s in specs] == ["residual_100hz", "quadsdk"]
+    assert [s.planner for s in specs] == ["residual", "quadsdk"]
