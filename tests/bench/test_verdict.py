@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 
 from bench import verdict
 from bench.stats import PAIR_COLUMNS
+
+REFERENCE = Path(__file__).resolve().parents[2] / "results" / "reference"
 
 
 def _grid() -> pd.DataFrame:
@@ -61,3 +65,20 @@ def test_baselines_come_from_another_grid_on_the_learned_planner_s_trials():
         ("residual", 12),
     ]
     assert set(merged.seed) == set(range(6))
+
+
+
+def test_the_default_planner_is_the_default_grid_s_learned_one(tmp_path, capsys):
+    """Without --planner the verdict is residual_100hz's (planners.registry.DEFAULT_LEARNED,
+    what `make bench` runs); a grid holding `residual` instead names its planners."""
+    lines = (REFERENCE / "trials.csv").read_text().splitlines()
+    stones = [lines[0], *(ln for ln in lines[1:] if ",stones," in ln)]
+    (tmp_path / "trials.csv").write_text("\n".join(stones) + "\n")
+    assert verdict.main([str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "| stones (50) |" in out and "| residual_100hz vs quadsdk |" in out
+    renamed = [ln.replace("residual_100hz", "residual") for ln in stones]
+    (tmp_path / "trials.csv").write_text("\n".join(renamed) + "\n")
+    assert verdict.main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "'residual_100hz' not in" in err and "valid: raibert, quadsdk, residual" in err
