@@ -67,7 +67,6 @@ def test_baselines_come_from_another_grid_on_the_learned_planner_s_trials():
     assert set(merged.seed) == set(range(6))
 
 
-
 def test_the_default_planner_is_the_default_grid_s_learned_one(tmp_path, capsys):
     """Without --planner the verdict is residual_100hz's (planners.registry.DEFAULT_LEARNED,
     what `make bench` runs); a grid holding `residual` instead names its planners."""
