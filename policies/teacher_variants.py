@@ -13,6 +13,7 @@ quadsdk (planners.quadsdk)     Quad-SDK's    Quad-SDK's map (threshold)   spiral
 teacher (policies.teacher)     Raibert       holes + rim, step edges      heading cells
 ``QuadSDKAroundRaibert``       Raibert       Quad-SDK's map               spiral, hysteresis
 ``…NoHysteresis``              Raibert       Quad-SDK's map               spiral
+``QuadSDKNoHysteresis``        Quad-SDK's    Quad-SDK's map (threshold)   spiral
 ``…GuardAll``                  Raibert       Quad-SDK's map               spiral, every leg's
                                                                           cells guard-checked
 ``TeacherQuadSDKNominal``      Quad-SDK's    holes + rim, step edges      heading cells
@@ -64,6 +65,16 @@ class QuadSDKAroundRaibertNoHysteresis(QuadSDKAroundRaibert):
     choice is then a function of the state, as a label must be)."""
 
     name = "quadsdk_around_raibert_no_hysteresis"
+
+    def __init__(self) -> None:
+        super().__init__(QuadSDKConfig(prev_weight=0.0))
+
+
+class QuadSDKNoHysteresis(QuadSDKPlanner):
+    """Quad-SDK's planner without the previous foothold's pull (prev_weight 0): what the
+    pull is worth to Quad-SDK itself."""
+
+    name = "quadsdk_no_hysteresis"
 
     def __init__(self) -> None:
         super().__init__(QuadSDKConfig(prev_weight=0.0))
@@ -166,6 +177,14 @@ class QuadSDKAroundRaibertNoHysteresisAsResidual(AsResidual):
         return QuadSDKAroundRaibert(QuadSDKConfig(prev_weight=0.0), prior=env.prior)
 
 
+class QuadSDKAroundRaibertAsResidual100Hz(QuadSDKAroundRaibertAsResidual):
+    """QuadSDKAroundRaibertAsResidual (with the previous foothold's pull) asked at every
+    planner call."""
+
+    name = "quadsdk_around_raibert_as_residual_100hz"
+    query_period = PLAN_PERIOD
+
+
 class TeacherAsResidual100Hz(TeacherAsResidual):
     """TeacherAsResidual asked at every planner call."""
 
@@ -197,6 +216,7 @@ VARIANTS: dict[str, type] = {
         QuadSDKAroundRaibert,
         QuadSDKAroundRaibertNoHysteresis,
         QuadSDKAroundRaibertGuardAll,
+        QuadSDKNoHysteresis,
         TeacherQuadSDKNominal,
         TeacherQuadSDKValidity,
         TeacherWideRim,
@@ -204,6 +224,7 @@ VARIANTS: dict[str, type] = {
         QuadSDKAroundRaibertAsResidual,
         QuadSDKAroundRaibertNoHysteresisAsResidual,
         TeacherAsResidual100Hz,
+        QuadSDKAroundRaibertAsResidual100Hz,
         QuadSDKAroundRaibertNoHysteresisAsResidual100Hz,
         TeacherQuadSDKValidityAsResidual100Hz,
     )
@@ -214,6 +235,7 @@ __all__ = [
     "VARIANTS",
     "AsResidual",
     "QuadSDKAroundRaibertAsResidual",
+    "QuadSDKAroundRaibertAsResidual100Hz",
     "QuadSDKAroundRaibertNoHysteresisAsResidual",
     "QuadSDKAroundRaibertNoHysteresisAsResidual100Hz",
     "TeacherAsResidual",
@@ -221,6 +243,7 @@ __all__ = [
     "QuadSDKAroundRaibert",
     "QuadSDKAroundRaibertGuardAll",
     "QuadSDKAroundRaibertNoHysteresis",
+    "QuadSDKNoHysteresis",
     "TeacherQuadSDKNominal",
     "TeacherQuadSDKValidity",
     "TeacherQuadSDKValidityAsResidual100Hz",

@@ -1,5 +1,7 @@
 """policies.teacher_variants: each variant swaps the one part of the teacher it names."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -77,3 +79,19 @@ def test_as_residual_runs_the_teacher_through_the_residual_planner():
     plan = slow.plan(ctx)
     label = env.teacher_action()  # the environment's own teacher, same state
     np.testing.assert_allclose(plan.residual[:, 0:2] != 0.0, label.reshape(4, 3)[:, 0:2] != 0.0)
+
+
+def test_the_no_hysteresis_variants_drop_only_the_previous_foothold_s_pull():
+    """QuadSDKNoHysteresis is Quad-SDK's planner with prev_weight 0, the rest of its
+    configuration as the default's; the …AsResidual100Hz teacher keeps the pull."""
+    from planners.quadsdk import QuadSDKConfig
+
+    default = QuadSDKConfig()
+    assert default.prev_weight > 0.0
+    plain = tv.QuadSDKNoHysteresis()
+    assert isinstance(plain, QuadSDKPlanner) and plain.cfg.prev_weight == 0.0
+    assert dataclasses.replace(plain.cfg, prev_weight=default.prev_weight) == default
+    fast = tv.QuadSDKAroundRaibertAsResidual100Hz()
+    assert fast.cfg.policy_dt == pytest.approx(0.01)
+    env = ResidualFootstepEnv(EnvConfig(episode_time=1.0))
+    assert fast.make_teacher(env.cfg).cfg.prev_weight == default.prev_weight
