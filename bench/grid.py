@@ -75,8 +75,8 @@ class GridConfig:
     """Everything that defines the set of trials (and nothing that only says how to run it)."""
 
     planners: tuple[str, ...] = ()
-    """Planner names (built-in, plugin, module:Class or file.py:Class); empty = every
-    built-in planner."""
+    """Planner names (built-in, plugin, module:Class or file.py:Class); empty = the default
+    set (planners.registry.DEFAULT_PLANNERS)."""
     terrains: tuple[str, ...] = ("rough",)
     """Terrain families, worlds or groups (TERRAIN_GROUPS; resolved() expands them);
     ("file",) with `terrain_file`."""

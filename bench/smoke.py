@@ -28,7 +28,7 @@ SMOKE_OUT = Path("results/smoke")
 
 
 SMOKE_PLANNERS = ("raibert", "quadsdk")
-"""Planners that need no trained checkpoint (the first two registered if these are absent)."""
+"""Planners that need no trained checkpoint (the default set's first two if these are absent)."""
 
 
 def smoke_planners() -> tuple[str, ...]:
