@@ -182,6 +182,10 @@ class TrainConfig:
     factored_actor: bool = False
     """The cell actor's convolution computed factored (policies.cellnet): the same function
     in fewer operations, another rounding (residual_v6: plain)."""
+    async_rollouts: bool = False
+    """PPO's rollouts collected by the environments' workers, each with its own copy of the
+    policy, while the learner updates on the previous one (policies.async_ppo: one update
+    stale; residual_v6: SB3's synchronous loop). Needs policy "cells" (raw observations)."""
 
     def __post_init__(self) -> None:
         if self.total_steps < 1 or self.n_envs < 1 or self.batch_size < 2:
@@ -202,6 +206,8 @@ class TrainConfig:
             raise ConfigError("TrainConfig: cell_temperature_final needs policy 'cells'")
         if self.factored_actor and self.policy != "cells":
             raise ConfigError("TrainConfig: factored_actor needs policy 'cells'")
+        if self.async_rollouts and self.policy != "cells":
+            raise ConfigError("TrainConfig: async_rollouts needs policy 'cells'")
         if self.policy not in POLICIES:
             raise ConfigError(
                 f"unknown policy {self.policy!r}; valid policies: {', '.join(POLICIES)}"
@@ -222,15 +228,36 @@ def _make_env(env_cfg: EnvConfig) -> ResidualFootstepEnv:
     return ResidualFootstepEnv(env_cfg)
 
 
-def make_vec_env(env_cfg: EnvConfig, n_envs: int):
-    """VecMonitor(SubprocVecEnv or DummyVecEnv) of ``n_envs`` environments."""
+def make_vec_env(env_cfg: EnvConfig, n_envs: int, async_seed: int | None = None):
+    """VecMonitor(SubprocVecEnv or DummyVecEnv) of ``n_envs`` environments; with
+    ``async_seed``, VecMonitor(AsyncRolloutVecEnv) whose workers' torch generators derive
+    from it (policies.async_ppo)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     fns: list[Callable[[], gym.Env]] = [
         functools.partial(_make_env, env_cfg) for _ in range(n_envs)
     ]
+    if async_seed is not None:
+        from policies.async_ppo import AsyncRolloutVecEnv
+
+        return VecMonitor(AsyncRolloutVecEnv(fns, seed=async_seed))
     venv = SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
     return VecMonitor(venv)
+
+
+def algorithm(cfg: TrainConfig) -> Any:
+    """SB3's PPO, or policies.async_ppo.AsyncPPO with ``cfg.async_rollouts``."""
+    if cfg.async_rollouts:
+        from policies.async_ppo import AsyncPPO
+
+        return AsyncPPO
+    from stable_baselines3 import PPO
+
+    return PPO
+
+
+def _vec_env(cfg: TrainConfig, env_cfg: EnvConfig):
+    return make_vec_env(env_cfg, cfg.n_envs, cfg.seed if cfg.async_rollouts else None)
 
 
 # --------------------------------------------------------------------------- run state
@@ -296,9 +323,9 @@ def train(
             config_from_dict(TrainConfig, state["train_config"]), total_steps=cfg.total_steps
         )
         env_cfg = env_config_of(state)
-        venv = make_vec_env(env_cfg, cfg.n_envs)
+        venv = _vec_env(cfg, env_cfg)
         vecnorm = VecNormalize.load(str(ckpt / VECNORM_FILE), venv)
-        model = PPO.load(ckpt / MODEL_FILE, env=vecnorm, device="cpu")
+        model = algorithm(cfg).load(ckpt / MODEL_FILE, env=vecnorm, device="cpu")
         model.set_random_seed(cfg.seed + model.num_timesteps)
         _truncate_curve(run_dir / CURVE_FILE, model.num_timesteps)
         state["wall_s_before"] = state["checkpoint_wall_s"]
@@ -311,7 +338,7 @@ def train(
         if (run_dir / STATE_FILE).exists():
             shutil.rmtree(run_dir / "checkpoints", ignore_errors=True)
             (run_dir / CURVE_FILE).unlink(missing_ok=True)
-        venv = make_vec_env(env_cfg, cfg.n_envs)
+        venv = _vec_env(cfg, env_cfg)
         if start is not None:
             assert warm_start is not None
             vecnorm = VecNormalize.load(str(warm_start / VECNORM_FILE), venv)
@@ -323,7 +350,7 @@ def train(
             norm_obs = cfg.policy != "cells"
             vecnorm = VecNormalize(venv, norm_obs=norm_obs, norm_reward=True, gamma=cfg.gamma)
         policy_cls, policy_kwargs = policy_spec(cfg, env_cfg)
-        model = PPO(
+        model = algorithm(cfg)(
             policy_cls,
             vecnorm,
             learning_rate=cfg.learning_rate,
@@ -551,6 +578,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         action="store_true",
         help="the cell actor's convolution factored (same function, other rounding, faster)",
     )
+    p.add_argument(
+        "--async-rollouts",
+        action="store_true",
+        help="the workers collect each rollout with a policy copy while the learner updates",
+    )
     p.add_argument("--episode-time", type=float, default=EnvConfig().episode_time)
     p.add_argument("--blind", action="store_true", help="no heightmap patches")
     p.add_argument(
@@ -585,6 +617,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             cell_temperature=a.cell_temperature,
             cell_temperature_final=a.cell_temperature_final,
             cell_action=a.cell_action,
+            async_rollouts=a.async_rollouts,
         )
         obs = ObsConfig(terrain=False) if a.blind else EnvConfig().obs
         env_cfg = EnvConfig(obs=obs, episode_time=a.episode_time, pushes=a.pushes)
