@@ -7,6 +7,7 @@ PYTHON ?= python3
 WORKERS ?= 2
 TRAIN_SEED ?= 0
 TRAIN_OUT ?= policies/checkpoints/residual_v6
+TRAIN_FLAGS ?=
 
 help: ## List the targets
 	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*?## "}; {printf "  %-14s %s\n", $$1, $$2}'
@@ -55,5 +56,5 @@ calibrate: ## Difficulty calibration on validation seeds 500-504, then its table
 	$(PY) -m bench.compare --terrain all --difficulties 0,0.2,0.4,0.6,0.8,1 --seeds 5 --first-seed 500 --duration 15 --out results/calibration --resume
 	$(PY) -m bench.calibrate results/calibration
 
-train: ## DAgger warm start + PPO into policies/checkpoints/residual_v6 (23-52 min on 2 cores; TRAIN_SEED=1 TRAIN_OUT=policies/checkpoints/residual_v6_seed1 the second seed)
-	$(PY) -m policies.train --total-steps 61440 --seed $(TRAIN_SEED) --imitation-steps 40000 --imitation-rounds 2 --imitation-epochs 10 --imitation-lr 3e-3 --out $(TRAIN_OUT)
+train: ## DAgger warm start + PPO into policies/checkpoints/residual_v6 (23-52 min on 2 cores; TRAIN_SEED=1 TRAIN_OUT=policies/checkpoints/residual_v6_seed1 the second seed; TRAIN_FLAGS="--async-rollouts --factored-actor" the asynchronous loop)
+	$(PY) -m policies.train --total-steps 61440 --seed $(TRAIN_SEED) --imitation-steps 40000 --imitation-rounds 2 --imitation-epochs 10 --imitation-lr 3e-3 --out $(TRAIN_OUT) $(TRAIN_FLAGS)

@@ -3,7 +3,8 @@
     python -m policies.train [--total-steps 1250000] [--seed 0] \
         [--out policies/checkpoints/residual_v4] [--n-envs N] [--resume] [--blind] \
         [--imitation-steps 120000] [--imitation-rounds 6] [--warm-start DIR] \
-        [--guidance-epochs 2] [--critic-warmup 3] [--factored-actor] [--learner-threads 2]
+        [--guidance-epochs 2] [--critic-warmup 3] [--factored-actor] [--learner-threads 2] \
+        [--async-rollouts]
 
 A fresh run first imitates policies.teacher by DAgger (policies.imitation, ``--imitation-steps``
 environment steps in ``--imitation-rounds`` rounds; 0: PPO from scratch); the warm-started
@@ -19,8 +20,11 @@ entropy 0.01). The learner runs with one torch thread unless ``--learner-threads
 updates only: the environments wait then); ``--factored-actor`` computes the cell actor's
 convolution factored (policies.cellnet). Both change the float rounding, so residual_v6
 (trained without) is reproduced only without them; with both, ``make train``'s command ran
-18.9 min instead of 27.1 here (docs/training.md). TensorBoard logs, periodic checkpoints
-and the learning curve go to ``--run-dir`` (default runs/<out name>, git-ignored);
+18.9 min instead of 27.1 here (docs/training.md). ``--async-rollouts`` collects PPO's
+rollouts in the environments' workers, each with its own copy of the policy, while the
+learner updates on the previous rollout (policies.async_ppo: one update stale).
+TensorBoard logs, periodic checkpoints and the learning curve go to ``--run-dir`` (default
+runs/<out name>, git-ignored);
 ``--resume`` continues from its latest checkpoint. The final policy, its VecNormalize
 statistics, the learning curve and a manifest (command, steps, wall time, seed, the seed
 ranges of sim.seeds, git commit, sha256 of every file) are written to ``--out``.
