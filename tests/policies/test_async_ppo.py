@@ -2,6 +2,7 @@
 policy copies exactly one update stale, rewards normalised as VecNormalize does, episodes
 counted as VecMonitor does, reproducible runs, and policies.train's switch."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -149,3 +150,13 @@ def test_train_with_async_rollouts_writes_a_manifest_saying_so(tmp_path):
     assert m["env_steps_per_s"] > 0 and m["imitation"]["steps"] == 16
     curve = np.genfromtxt(tmp_path / "run" / "learning_curve.csv", delimiter=",", names=True)
     assert list(curve["timesteps"]) == [32, 64] and np.isfinite(curve["rew_prog"]).all()
+    # --resume continues asynchronously from the last checkpoint (its first rollout collected
+    # while the learner waits); the train state keeps the switch
+    more = dataclasses.replace(cfg, total_steps=128, checkpoint_every=32)
+    out2 = train(more, ENV, tmp_path / "ckpt2", tmp_path / "run", resume=True, command="again",
+                 progress_bar=False)  # fmt: skip
+    m2 = json.loads((out2 / "manifest.json").read_text())
+    assert m2["steps"] == 128 and m2["resumed_with"] == ["again"]
+    assert m2["train_config"]["async_rollouts"] is True
+    curve = np.genfromtxt(tmp_path / "run" / "learning_curve.csv", delimiter=",", names=True)
+    assert list(curve["timesteps"]) == [32, 64, 96, 128]
