@@ -12,7 +12,12 @@ actor (policies.cellnet) scores every candidate cell and its deployed action is 
 best cell. ``PulledPolicy`` subtracts ``weight * dist_cost`` per cell of distance between a
 cell and the leg's previous foothold for the same touchdown (``dist_cost`` is the actor's own
 learned score per cell of distance from the nominal, so ``weight`` is prev_weight's
-counterpart: 0.5 is Quad-SDK's). The previous foothold is the one this policy's last call
+counterpart: 0.5 is Quad-SDK's). As in Quad-SDK's search, where only valid cells compete,
+the pull re-ranks only the cells that the observation's masks mark safe and feasible, and
+only for a leg whose own best cell is one (a first version pulled over every cell, so that
+the pull outweighed the masks' gains and dragged feet into holes: 48 of 240 validation
+trials on the hole families at weight 1 against residual_100hz's 95, in a scratch run of the
+command below; docs/training.md). The previous foothold is the one this policy's last call
 gave the leg: the nominal for a leg the hazard test left alone, the chosen cell otherwise.
 Two calls aim at the same touchdown when their touchdown times differ by less than 0.02 s
 (Quad-SDK's tolerance). With ``weight`` 0 the choice is residual_100hz's.
@@ -64,34 +69,41 @@ class PulledPolicy:
         self.prev_td = np.full(4, -np.inf)
         """The touchdown times [s] they were for."""
 
-    def scores(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Cell scores (4, K) and z actions (4,) of one observation."""
+    def scores(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Cell scores (4, K), z actions (4,) and the cells that are safe and feasible in
+        the observation's masks, inside the search disk (4, K), of one observation."""
         import torch
 
-        pol = self.policy
+        pol, ex = self.policy, self.extractor
         x = pol.vecnorm.normalize_obs(np.asarray(obs, dtype=np.float32)[None, :])
         with torch.inference_mode():
-            s, leg = self.extractor.scores(torch.as_tensor(x))
-            z = self.extractor.z_head(leg)
-        return s[0].numpy().astype(float), z[0, :, 0].numpy().astype(float)
+            s, leg = ex.scores(torch.as_tensor(x))
+            z = ex.z_head(leg)
+        maps = x[0, ex.n_common :].reshape(4, ex.n_channels, -1)
+        ok = (maps[:, 1] > 0.5) & (maps[:, 2] > 0.5) & ~ex.outside.numpy()[None, :]
+        return s[0].numpy().astype(float), z[0, :, 0].numpy().astype(float), ok
 
     def __call__(self, ctx: PlanContext, nominal: np.ndarray) -> np.ndarray:
         pol = self.policy
         nominal = np.asarray(nominal, dtype=float)
-        s, z = self.scores(observe(ctx, nominal, pol.env_cfg.obs, pol.cells))
+        s, z, ok = self.scores(observe(ctx, nominal, pol.env_cfg.obs, pol.cells))
         t = float(ctx.state.t)
         td = t + np.asarray(ctx.time_to_touchdown, dtype=float)
         same = (np.abs(td - self.prev_td) < SAME_TOUCHDOWN_TOL) & np.isfinite(self.prev[:, 0])
         yaw = float(ctx.state.rpy[2])
         c, si = math.cos(yaw), math.sin(yaw)
-        if self.weight > 0.0 and same.any():
+        k = np.argmax(s, axis=1)
+        # as Quad-SDK's search, the pull ranks the valid cells only: a leg whose best cell is
+        # safe and feasible takes the best such cell with the pull; another keeps its choice
+        legs = same & ok[np.arange(4), k]
+        if self.weight > 0.0 and legs.any():
             d = self.prev - nominal[:, 0:2]  # world
             hx = c * d[:, 0] + si * d[:, 1]
             hy = -si * d[:, 0] + c * d[:, 1]
             cells = np.hypot(self._cx[None, :] - hx[:, None], self._cy[None, :] - hy[:, None])
             cost = float(self.extractor.dist_cost.detach()) * cells / self.res
-            s = s - np.where(same[:, None], self.weight * cost, 0.0)
-        k = np.argmax(s, axis=1)
+            pulled = np.where(ok, s - self.weight * cost, -np.inf)
+            k = np.where(legs, np.argmax(pulled, axis=1), k)
         a = np.column_stack([self._cell_act[k], z]).reshape(12)
         action = np.clip(a, -1.0, 1.0)
         unsafe = pol.unsafe(ctx, nominal)  # the planner's hazard test: who takes the action
