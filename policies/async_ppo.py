@@ -301,7 +301,6 @@ class AsyncPPO(PPO):
         with torch.no_grad():
             flat = torch.as_tensor(obs.reshape(n_rollout_steps * n_envs, -1))
             values = self.policy.predict_values(flat).reshape(n_rollout_steps, n_envs)
-        dones = all_dones[-1]
         for t in range(n_rollout_steps):
             dones = all_dones[t]
             infos = [p.infos[t] for p in parts]

@@ -64,10 +64,18 @@ class PulledPolicy:
         self.reset()
 
     def reset(self) -> None:
+        self._unsafe: tuple[PlanContext, np.ndarray] | None = None
         self.prev = np.full((4, 2), np.nan)
         """Each leg's foothold xy of the last call, world [m]."""
         self.prev_td = np.full(4, -np.inf)
         """The touchdown times [s] they were for."""
+
+    def unsafe(self, ctx: PlanContext, nominal: np.ndarray) -> np.ndarray:
+        """The policy's hazard test (the planner's), kept for this call's ``ctx``: the
+        planner asks it just before the policy, with the same context and footholds."""
+        if self._unsafe is None or self._unsafe[0] is not ctx:
+            self._unsafe = (ctx, self.policy.unsafe(ctx, nominal))
+        return self._unsafe[1]
 
     def scores(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Cell scores (4, K), z actions (4,) and the cells that are safe and feasible in
@@ -106,7 +114,7 @@ class PulledPolicy:
             k = np.where(legs, np.argmax(pulled, axis=1), k)
         a = np.column_stack([self._cell_act[k], z]).reshape(12)
         action = np.clip(a, -1.0, 1.0)
-        unsafe = pol.unsafe(ctx, nominal)  # the planner's hazard test: who takes the action
+        unsafe = self.unsafe(ctx, nominal)  # the planner's hazard test: who takes the action
         moved = self._action.residual(action, yaw)[:, 0:2]
         self.prev = nominal[:, 0:2] + np.where(unsafe[:, None], moved, 0.0)
         self.prev_td = td
@@ -125,7 +133,8 @@ class ResidualPull100Hz(ResidualPlanner):
         if not isinstance(base.policy, ResidualPolicy):
             raise ConfigError("residual_100hz's policy is not a ResidualPolicy")
         self.pulled = PulledPolicy(base.policy, self.weight)
-        super().__init__(base.prior, self.pulled, base.cfg, base.hazard)
+        hazard = self.pulled.unsafe if base.hazard is not None else None
+        super().__init__(base.prior, self.pulled, base.cfg, hazard)
 
     def reset(self, seed: int = 0) -> None:
         super().reset(seed)
