@@ -23,11 +23,13 @@ one update stale when the learner trains on it:
   workers between two rollouts: it applies to the rollout collected next.
 
 The first rollout is collected with the initial weights while the learner waits; the last
-rollout's successor is never started. Every draw is seeded (each worker's torch generator from
-the run's seed and its index), and what is collected does not depend on timing, so a run is
-reproducible. ``AsyncRolloutVecEnv`` is an SB3 SubprocVecEnv (``step``, ``reset`` and
-``env_method`` as SB3's, which the DAgger warm start uses) with the ``collect`` command added;
-``AsyncPPO`` overrides ``collect_rollouts`` only.
+rollout's successor is never started. A worker's policy copy acts in NumPy where it can (the
+cell actor's Gaussian form, policies.cellnp: 0.2 ms a step against torch's 0.6-0.9 ms for
+one observation), else through torch. Every draw is seeded (each worker's NumPy and torch
+generators from the run's seed and its index), and what is collected does not depend on
+timing, so a run is reproducible. ``AsyncRolloutVecEnv`` is an SB3 SubprocVecEnv (``step``,
+``reset`` and ``env_method`` as SB3's, which the DAgger warm start uses) with the ``collect``
+command added; ``AsyncPPO`` overrides ``collect_rollouts`` only.
 """
 
 from __future__ import annotations
@@ -84,6 +86,8 @@ class _Worker:
         self.env = env
         self.torch_seed = torch_seed
         self.policy: Any = None
+        self.rng = np.random.default_rng(torch_seed)
+        """The Gaussian's draws of the NumPy actor (policies.cellnp)."""
         self.obs: np.ndarray | None = None
         self.start = True
         self.ep_return = 0.0
@@ -130,20 +134,25 @@ class _Worker:
         self.policy.load_state_dict({k: torch.from_numpy(v) for k, v in weights.items()})
         if temperature is not None:
             self.policy.mlp_extractor.temperature = temperature
+        fast = _numpy_actor(self.policy)
         space = self.env.action_space
         assert isinstance(space, gym.spaces.Box)
         obs_l, act_l, lp_l, rew_l, done_l, start_l, infos = [], [], [], [], [], [], []
         for _ in range(n):
             obs = self.obs
-            with torch.no_grad():
-                dist = self.policy.get_distribution(self.policy.obs_to_tensor(obs)[0])
-                action = dist.get_actions()
-                log_prob = dist.log_prob(action)
-            a = action.numpy().reshape(space.shape)
+            if fast is not None:
+                a, lp = fast.act(obs, self.rng)
+            else:
+                with torch.no_grad():
+                    dist = self.policy.get_distribution(self.policy.obs_to_tensor(obs)[0])
+                    action = dist.get_actions()
+                    lp = float(dist.log_prob(action).reshape(-1)[0])
+                a = action.numpy()
+            a = a.reshape(space.shape)
             obs_l.append(obs)
             start_l.append(self.start)
             act_l.append(a)
-            lp_l.append(float(log_prob.reshape(-1)[0]))
+            lp_l.append(lp)
             _, reward, done, info, _ = self.step(np.clip(a, space.low, space.high), monitor=True)
             rew_l.append(reward)
             done_l.append(done)
@@ -160,6 +169,17 @@ class _Worker:
             last_obs=np.asarray(self.obs, dtype=np.float32),
             wall_s=time.perf_counter() - t0,
         )
+
+
+def _numpy_actor(policy: Any) -> Any:
+    """The NumPy form of ``policy``'s Gaussian actor (policies.cellnp) where it has one (the
+    cell actor's Gaussian form), else None (torch acts)."""
+    from policies.cellnet import CellPolicy
+    from policies.cellnp import NumpyCellActor
+
+    if isinstance(policy, CellPolicy) and not policy.categorical:
+        return NumpyCellActor(policy)
+    return None
 
 
 def _serve(remote: Any, parent_remote: Any, env_fn: CloudpickleWrapper, torch_seed: int) -> None:

@@ -26,8 +26,11 @@ training: the common inputs' four channels are constant over a leg's cells, so t
 the 3 x 3 layer is a per-leg vector per kernel tap, summed over the taps that land inside the
 grid (``taps``), and only the leg's maps go through the convolution (3 of its 7 input
 channels), in channels-last layout; the 1 x 1 layers are matrix products over (cells,
-channels). The float rounding differs (a score differs by ~1e-8 of its size), so a checkpoint
-keeps the form it was trained with (its ``policy_kwargs``; residual_v6 predates it: plain).
+channels), over the 121 cells within the search radius only (the 48 others' scores are
+masked anyway: a quarter less of the memory-bound per-cell work, 0.16 -> 0.125 ms a sample of
+DAgger's forward and backward pass). The float rounding differs (a score differs by ~1e-8 of
+its size), so a checkpoint keeps the form it was trained with (its ``policy_kwargs``;
+residual_v6 predates it: plain).
 """
 
 from __future__ import annotations
@@ -157,6 +160,10 @@ class CellExtractor(nn.Module):
         taps = [inside[i : i + cell_n, j : j + cell_n] for i in range(3) for j in range(3)]
         self.register_buffer("taps", torch.stack(taps, dim=-1).reshape(-1, 9), persistent=False)
         """(K, 9): 1 where the 3 x 3 kernel's tap (row-major) reads a cell inside the grid."""
+        self.register_buffer(
+            "inside_idx", torch.nonzero(~self.outside).reshape(-1), persistent=False
+        )
+        """The cells within the radius (the factored form's per-cell layers run on these)."""
         self.value_net = nn.Sequential(*_mlp([feature_dim, *vf_arch], activation_fn))
         self.latent_dim_pi = 3 * N_LEGS
         self.latent_dim_vf = vf_arch[-1] if vf_arch else feature_dim
@@ -193,10 +200,15 @@ class CellExtractor(nn.Module):
             padding=1,
         )
         h = h.permute(0, 2, 3, 1).reshape(-1, n * n, w)  # (B*4, K, w), a view of channels-last
+        # the per-cell layers only on the cells within the radius: the others' scores are
+        # masked (``scores``), so they reach neither the output nor a gradient
+        inside = self.inside_idx
+        h = h.index_select(1, inside)
         per_tap = first.weight[:, c:].permute(1, 2, 3, 0).reshape(4, 9 * w)
-        h = torch.relu(h + self.taps @ (film @ per_tap).reshape(-1, 9, w))
+        h = torch.relu(h + self.taps[inside] @ (film @ per_tap).reshape(-1, 9, w))
         h = torch.relu(F.linear(h, mid.weight.reshape(w, w), mid.bias))
-        return F.linear(h, last.weight.reshape(1, w), last.bias).reshape(-1, n * n)
+        s = F.linear(h, last.weight.reshape(1, w), last.bias).reshape(-1, inside.numel())
+        return s.new_zeros(s.shape[0], n * n).index_copy(1, inside, s)
 
     def forward_actor(self, x: torch.Tensor) -> torch.Tensor:
         s, leg = self.scores(x)

@@ -226,8 +226,11 @@ def test_the_factored_convolution_is_the_same_function_and_gradient():
     common = plain.film(torch.randn(1, N_COMMON + 4)).reshape(1, 4)
     zero_maps = torch.zeros(1, OBS.channels, n, n)
     share = plain._conv(zero_maps, common).reshape(n, n)
-    assert (share[edge] - share[n // 2, n // 2]).abs().max() > 1e-3
-    torch.testing.assert_close(fact._conv(zero_maps, common).reshape(n, n), share)
+    within = inside.reshape(n, n)  # the factored form computes the cells within the radius
+    assert (share[edge & within] - share[n // 2, n // 2]).abs().max() > 1e-3
+    got = fact._conv(zero_maps, common).reshape(n, n)
+    torch.testing.assert_close(got[within], share[within])
+    assert (got[~within] == 0.0).all()  # the others are masked by ``scores``
     for net in (plain, fact):
         net.zero_grad()
         (net.forward_actor(x) ** 2).sum().backward()
