@@ -56,5 +56,5 @@ calibrate: ## Difficulty calibration on validation seeds 500-504, then its table
 	$(PY) -m bench.compare --terrain all --difficulties 0,0.2,0.4,0.6,0.8,1 --seeds 5 --first-seed 500 --duration 15 --out results/calibration --resume
 	$(PY) -m bench.calibrate results/calibration
 
-train: ## DAgger warm start + PPO into policies/checkpoints/residual_v6 (23-52 min on 2 cores; TRAIN_SEED=1 TRAIN_OUT=policies/checkpoints/residual_v6_seed1 the second seed; TRAIN_FLAGS="--async-rollouts --factored-actor" the asynchronous loop)
+train: ## DAgger warm start + PPO into policies/checkpoints/residual_v6 (23-52 min on 2 cores; TRAIN_SEED=1 TRAIN_OUT=policies/checkpoints/residual_v6_seed1 the second seed; TRAIN_FLAGS="--async-rollouts --factored-actor --guidance-epochs 1" the asynchronous loop, 8 min: residual_v8)
 	$(PY) -m policies.train --total-steps 61440 --seed $(TRAIN_SEED) --imitation-steps 40000 --imitation-rounds 2 --imitation-epochs 10 --imitation-lr 3e-3 --out $(TRAIN_OUT) $(TRAIN_FLAGS)
