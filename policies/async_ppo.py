@@ -24,12 +24,12 @@ one update stale when the learner trains on it:
 
 The first rollout is collected with the initial weights while the learner waits; the last
 rollout's successor is never started. A worker's policy copy acts in NumPy where it can (the
-cell actor's Gaussian form, policies.cellnp: 0.2 ms a step against torch's 0.6-0.9 ms for
-one observation), else through torch. Every draw is seeded (each worker's NumPy and torch
-generators from the run's seed and its index), and what is collected does not depend on
-timing, so a run is reproducible. ``AsyncRolloutVecEnv`` is an SB3 SubprocVecEnv (``step``,
-``reset`` and ``env_method`` as SB3's, which the DAgger warm start uses) with the ``collect``
-command added; ``AsyncPPO`` overrides ``collect_rollouts`` only.
+cell actor's Gaussian form, policies.cellnp: 0.11-0.18 ms an action against torch's
+0.45-0.84 ms for one observation), else through torch. Every draw is seeded (each worker's
+NumPy and torch generators from the run's seed and its index), and what is collected does
+not depend on timing, so a run is reproducible. ``AsyncRolloutVecEnv`` is an SB3
+SubprocVecEnv (``step``, ``reset`` and ``env_method`` as SB3's, which the DAgger warm start
+uses) with the ``collect`` command added; ``AsyncPPO`` overrides ``collect_rollouts`` only.
 """
 
 from __future__ import annotations

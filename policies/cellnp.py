@@ -76,9 +76,9 @@ class NumpyCellActor:
         self.w_film, self.b_film = arr(ex.film.weight).T, arr(ex.film.bias)
         self.w_z, self.b_z = arr(ex.z_head.weight).reshape(-1), float(ex.z_head.bias.item())
         self.outside = ex.outside.detach().cpu().numpy().astype(bool)
-        inside = ~self.outside
-        self.taps = arr(ex.taps)[inside]  # (K_in, 9): the per-cell layers on the inside cells
-        self.idx = im2col_index(n, c)[inside]
+        self.inside = ~self.outside
+        self.taps = arr(ex.taps)[self.inside]  # (K_in, 9): the per-cell layers run on these
+        self.idx = im2col_index(n, c)[self.inside]
         self.leg_id = np.eye(N_LEGS)
         prefer = arr(ex.prefer)
         outward = arr(ex.outward)
@@ -97,8 +97,9 @@ class NumpyCellActor:
         self.log_std = arr(policy.log_std)
         self.std = np.exp(self.log_std)
 
-    def scores(self, obs: np.ndarray) -> np.ndarray:
-        """(4, K) each leg's cell scores for one observation (obs,)."""
+    def scores(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each leg's cell scores (4, K) for one observation (obs,), and the legs' common
+        inputs (4, n_common + 4)."""
         x = np.asarray(obs, dtype=np.float64).reshape(-1)
         common = x[: self.n_common]
         leg = np.concatenate([np.broadcast_to(common, (N_LEGS, self.n_common)), self.leg_id], 1)
@@ -112,26 +113,25 @@ class NumpyCellActor:
         np.maximum(h, 0.0, out=h)
         h = h @ self.w_mid + self.b_mid
         np.maximum(h, 0.0, out=h)
-        s = np.full((N_LEGS, self.k), -1e4)
-        s[:, ~self.outside] = h @ self.w_last + self.b_last
+        s = np.zeros((N_LEGS, self.k))
+        s[:, self.inside] = h @ self.w_last + self.b_last
         s += self.prior  # (4, K)
         if self.has_masks:
             m = maps.reshape(N_LEGS, self.n_channels, self.k)
             s += self.safe_gain * m[:, 1] + self.feasible_gain * m[:, 1] * m[:, 2]
         s[:, self.outside] = -1e4
-        self._leg = leg
-        return s
+        return s, leg
 
     def mean(self, obs: np.ndarray) -> np.ndarray:
         """(12,) the Gaussian's mean (the actor's output through the identity head)."""
-        s = self.scores(obs)
+        s, leg = self.scores(obs)
         if self.hard:
             xy = self.cell_act[s.argmax(axis=1)]
         else:
             z = s / self.temperature
             p = np.exp(z - z.max(axis=1, keepdims=True))
             xy = (p / p.sum(axis=1, keepdims=True)) @ self.cell_act  # (4, 2)
-        zs = self._leg @ self.w_z + self.b_z  # (4,)
+        zs = leg @ self.w_z + self.b_z  # (4,)
         latent = np.concatenate([xy, zs[:, None]], axis=1).reshape(3 * N_LEGS)
         return self.w_action @ latent + self.b_action
 
