@@ -177,6 +177,50 @@ class SwingHold:
         return out, res
 
 
+class SafeKeep:
+    """Keeps a swinging leg's last safe foothold when its new one is unsafe
+    (ResidualConfig.keep_safe): per leg, the foothold sent on the last call and whether it
+    was safe, for the same touchdown target (within ``tol`` [s])."""
+
+    def __init__(self, tol: float = 0.02) -> None:
+        self.tol = tol
+        self.reset()
+
+    def reset(self) -> None:
+        self._td = np.full(4, -np.inf)
+        self._out = np.zeros((4, 3))
+        self._safe = np.zeros(4, dtype=bool)
+        self.kept = 0
+        """Plans (leg x call) that kept a safe foothold, over the trial."""
+
+    def apply(
+        self,
+        ctx: PlanContext,
+        footholds: np.ndarray,
+        nominal: np.ndarray,
+        applied: np.ndarray,
+        hazard: Hazard,
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        """(footholds, residual, legs kept now)."""
+        td = float(ctx.state.t) + np.asarray(ctx.time_to_touchdown, dtype=float)
+        same = np.abs(td - self._td) < self.tol
+        unsafe = np.asarray(hazard(ctx, footholds), dtype=bool)
+        keep = same & ~np.asarray(ctx.contact, dtype=bool) & unsafe & self._safe
+        out, res = footholds, applied
+        n = int(np.count_nonzero(keep))
+        if n:
+            out = footholds.copy()
+            out[keep] = self._out[keep]
+            res = np.array(applied, dtype=float, copy=True)
+            res[keep, 0:2] = out[keep, 0:2] - nominal[keep, 0:2]
+            unsafe = unsafe & ~keep
+            self.kept += n
+        self._out = np.array(out, dtype=float, copy=True)
+        self._safe = ~unsafe
+        self._td = td
+        return out, res, n
+
+
 @dataclass(frozen=True)
 class ResidualConfig:
     """How a residual planner composes the policy's action with the prior."""
@@ -202,6 +246,14 @@ class ResidualConfig:
     prior's own foothold, unguarded, so a residual that does nothing is its prior exactly.
     The workspace guard clamps the capture steps Raibert takes after a push: residual_v6
     with ``hazard_only`` and this walked 5 of the 10 trials above, the same as Raibert."""
+
+    keep_safe: bool = False
+    """A swinging leg whose newly composed foothold the ``hazard`` test finds unsafe, while
+    the one this planner sent for the same touchdown on its last call was safe, keeps that
+    one (``SafeKeep``). The policy's choice can flip late in a swing to a cell that the
+    workspace guard then clamps into a gap (reference grid: 19 of residual_100hz's 111
+    failures are such late switches, against 9 of quadsdk's, whose search skips the cells
+    the guards would move: bench.why); a foothold kept on its stone is the remedy."""
 
     def __post_init__(self) -> None:
         if not self.policy_dt > 0:
@@ -230,8 +282,10 @@ class ResidualPlanner(FootstepPlanner):
         cfg: ResidualConfig = ResidualConfig(),
         hazard: Hazard | None = None,
     ) -> None:
-        if cfg.hazard_only and hazard is None:
-            raise ConfigError("ResidualConfig.hazard_only needs the planner's hazard test")
+        if (cfg.hazard_only or cfg.keep_safe) and hazard is None:
+            raise ConfigError(
+                "ResidualConfig.hazard_only and keep_safe need the planner's hazard test"
+            )
         self.prior = prior if prior is not None else RaibertPlanner()
         self.policy = policy
         self.cfg = cfg
@@ -240,6 +294,7 @@ class ResidualPlanner(FootstepPlanner):
         self.guards = SafetyGuards(cfg=cfg.guards)
         """The guards of the robot of the last plan (rebuilt from PlanContext.robot)."""
         self.hold = SwingHold(cfg.freeze_after, moved_only=cfg.hold_moved_only)
+        self.keep = SafeKeep() if cfg.keep_safe else None
         self.reset()
 
     def reset(self, seed: int = 0) -> None:
@@ -247,6 +302,8 @@ class ResidualPlanner(FootstepPlanner):
         self._next_query = -math.inf
         self._residual = np.zeros((4, 3))
         self.hold.reset()
+        if self.keep is not None:
+            self.keep.reset()
 
     def nominal(self, ctx: PlanContext) -> np.ndarray:
         """The prior's footholds (4, 3), world [m]."""
@@ -275,8 +332,14 @@ class ResidualPlanner(FootstepPlanner):
         self.guards = guards_for(self.guards, ctx.robot, self.cfg.guards)
         legs = np.any(self._residual != 0.0, axis=1) if self.cfg.guard_moved_only else None
         footholds, applied, g = compose(ctx, nominal, self._residual, self.guards, legs)
-        footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
         counters = {**g.counters, "policy_queries": int(queried)}
+        if self.keep is not None:
+            assert self.hazard is not None
+            footholds, applied, kept = self.keep.apply(
+                ctx, footholds, nominal, applied, self.hazard
+            )
+            counters["safe_kept"] = kept
+        footholds, applied = self.hold.apply(ctx, footholds, nominal, applied)
         return FootholdPlan(footholds=footholds, residual=applied, counters=counters)
 
 
@@ -286,6 +349,7 @@ __all__ = [
     "Policy",
     "ResidualConfig",
     "ResidualPlanner",
+    "SafeKeep",
     "SwingHold",
     "compose",
     "zero_policy",

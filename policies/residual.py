@@ -53,7 +53,7 @@ CURVE_FILE = "learning_curve.csv"
 MANIFEST_FILE = "manifest.json"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "residual_v6"
 """The committed policy."""
-DEPLOY_FIELDS = ("hazard_only", "guard_moved_only")
+DEPLOY_FIELDS = ("hazard_only", "guard_moved_only", "keep_safe")
 """The manifest's ``deploy``: planners.residual.ResidualConfig switches the planner of a
 checkpoint turns on when deployed (each a bool; missing: off). They change what the
 residual planner does with the policy's action, not the policy, and training does not use
@@ -393,10 +393,11 @@ def planner_from_checkpoint(
         policy.env_cfg.residual(),
         hazard_only=deploy.get("hazard_only", False),
         guard_moved_only=deploy.get("guard_moved_only", False),
+        keep_safe=deploy.get("keep_safe", False),
     )
     if query_period is not None:
         cfg = dataclasses.replace(cfg, policy_dt=float(query_period))
-    hazard = policy.unsafe if cfg.hazard_only else None
+    hazard = policy.unsafe if cfg.hazard_only or cfg.keep_safe else None
     return ResidualPlanner(RaibertPlanner(policy.env_cfg.prior), policy, cfg, hazard)
 
 

@@ -38,13 +38,22 @@ PINNED = {
     "ONEDNN_MAX_CPU_ISA": "AVX2",
 }
 """The variables `pin()` sets on x86-64 (numpy 2.4's dispatch targets above X86_V3 off)."""
+THREADS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""One BLAS / OpenMP thread, which `pin()` sets on every machine: the benchmark's workers and
+training's processes always ran so, and a product that OpenBLAS splits over threads sums in
+another order. A trial replayed in a process with the default pools (two threads on a
+2-core host) could then end otherwise than its row: 3 of 240 quadsdk rows of a validation
+grid (rough 0.75, seed 520, three speeds; bench.why) replayed by bench.replay changed
+outcome before this, none after."""
 NUMPY_SIMD = ("X86_V3",)
 """numpy's dispatch levels in use under the pin (on any AVX2 + FMA CPU)."""
 
 
 def pin() -> None:
-    """Set `PINNED` (x86-64, each unless already set); no effect on a library already
-    loaded."""
+    """Set `THREADS`, and `PINNED` on x86-64 (each unless already set); no effect on a
+    library already loaded."""
+    for name, value in THREADS.items():
+        os.environ.setdefault(name, value)
     if platform.machine().lower() in ("x86_64", "amd64"):
         for name, value in PINNED.items():
             os.environ.setdefault(name, value)
@@ -80,4 +89,4 @@ def core() -> str | None:
     return None
 
 
-__all__ = ["KERNEL", "NUMPY_SIMD", "PINNED", "core", "numpy_simd", "pin"]
+__all__ = ["KERNEL", "NUMPY_SIMD", "PINNED", "THREADS", "core", "numpy_simd", "pin"]

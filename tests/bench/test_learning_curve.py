@@ -58,18 +58,19 @@ def test_deploy_modes_score_a_copy_with_the_switches_set(tmp_path, capsys):
     import json
     from pathlib import Path
 
-    from policies.residual import DEFAULT_DEPLOY, load_policy
+    from policies.residual import DEFAULT_DEPLOY, DEPLOY_FIELDS, load_policy
 
     shipped = lc.checkpoint_point(Path("policies/checkpoints/residual_v6"), "v6")
     assert lc.with_deploy(shipped, "deployed", tmp_path) == shipped  # already deployed
     trained = lc.with_deploy(shipped, "as-trained", tmp_path)
     assert trained.checkpoint.parent == tmp_path and trained.steps == shipped.steps
     m = json.loads((trained.checkpoint / "manifest.json").read_text())
-    assert m["deploy"] == {k: False for k in DEFAULT_DEPLOY}
+    assert m["deploy"] == {k: False for k in DEPLOY_FIELDS}
     assert load_policy(trained.checkpoint).manifest["deploy"] == m["deploy"]
     assert lc.with_deploy(trained, "as-trained", tmp_path) == trained
     back = lc.with_deploy(trained, "deployed", tmp_path)
-    assert json.loads((back.checkpoint / "manifest.json").read_text())["deploy"] == DEFAULT_DEPLOY
+    deployed = {k: DEFAULT_DEPLOY.get(k, False) for k in DEPLOY_FIELDS}
+    assert json.loads((back.checkpoint / "manifest.json").read_text())["deploy"] == deployed
     assert (
         lc.main(["--run", str(tmp_path), "--deploy", "always", "--out", str(tmp_path / "o")]) == 2
     )

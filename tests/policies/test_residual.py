@@ -322,3 +322,17 @@ def test_the_deployed_action_is_predicts_mean_bit_for_bit() -> None:
             assert policy._traced is not None and policy._traced[0] == extractor.hard
     finally:
         extractor.hard = deployed
+
+
+def test_the_keep_safe_deploy_switch_reaches_the_planner(trained, tmp_path):
+    out, _ = trained
+    to = tmp_path / "keep"
+    shutil.copytree(out, to)
+    m = read_manifest(to)
+    files = list(m.pop("files"))
+    m.pop("format")
+    m["deploy"] = {**m["deploy"], "keep_safe": True}
+    write_manifest(to, m, files)
+    planner = planner_from_checkpoint(to)
+    assert planner.cfg.keep_safe and planner.keep is not None and planner.hazard is not None
+    assert not planner_from_checkpoint(out).cfg.keep_safe  # what policies.train writes

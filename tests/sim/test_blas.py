@@ -68,3 +68,23 @@ def test_numpy_first_on_an_avx512_cpu_runs_its_avx512_loops_and_the_manifest_say
     )
     assert "X86_V4" in out[0].split()
     assert "numpy SIMD: results made with X86_V3, running " + out[0] in out[1]
+
+
+def test_importing_sim_first_runs_one_blas_thread():
+    """A fresh process without the thread variables that imports sim before numpy runs
+    numpy's OpenBLAS on one thread, as the benchmark's workers do (a replay in-process then
+    sums its products in their order)."""
+    env = {k: v for k, v in os.environ.items() if k not in blas.THREADS}
+    code = (
+        "import sim, os, ctypes, glob, numpy\n"
+        "libs = glob.glob(os.path.join(os.path.dirname(os.path.dirname(numpy.__file__)),"
+        " 'numpy.libs', 'libscipy_openblas*.so*'))\n"
+        "lib = ctypes.CDLL(libs[0])\n"
+        "fn = getattr(lib, 'scipy_openblas_get_num_threads64_', None)"
+        " or getattr(lib, 'scipy_openblas_get_num_threads')\n"
+        "print(os.environ['OPENBLAS_NUM_THREADS'], fn())\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert out == ["1", "1"]
