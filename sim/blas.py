@@ -42,9 +42,9 @@ THREADS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS
 """One BLAS / OpenMP thread, which `pin()` sets on every machine: the benchmark's workers and
 training's processes always ran so, and a product that OpenBLAS splits over threads sums in
 another order. A trial replayed in a process with the default pools (two threads on a
-2-core host) could then end otherwise than its row: 3 of 240 quadsdk rows of a validation
-grid (rough 0.75, seed 520, three speeds; bench.why) replayed by bench.replay changed
-outcome before this, none after."""
+2-core host) could then end otherwise than its row: 3 of the 240 quadsdk rows of
+results/teacher_variants_075_speeds (rough 0.75, seed 520, three speeds) replayed by
+bench.replay changed outcome before this, none after."""
 NUMPY_SIMD = ("X86_V3",)
 """numpy's dispatch levels in use under the pin (on any AVX2 + FMA CPU)."""
 
