@@ -1,0 +1,83 @@
+"""The nominal foothold led by the base's velocity error: a variant of Quad-SDK's planner.
+
+Quad-SDK's nominal foothold (planners.quadsdk) puts the hips where the commanded twist takes
+them at touchdown, plus its velocity term. When the base runs ahead of or behind the command,
+the nominal drifts while the leg swings, and where it lies in a trench the choice between the
+near and the far rim flips late in the swing (bench.why: the late switches; README, "Why a
+trial failed"). ``velocity_lead`` moves the nominal by ``gain`` times the planar velocity
+error times the time to touchdown, so that the choice is made nearer to where the nominal will
+end. ``QuadSDKVelocityLead`` is quadsdk with the lead at gain 0.5 before its search; nothing
+else changes. ``ResidualVelocityLead100Hz`` is residual_100hz on a Raibert prior led the
+same way. Measured candidates, not the benchmark's planners (docs/planners.md).
+
+Run with ``bench.compare --planners policies.lead:QuadSDKVelocityLead`` (or
+``policies.lead:ResidualVelocityLead100Hz``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planners.base import PlanContext
+from planners.quadsdk import QuadSDKPlanner
+from planners.raibert import RaibertPlanner
+from planners.residual import ResidualPlanner
+from planners.traversability import TraversabilityMap
+from policies.residual import planner_every_plan
+
+LEAD_GAIN = 0.5
+"""The lead's gain: the share of the velocity error assumed to last until touchdown."""
+
+
+def velocity_lead(ctx: PlanContext, xy: np.ndarray, gain: float = LEAD_GAIN) -> np.ndarray:
+    """``xy`` (4, 2) moved by ``gain`` (v - v_cmd) ttd per leg, world [m]: v the base's planar
+    velocity, v_cmd the command's in the world, ttd each leg's time to touchdown."""
+    st = ctx.state
+    v_d = ctx.command.world_velocity(float(st.rpy[2]))[0:2]
+    err = np.asarray(st.vel[0:2], dtype=float) - v_d
+    ttd = np.asarray(ctx.time_to_touchdown, dtype=float)
+    return np.asarray(xy, dtype=float) + gain * err[None, :] * ttd[:, None]
+
+
+class QuadSDKVelocityLead(QuadSDKPlanner):
+    """Quad-SDK's planner searching around its nominal led by the velocity error."""
+
+    name = "quadsdk_velocity_lead"
+    gain = LEAD_GAIN
+
+    def _nominal_xy(self, ctx: PlanContext, tmap: TraversabilityMap) -> np.ndarray:
+        return velocity_lead(ctx, super()._nominal_xy(ctx, tmap), self.gain)
+
+
+class RaibertVelocityLead(RaibertPlanner):
+    """Raibert's footholds led by the velocity error (z on the terrain under the led xy)."""
+
+    name = "raibert_velocity_lead"
+    gain = LEAD_GAIN
+
+    def nominal(self, ctx: PlanContext) -> np.ndarray:
+        out = np.array(super().nominal(ctx), dtype=float, copy=True)
+        out[:, 0:2] = velocity_lead(ctx, out[:, 0:2], self.gain)
+        out[:, 2] = np.asarray(ctx.terrain.height(out[:, 0], out[:, 1])) + ctx.foot_radius
+        return out
+
+
+class ResidualVelocityLead100Hz(ResidualPlanner):
+    """residual_100hz on the led Raibert prior: the policy, its hazard test and the legs it
+    leaves alone all see the led footholds (so it is not Raibert where it does nothing)."""
+
+    name = "residual_velocity_lead_100hz"
+
+    def __init__(self) -> None:
+        base = planner_every_plan()
+        prior = RaibertVelocityLead(base.prior.cfg)  # type: ignore[attr-defined]
+        super().__init__(prior, base.policy, base.cfg, base.hazard)
+
+
+__all__ = [
+    "LEAD_GAIN",
+    "QuadSDKVelocityLead",
+    "RaibertVelocityLead",
+    "ResidualVelocityLead100Hz",
+    "velocity_lead",
+]

@@ -1,0 +1,59 @@
+"""policies.lead: Quad-SDK's nominal led by the velocity error."""
+
+import numpy as np
+
+from planners.quadsdk import QuadSDKPlanner
+from policies.env import EnvConfig, ResidualFootstepEnv
+from policies.lead import QuadSDKVelocityLead, velocity_lead
+from sim.state import Command
+
+
+def test_the_lead_is_half_the_velocity_error_over_the_time_to_touchdown():
+    from types import SimpleNamespace
+
+    yaw = 0.5
+    st = SimpleNamespace(rpy=np.array([0.0, 0.0, yaw]), vel=np.array([0.7, 0.1, 0.0]))
+    cmd = Command(0.5, 0.0, 0.0)
+    ttd = np.array([0.0, 0.1, 0.2, 0.3])
+    ctx = SimpleNamespace(state=st, command=cmd, time_to_touchdown=ttd)
+    xy = np.arange(8.0).reshape(4, 2)
+    err = np.array([0.7 - 0.5 * np.cos(yaw), 0.1 - 0.5 * np.sin(yaw)])
+    np.testing.assert_allclose(velocity_lead(ctx, xy), xy + 0.5 * ttd[:, None] * err)
+    np.testing.assert_array_equal(velocity_lead(ctx, xy, 0.0), xy)
+    # tracking the command exactly: no lead
+    on = SimpleNamespace(
+        state=SimpleNamespace(rpy=st.rpy, vel=cmd.world_velocity(yaw)), command=cmd,
+        time_to_touchdown=ttd,
+    )  # fmt: skip
+    np.testing.assert_allclose(velocity_lead(on, xy), xy, atol=1e-15)
+
+
+def test_the_planner_searches_around_quadsdk_s_nominal_led():
+    env = ResidualFootstepEnv(EnvConfig(episode_time=1.0))
+    env.reset(seed=0, options={"terrain": "gaps", "difficulty": 0.6})
+    for _ in range(4):
+        env.step(np.zeros(12))
+    ctx, _ = env._context_nominal()
+    base, led = QuadSDKPlanner(), QuadSDKVelocityLead()
+    tmap = base.traversability(ctx.terrain)
+    led.traversability(ctx.terrain)
+    want = velocity_lead(ctx, base._nominal_xy(ctx, tmap))
+    np.testing.assert_array_equal(led._nominal_xy(ctx, tmap), want)
+    assert np.abs(want - base._nominal_xy(ctx, tmap)).max() > 1e-4  # the base is off command
+    assert led.plan(ctx).footholds.shape == (4, 3)
+
+
+def test_the_residual_variant_runs_residual_100hz_on_the_led_prior():
+    from policies.lead import RaibertVelocityLead, ResidualVelocityLead100Hz
+    from policies.residual import planner_every_plan
+
+    planner, base = ResidualVelocityLead100Hz(), planner_every_plan()
+    assert isinstance(planner.prior, RaibertVelocityLead)
+    assert planner.cfg == base.cfg and planner.hazard is not None
+    env = ResidualFootstepEnv(EnvConfig(episode_time=1.0))
+    env.reset(seed=0, options={"terrain": "gaps", "difficulty": 0.6})
+    for _ in range(4):
+        env.step(np.zeros(12))
+    ctx, nominal = env._context_nominal()
+    led = planner.prior.nominal(ctx)
+    np.testing.assert_array_equal(led[:, 0:2], velocity_lead(ctx, nominal[:, 0:2]))
