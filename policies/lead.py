@@ -8,7 +8,11 @@ trial failed"). ``velocity_lead`` moves the nominal by ``gain`` times the planar
 error times the time to touchdown, so that the choice is made nearer to where the nominal will
 end. ``QuadSDKVelocityLead`` is quadsdk with the lead at gain 0.5 before its search; nothing
 else changes. ``ResidualVelocityLead100Hz`` is residual_100hz on a Raibert prior led the
-same way. Measured candidates, not the benchmark's planners (docs/planners.md).
+same way, and ``ResidualHazardLead100Hz`` the same with the lead only on the legs its hazard test
+flags. ``QuadSDKAroundRaibertLead`` is a candidate teacher (Quad-SDK's search and pull around
+the led Raibert footholds), ``QuadSDKAroundRaibertLeadAsResidual100Hz`` that teacher run as the
+residual. Measured candidates, not the benchmark's planners (docs/planners.md; README, "Why
+a trial failed").
 
 Run with ``bench.compare --planners policies.lead:QuadSDKVelocityLead`` (or
 ``policies.lead:ResidualVelocityLead100Hz``).
@@ -18,12 +22,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from planners.base import PlanContext
+from planners.base import FootstepPlanner, PlanContext
 from planners.quadsdk import QuadSDKPlanner
 from planners.raibert import RaibertPlanner
 from planners.residual import ResidualPlanner
 from planners.traversability import TraversabilityMap
-from policies.residual import planner_every_plan
+from policies.env_config import EnvConfig
+from policies.residual import PLAN_PERIOD, planner_every_plan
+from policies.teacher_variants import AsResidual, QuadSDKAroundRaibert
 
 LEAD_GAIN = 0.5
 """The lead's gain: the share of the velocity error assumed to last until touchdown."""
@@ -74,8 +80,52 @@ class ResidualVelocityLead100Hz(ResidualPlanner):
         super().__init__(prior, base.policy, base.cfg, base.hazard)
 
 
+class ResidualHazardLead100Hz(ResidualVelocityLead100Hz):
+    """residual_100hz whose Raibert prior is led only for the legs where the plain or the led
+    prior foothold is unsafe by the policy's hazard test (a hole's rim, a step edge): away
+    from hazards it is residual_100hz, foothold for foothold."""
+
+    name = "residual_hazard_lead_100hz"
+
+    def nominal(self, ctx: PlanContext) -> np.ndarray:
+        prior = self.prior
+        assert isinstance(prior, RaibertVelocityLead)
+        plain = RaibertPlanner.nominal(prior, ctx)
+        led = prior.nominal(ctx)
+        assert self.hazard is not None
+        unsafe = np.asarray(self.hazard(ctx, plain), dtype=bool) | np.asarray(
+            self.hazard(ctx, led), dtype=bool
+        )
+        return np.where(unsafe[:, None], led, plain)
+
+
+class QuadSDKAroundRaibertLead(QuadSDKAroundRaibert):
+    """Quad-SDK's search (its map, spiral and pull) around the Raibert footholds led by the
+    velocity error: a candidate teacher for the residual."""
+
+    name = "quadsdk_around_raibert_lead"
+    gain = LEAD_GAIN
+
+    def _nominal_xy(self, ctx: PlanContext, tmap: TraversabilityMap) -> np.ndarray:
+        return velocity_lead(ctx, super()._nominal_xy(ctx, tmap), self.gain)
+
+
+class QuadSDKAroundRaibertLeadAsResidual100Hz(AsResidual):
+    """QuadSDKAroundRaibertLead run as the residual (its label the policy), asked at every
+    planner call: what a student that learned it exactly would do."""
+
+    name = "quadsdk_around_raibert_lead_as_residual_100hz"
+    query_period = PLAN_PERIOD
+
+    def make_teacher(self, env: EnvConfig) -> FootstepPlanner:
+        return QuadSDKAroundRaibertLead(prior=env.prior)
+
+
 __all__ = [
     "LEAD_GAIN",
+    "QuadSDKAroundRaibertLead",
+    "QuadSDKAroundRaibertLeadAsResidual100Hz",
+    "ResidualHazardLead100Hz",
     "QuadSDKVelocityLead",
     "RaibertVelocityLead",
     "ResidualVelocityLead100Hz",

@@ -57,3 +57,40 @@ def test_the_residual_variant_runs_residual_100hz_on_the_led_prior():
     ctx, nominal = env._context_nominal()
     led = planner.prior.nominal(ctx)
     np.testing.assert_array_equal(led[:, 0:2], velocity_lead(ctx, nominal[:, 0:2]))
+
+
+def _gaps_context():
+    env = ResidualFootstepEnv(EnvConfig(episode_time=1.0))
+    env.reset(seed=0, options={"terrain": "gaps", "difficulty": 0.6})
+    for _ in range(4):
+        env.step(np.zeros(12))
+    return env._context_nominal()
+
+
+def test_the_hazard_lead_leads_only_the_legs_a_hazard_test_flags():
+    from policies.lead import ResidualHazardLead100Hz
+
+    planner = ResidualHazardLead100Hz()
+    ctx, plain = _gaps_context()
+    led = planner.prior.nominal(ctx)
+    for flags in (np.zeros(4, dtype=bool), np.array([True, False, False, True])):
+        planner.hazard = lambda c, n, f=flags: f  # noqa: E731
+        got = planner.nominal(ctx)
+        want = np.where(flags[:, None], led, plain)
+        np.testing.assert_array_equal(got, want)
+    assert np.abs(led[:, 0:2] - plain[:, 0:2]).max() > 1e-4  # so the two cases differ
+
+
+def test_the_led_teacher_searches_around_the_led_raibert_footholds():
+    from policies.lead import QuadSDKAroundRaibertLead, QuadSDKAroundRaibertLeadAsResidual100Hz
+    from policies.residual import PLAN_PERIOD
+
+    ctx, plain = _gaps_context()
+    teacher = QuadSDKAroundRaibertLead()
+    tmap = teacher.traversability(ctx.terrain)
+    got = teacher._nominal_xy(ctx, tmap)
+    np.testing.assert_allclose(got, velocity_lead(ctx, teacher.prior.nominal(ctx)[:, 0:2]))
+    planner = QuadSDKAroundRaibertLeadAsResidual100Hz()
+    assert isinstance(planner.teacher, QuadSDKAroundRaibertLead)
+    assert planner.cfg.policy_dt == PLAN_PERIOD
+    assert planner.plan(ctx).footholds.shape == (4, 3)
