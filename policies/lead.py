@@ -11,7 +11,9 @@ else changes. ``ResidualVelocityLead100Hz`` is residual_100hz on a Raibert prior
 same way, and ``ResidualHazardLead100Hz`` the same with the lead only on the legs its hazard test
 flags. ``QuadSDKAroundRaibertLead`` is a candidate teacher (Quad-SDK's search and pull around
 the led Raibert footholds), ``QuadSDKAroundRaibertLeadAsResidual100Hz`` that teacher run as the
-residual. Measured candidates, not the benchmark's planners (docs/planners.md; README, "Why
+residual. ``PlannerAsResidual100Hz`` and its subclasses run quadsdk and the led quadsdk
+through the residual's channel, with and without its dead zone and guards. Measured
+candidates, not the benchmark's planners (docs/planners.md; README, "Why
 a trial failed").
 
 Run with ``bench.compare --planners policies.lead:QuadSDKVelocityLead`` (or
@@ -19,6 +21,8 @@ Run with ``bench.compare --planners policies.lead:QuadSDKVelocityLead`` (or
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -121,8 +125,76 @@ class QuadSDKAroundRaibertLeadAsResidual100Hz(AsResidual):
         return QuadSDKAroundRaibertLead(prior=env.prior)
 
 
+class PlannerAsResidual100Hz(AsResidual):
+    """A planner's footholds run through the residual channel (the Raibert prior, the action
+    box and its dead zone, the guards on moved legs, the swing hold), asked at every planner
+    call: what a student that copied the planner exactly would do. ``deadband`` and
+    ``channel_guards`` switch the channel's dead zone and its workspace, side and clearance guards
+    (the support guard is off in the training environment already). The label of a
+    continuous planner is not a cell: a dead zone zeroes its shifts below 2 cm per axis."""
+
+    name = "planner_as_residual_100hz"
+    query_period = PLAN_PERIOD
+    deadband: float | None = None
+    """The action's dead zone (None: the training environment's, 0.08)."""
+    channel_guards: bool = True
+
+    def make_teacher(self, env: EnvConfig) -> FootstepPlanner:
+        return QuadSDKPlanner()
+
+    def __init__(self) -> None:
+        env = EnvConfig()
+        if self.deadband is not None:
+            env = dataclasses.replace(
+                env, action=dataclasses.replace(env.action, deadband=self.deadband)
+            )
+        if not self.channel_guards:
+            off = dataclasses.replace(env.guards, workspace=False, side=False, clearance=False)
+            env = dataclasses.replace(env, guards=off)
+        self.teacher = self.make_teacher(env)
+        self._action = env.action
+        cfg = dataclasses.replace(env.residual(), guard_moved_only=True, policy_dt=PLAN_PERIOD)
+        ResidualPlanner.__init__(self, RaibertPlanner(env.prior), self._label, cfg)
+
+
+class QuadSDKAsResidual100Hz(PlannerAsResidual100Hz):
+    """quadsdk through the residual channel."""
+
+    name = "quadsdk_as_residual_100hz"
+
+
+class QuadSDKVelocityLeadAsResidual100Hz(PlannerAsResidual100Hz):
+    """QuadSDKVelocityLead through the residual channel."""
+
+    name = "quadsdk_velocity_lead_as_residual_100hz"
+
+    def make_teacher(self, env: EnvConfig) -> FootstepPlanner:
+        return QuadSDKVelocityLead()
+
+
+class QuadSDKVelocityLeadAsResidualNoDeadband100Hz(QuadSDKVelocityLeadAsResidual100Hz):
+    """The same with no dead zone."""
+
+    name = "quadsdk_velocity_lead_as_residual_no_deadband_100hz"
+    deadband = 0.0
+
+
+class QuadSDKVelocityLeadAsResidualNoDeadbandNoGuards100Hz(
+    QuadSDKVelocityLeadAsResidualNoDeadband100Hz
+):
+    """The same with no dead zone and no workspace, side or clearance guard."""
+
+    name = "quadsdk_velocity_lead_as_residual_no_deadband_no_guards_100hz"
+    channel_guards = False
+
+
 __all__ = [
     "LEAD_GAIN",
+    "PlannerAsResidual100Hz",
+    "QuadSDKAsResidual100Hz",
+    "QuadSDKVelocityLeadAsResidual100Hz",
+    "QuadSDKVelocityLeadAsResidualNoDeadband100Hz",
+    "QuadSDKVelocityLeadAsResidualNoDeadbandNoGuards100Hz",
     "QuadSDKAroundRaibertLead",
     "QuadSDKAroundRaibertLeadAsResidual100Hz",
     "ResidualHazardLead100Hz",

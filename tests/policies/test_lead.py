@@ -4,6 +4,7 @@ import numpy as np
 
 from planners.quadsdk import QuadSDKPlanner
 from policies.env import EnvConfig, ResidualFootstepEnv
+from policies.features import to_heading
 from policies.lead import QuadSDKVelocityLead, velocity_lead
 from sim.state import Command
 
@@ -94,3 +95,37 @@ def test_the_led_teacher_searches_around_the_led_raibert_footholds():
     assert isinstance(planner.teacher, QuadSDKAroundRaibertLead)
     assert planner.cfg.policy_dt == PLAN_PERIOD
     assert planner.plan(ctx).footholds.shape == (4, 3)
+
+
+def test_a_planner_through_the_residual_channel_is_that_planner_without_dead_zone_or_guards():
+    import copy
+
+    from policies.lead import (
+        QuadSDKAsResidual100Hz,
+        QuadSDKVelocityLeadAsResidual100Hz,
+        QuadSDKVelocityLeadAsResidualNoDeadbandNoGuards100Hz,
+    )
+
+    base = QuadSDKAsResidual100Hz()
+    assert type(base.teacher) is QuadSDKPlanner and base.cfg.action.deadband == 0.08
+    assert base.cfg.guards.workspace and base.cfg.guards.side
+    bare = QuadSDKVelocityLeadAsResidualNoDeadbandNoGuards100Hz()
+    assert bare.cfg.action.deadband == 0.0
+    assert not (bare.cfg.guards.workspace or bare.cfg.guards.side or bare.cfg.guards.clearance)
+    ctx, nominal = _gaps_context()
+    for planner in (bare, QuadSDKVelocityLeadAsResidual100Hz()):
+        planner.reset(0)
+        want = copy.deepcopy(planner.teacher).plan(ctx).footholds
+        got = planner.plan(ctx).footholds
+        moved = np.abs(want[:, 0:2] - nominal[:, 0:2]).max(axis=1)
+        assert (moved > 1e-3).any() and (moved < 0.25).all()
+        if planner is bare:  # no dead zone, no guard: the planner's own footholds
+            np.testing.assert_allclose(got[:, 0:2], want[:, 0:2], atol=1e-9)
+        else:  # the dead zone drops the shifts below 2 cm per heading axis, keeps the rest
+            yaw = float(ctx.state.rpy[2])
+            w_h = to_heading(want[:, 0:2] - nominal[:, 0:2], yaw)
+            g_h = to_heading(got[:, 0:2] - nominal[:, 0:2], yaw)
+            small = np.abs(w_h) < 0.019
+            assert small.any() and (~small).any()
+            np.testing.assert_allclose(g_h[small], 0.0, atol=1e-9)
+            np.testing.assert_allclose(g_h[~small], w_h[~small], atol=1e-3)
