@@ -23,6 +23,7 @@ Run with ``bench.compare --planners policies.lead:QuadSDKVelocityLead`` (or
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 
@@ -129,7 +130,7 @@ class PlannerAsResidual100Hz(AsResidual):
     """A planner's footholds run through the residual channel (the Raibert prior, the action
     box and its dead zone, the guards on moved legs, the swing hold), asked at every planner
     call: what a student that copied the planner exactly would do. ``deadband`` and
-    ``channel_guards`` switch the channel's dead zone and its workspace, side and clearance guards
+    ``guards_off`` switch the channel's dead zone and its workspace, side and clearance guards
     (the support guard is off in the training environment already). The label of a
     continuous planner is not a cell: a dead zone zeroes its shifts below 2 cm per axis."""
 
@@ -137,7 +138,8 @@ class PlannerAsResidual100Hz(AsResidual):
     query_period = PLAN_PERIOD
     deadband: float | None = None
     """The action's dead zone (None: the training environment's, 0.08)."""
-    channel_guards: bool = True
+    guards_off: tuple[str, ...] = ()
+    """The channel's guards switched off (planners.guards.GuardConfig fields)."""
 
     def make_teacher(self, env: EnvConfig) -> FootstepPlanner:
         return QuadSDKPlanner()
@@ -148,8 +150,9 @@ class PlannerAsResidual100Hz(AsResidual):
             env = dataclasses.replace(
                 env, action=dataclasses.replace(env.action, deadband=self.deadband)
             )
-        if not self.channel_guards:
-            off = dataclasses.replace(env.guards, workspace=False, side=False, clearance=False)
+        if self.guards_off:
+            flags: dict[str, Any] = dict.fromkeys(self.guards_off, False)
+            off = dataclasses.replace(env.guards, **flags)
             env = dataclasses.replace(env, guards=off)
         self.teacher = self.make_teacher(env)
         self._action = env.action
@@ -185,7 +188,34 @@ class QuadSDKVelocityLeadAsResidualNoDeadbandNoGuards100Hz(
     """The same with no dead zone and no workspace, side or clearance guard."""
 
     name = "quadsdk_velocity_lead_as_residual_no_deadband_no_guards_100hz"
-    channel_guards = False
+    guards_off = ("workspace", "side", "clearance")
+
+
+class QuadSDKVelocityLeadAsResidualNoDeadbandNoWorkspace100Hz(
+    QuadSDKVelocityLeadAsResidualNoDeadband100Hz
+):
+    """No dead zone, no workspace guard."""
+
+    name = "quadsdk_velocity_lead_as_residual_no_deadband_no_workspace_100hz"
+    guards_off = ("workspace",)
+
+
+class QuadSDKVelocityLeadAsResidualNoDeadbandNoSide100Hz(
+    QuadSDKVelocityLeadAsResidualNoDeadband100Hz
+):
+    """No dead zone, no side guard."""
+
+    name = "quadsdk_velocity_lead_as_residual_no_deadband_no_side_100hz"
+    guards_off = ("side",)
+
+
+class QuadSDKVelocityLeadAsResidualNoDeadbandNoClearance100Hz(
+    QuadSDKVelocityLeadAsResidualNoDeadband100Hz
+):
+    """No dead zone, no clearance guard."""
+
+    name = "quadsdk_velocity_lead_as_residual_no_deadband_no_clearance_100hz"
+    guards_off = ("clearance",)
 
 
 __all__ = [
@@ -194,7 +224,10 @@ __all__ = [
     "QuadSDKAsResidual100Hz",
     "QuadSDKVelocityLeadAsResidual100Hz",
     "QuadSDKVelocityLeadAsResidualNoDeadband100Hz",
+    "QuadSDKVelocityLeadAsResidualNoDeadbandNoClearance100Hz",
     "QuadSDKVelocityLeadAsResidualNoDeadbandNoGuards100Hz",
+    "QuadSDKVelocityLeadAsResidualNoDeadbandNoSide100Hz",
+    "QuadSDKVelocityLeadAsResidualNoDeadbandNoWorkspace100Hz",
     "QuadSDKAroundRaibertLead",
     "QuadSDKAroundRaibertLeadAsResidual100Hz",
     "ResidualHazardLead100Hz",
