@@ -1,20 +1,21 @@
 """The nominal foothold led by the base's velocity error: a variant of Quad-SDK's planner.
 
-Quad-SDK's nominal foothold (planners.quadsdk) puts the hips where the commanded twist takes
-them at touchdown, plus its velocity term. When the base runs ahead of or behind the command,
-the nominal drifts while the leg swings, and where it lies in a trench the choice between the
-near and the far rim flips late in the swing (bench.why: the late switches; README, "Why a
-trial failed"). ``velocity_lead`` moves the nominal by ``gain`` times the planar velocity
-error times the time to touchdown, so that the choice is made nearer to where the nominal will
-end. ``QuadSDKVelocityLead`` is quadsdk with the lead at gain 0.5 before its search; nothing
-else changes. ``ResidualVelocityLead100Hz`` is residual_100hz on a Raibert prior led the
-same way, and ``ResidualHazardLead100Hz`` the same with the lead only on the legs its hazard test
-flags. ``QuadSDKAroundRaibertLead`` is a candidate teacher (Quad-SDK's search and pull around
-the led Raibert footholds), ``QuadSDKAroundRaibertLeadAsResidual100Hz`` that teacher run as the
-residual. ``PlannerAsResidual100Hz`` and its subclasses run quadsdk and the led quadsdk
-through the residual's channel, with and without its dead zone and guards. Measured
-candidates, not the benchmark's planners (docs/planners.md; README, "Why
-a trial failed").
+planners.quadsdk's nominal foothold puts the hips where the commanded twist takes them from
+the measured position, plus its velocity term (Quad-SDK's own code takes them from its
+NMPC's body plan, which starts at the measured state; README, "Why a trial failed"). When the
+base runs ahead of or behind the command, the nominal drifts while the leg swings, and where
+it lies in a trench the choice between the near and the far rim flips late in the swing
+(bench.why: the late switches). ``velocity_lead`` moves the nominal by ``gain`` times the
+planar velocity error times the time to touchdown, so that the choice is made nearer to where
+the nominal will end. ``QuadSDKVelocityLead`` is quadsdk with the lead at gain 0.5 before
+its search; nothing else changes. ``ResidualVelocityLead100Hz`` is residual_100hz on a
+Raibert prior led the same way, and ``ResidualHazardLead100Hz`` the same with the lead only
+on the legs its hazard test flags. ``QuadSDKAroundRaibertLead`` is a candidate teacher
+(Quad-SDK's search and pull around the led Raibert footholds),
+``QuadSDKAroundRaibertLeadAsResidual100Hz`` that teacher run as the residual.
+``PlannerAsResidual100Hz`` and its subclasses run quadsdk and the led quadsdk through the
+residual's channel, with and without its dead zone and guards. Measured candidates, not the
+benchmark's planners (docs/planners.md; README, "Why a trial failed").
 
 Run with ``bench.compare --planners policies.lead:QuadSDKVelocityLead`` (or
 ``policies.lead:ResidualVelocityLead100Hz``).
