@@ -68,7 +68,11 @@ class RaibertVelocityLead(RaibertPlanner):
     gain = LEAD_GAIN
 
     def nominal(self, ctx: PlanContext) -> np.ndarray:
-        out = np.array(super().nominal(ctx), dtype=float, copy=True)
+        return self.lead(ctx, super().nominal(ctx))
+
+    def lead(self, ctx: PlanContext, plain: np.ndarray) -> np.ndarray:
+        """Raibert's footholds ``plain`` (4, 3) led (a new array)."""
+        out = np.array(plain, dtype=float, copy=True)
         out[:, 0:2] = velocity_lead(ctx, out[:, 0:2], self.gain)
         out[:, 2] = np.asarray(ctx.terrain.height(out[:, 0], out[:, 1])) + ctx.foot_radius
         return out
@@ -97,7 +101,7 @@ class ResidualHazardLead100Hz(ResidualVelocityLead100Hz):
         prior = self.prior
         assert isinstance(prior, RaibertVelocityLead)
         plain = RaibertPlanner.nominal(prior, ctx)
-        led = prior.nominal(ctx)
+        led = prior.lead(ctx, plain)
         assert self.hazard is not None
         unsafe = np.asarray(self.hazard(ctx, plain), dtype=bool) | np.asarray(
             self.hazard(ctx, led), dtype=bool
@@ -145,7 +149,7 @@ class PlannerAsResidual100Hz(AsResidual):
     def make_teacher(self, env: EnvConfig) -> FootstepPlanner:
         return QuadSDKPlanner()
 
-    def __init__(self) -> None:
+    def env_config(self) -> EnvConfig:
         env = EnvConfig()
         if self.deadband is not None:
             env = dataclasses.replace(
@@ -153,12 +157,8 @@ class PlannerAsResidual100Hz(AsResidual):
             )
         if self.guards_off:
             flags: dict[str, Any] = dict.fromkeys(self.guards_off, False)
-            off = dataclasses.replace(env.guards, **flags)
-            env = dataclasses.replace(env, guards=off)
-        self.teacher = self.make_teacher(env)
-        self._action = env.action
-        cfg = dataclasses.replace(env.residual(), guard_moved_only=True, policy_dt=PLAN_PERIOD)
-        ResidualPlanner.__init__(self, RaibertPlanner(env.prior), self._label, cfg)
+            env = dataclasses.replace(env, guards=dataclasses.replace(env.guards, **flags))
+        return env
 
 
 class QuadSDKAsResidual100Hz(PlannerAsResidual100Hz):

@@ -135,8 +135,12 @@ class AsResidual(ResidualPlanner):
         """The teacher (the training environment's own for the default)."""
         return TeacherPlanner(prior=env.prior, grid=env.obs.cell_grid())
 
+    def env_config(self) -> EnvConfig:
+        """The environment whose prior, action and guards the channel uses (the default)."""
+        return EnvConfig()
+
     def __init__(self) -> None:
-        env = EnvConfig()
+        env = self.env_config()
         self.teacher = self.make_teacher(env)
         self._action = env.action
         cfg = dataclasses.replace(env.residual(), guard_moved_only=True)
